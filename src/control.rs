@@ -1,0 +1,159 @@
+//! Sliding-mode controllers for speed (Eqs. 10-12), heading (Eqs. 13-16) and depth
+//! (Eqs. 17-20), and the input optimisation of Eqs. (21)-(24) (OPSMC), SPEC Section 6;
+//! optional actuator saturation.
+
+use crate::error::{CoreError, Result};
+use crate::filter::References;
+use crate::model::{ssa, Vehicle, PSI, R, U, V, W, Z};
+use crate::params::Gains;
+use crate::reference::RefPoint;
+
+/// Which controller produces tau.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ControllerKind {
+    /// SMC without disturbance compensation (fhat = 0 in the laws).
+    Smc,
+    /// SMC with the disturbance observer's estimate.
+    SmcDo,
+    /// SMC+DO followed by the input optimisation of Eq. (23) (the paper's method).
+    #[default]
+    OpsmcDo,
+}
+
+impl ControllerKind {
+    /// All names, for messages.
+    pub const NAMES: &'static str = "\"smc\", \"smc_do\", \"opsmc_do\"";
+
+    /// Parses a controller name.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "smc" => Ok(ControllerKind::Smc),
+            "smc_do" => Ok(ControllerKind::SmcDo),
+            "opsmc_do" => Ok(ControllerKind::OpsmcDo),
+            _ => Err(CoreError::invalid(
+                "controller",
+                format!("{name:?}"),
+                Self::NAMES,
+            )),
+        }
+    }
+
+    /// The name of this controller.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControllerKind::Smc => "smc",
+            ControllerKind::SmcDo => "smc_do",
+            ControllerKind::OpsmcDo => "opsmc_do",
+        }
+    }
+
+    /// Whether the laws use the observer estimate.
+    pub fn uses_observer(&self) -> bool {
+        !matches!(self, ControllerKind::Smc)
+    }
+}
+
+/// Errors and sliding variables of one SMC evaluation, with the resulting nominal input.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SmcOutput {
+    /// tau_nom = (tau_u, tau_r, tau_w).
+    pub tau: [f64; 3],
+    /// Surge error u_e = u - u_d [m/s].
+    pub u_e: f64,
+    /// Heading error psi_e = wrap(psi - psi_d) [rad].
+    pub psi_e: f64,
+    /// Heading sliding variable s_psi [rad/s].
+    pub s_psi: f64,
+    /// Depth sliding variable s_z [m/s].
+    pub s_z: f64,
+}
+
+/// Evaluates the three SMC laws (Eqs. 12, 16, 20) on the nominal vehicle `veh` at the
+/// measured state `s`, with references `refs` (heading, speed), depth reference `rp` and
+/// disturbance compensation `fhat` (u, v, w, r order; pass zeros for "smc").
+#[inline]
+pub fn smc(
+    veh: &Vehicle,
+    g: &Gains,
+    s: &[f64; 8],
+    refs: &References,
+    rp: &RefPoint,
+    fhat: &[f64; 4],
+) -> SmcOutput {
+    let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
+    // Speed.
+    let u_e = u - refs.u;
+    let tau_u = veh.m11 * (-g.k_u * u_e + refs.u_dot) - veh.f_u(u, v, w, r) - fhat[0];
+    // Heading.
+    let psi_e = ssa(s[PSI] - refs.psi);
+    let psi_e_dot = r - refs.r;
+    let s_psi = g.k_psi * psi_e + psi_e_dot;
+    let tau_r = veh.i11 * (-g.k_s1 * s_psi + refs.r_dot - g.k_psi * psi_e_dot)
+        - veh.f_r(u, v, w, r)
+        - fhat[3];
+    // Depth.
+    let z_e = s[Z] - rp.p[2];
+    let z_e_dot = w - rp.dp[2];
+    let s_z = g.k_z * z_e + z_e_dot;
+    let tau_w =
+        veh.m33 * (-g.k_s2 * s_z + rp.ddp[2] - g.k_z * z_e_dot) - veh.f_w(u, v, w, r) - fhat[2];
+    SmcOutput {
+        tau: [tau_u, tau_r, tau_w],
+        u_e,
+        psi_e,
+        s_psi,
+        s_z,
+    }
+}
+
+/// OPSMC recursion of Eq. (23): tau(k) = (w1 tau_nom(k) + w2 tau(k-1)) / (w1 + w2 + w3),
+/// per channel, with tau(-1) := tau_nom(0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Opsmc {
+    w1: f64,
+    w2: f64,
+    sum: f64,
+    prev: Option<[f64; 3]>,
+}
+
+impl Opsmc {
+    /// A fresh optimiser for weights (w1, w2, w3).
+    pub fn new(w: [f64; 3]) -> Self {
+        Opsmc {
+            w1: w[0],
+            w2: w[1],
+            sum: w[0] + w[1] + w[2],
+            prev: None,
+        }
+    }
+
+    /// The optimised input for nominal input `tau_nom` (does not advance the memory).
+    #[inline]
+    pub fn apply(&self, tau_nom: &[f64; 3]) -> [f64; 3] {
+        let prev = self.prev.unwrap_or(*tau_nom);
+        let mut out = [0.0; 3];
+        for i in 0..3 {
+            out[i] = (self.w1 * tau_nom[i] + self.w2 * prev[i]) / self.sum;
+        }
+        out
+    }
+
+    /// Stores tau(k) as the previous input for the next sample.
+    #[inline]
+    pub fn commit(&mut self, tau: [f64; 3]) {
+        self.prev = Some(tau);
+    }
+}
+
+/// Saturates each channel to [-limit, limit].
+#[inline]
+pub fn saturate(tau: [f64; 3], limits: Option<[f64; 3]>) -> [f64; 3] {
+    match limits {
+        None => tau,
+        Some(l) => [
+            tau[0].clamp(-l[0], l[0]),
+            tau[1].clamp(-l[1], l[1]),
+            tau[2].clamp(-l[2], l[2]),
+        ],
+    }
+}

@@ -1,0 +1,100 @@
+//! Reference derivatives for the heading and speed laws (SPEC Section 5): the
+//! critically damped second-order command filter (default "filter"), integrated with the
+//! plant, and backward differences at the control period ("difference").
+//!
+//! The paper's Eqs. (12) and (16) need u_d', psi_d' and psi_d''; it does not say how it
+//! obtains them from the guidance outputs of Eq. (7).
+
+use crate::model::ssa;
+
+/// Natural frequency of the command filter w_f [rad/s].
+pub const W_F: f64 = 2.0;
+/// Damping ratio of the command filter zeta_f.
+pub const ZETA_F: f64 = 1.0;
+
+/// How the reference derivatives are obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DerivativeMode {
+    /// Second-order command filter integrated with the plant (SPEC default).
+    #[default]
+    Filter,
+    /// Unfiltered references with backward differences at the control period.
+    Difference,
+}
+
+/// The references the controller uses at one sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct References {
+    /// Heading reference psi_d (unwrapped) [rad].
+    pub psi: f64,
+    /// psi_d' [rad/s].
+    pub r: f64,
+    /// psi_d'' [rad/s^2].
+    pub r_dot: f64,
+    /// Speed reference u_d [m/s].
+    pub u: f64,
+    /// u_d' [m/s^2].
+    pub u_dot: f64,
+}
+
+/// Filter states (psi_f, psi_f', u_f, u_f') are integrated as part of the augmented ODE;
+/// this is their derivative for held commands `psi_cmd`, `u_cmd`.
+#[inline(always)]
+pub fn filter_derivative(q: &[f64; 4], psi_cmd: f64, u_cmd: f64, dq: &mut [f64; 4]) {
+    dq[0] = q[1];
+    dq[1] = filter_accel(q[0], q[1], psi_cmd);
+    dq[2] = q[3];
+    dq[3] = filter_accel(q[2], q[3], u_cmd);
+}
+
+/// q_f'' = w_f^2 (q_cmd - q_f) - 2 zeta_f w_f q_f'.
+#[inline(always)]
+pub fn filter_accel(qf: f64, qf_dot: f64, cmd: f64) -> f64 {
+    W_F * W_F * (cmd - qf) - 2.0 * ZETA_F * W_F * qf_dot
+}
+
+/// Memory of the "difference" mode between samples.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DifferenceState {
+    started: bool,
+    prev_psi_d: f64,
+    prev_rate: f64,
+    prev_u_d: f64,
+    psi_unwrapped: f64,
+}
+
+impl DifferenceState {
+    /// References at a sample from the raw guidance outputs `psi_d` (wrapped) and `u_d`.
+    #[inline]
+    pub fn update(&mut self, psi_d: f64, u_d: f64, dt: f64) -> References {
+        if !self.started {
+            self.started = true;
+            self.prev_psi_d = psi_d;
+            self.prev_rate = 0.0;
+            self.prev_u_d = u_d;
+            self.psi_unwrapped = psi_d;
+            return References {
+                psi: psi_d,
+                r: 0.0,
+                r_dot: 0.0,
+                u: u_d,
+                u_dot: 0.0,
+            };
+        }
+        let inc = ssa(psi_d - self.prev_psi_d);
+        let rate = inc / dt;
+        let r_dot = (rate - self.prev_rate) / dt;
+        let u_dot = (u_d - self.prev_u_d) / dt;
+        self.psi_unwrapped += inc;
+        self.prev_psi_d = psi_d;
+        self.prev_rate = rate;
+        self.prev_u_d = u_d;
+        References {
+            psi: self.psi_unwrapped,
+            r: rate,
+            r_dot,
+            u: u_d,
+            u_dot,
+        }
+    }
+}

@@ -1,0 +1,37 @@
+//! # uuv-gym core
+//!
+//! A pure-Rust implementation of the guidance-and-control method of Liu, Zhang and Zhang
+//! (2024), "Trajectory Tracking Control of Unmanned Underwater Vehicle Based on Projected
+//! Perpendicular Guidance Method with Disturbance Observer", J. Mar. Sci. Eng. 12(6):901,
+//! following the project's numerical contract `SPEC.md`:
+//!
+//! | module | paper | SPEC |
+//! |---|---|---|
+//! | [`params`] | Sect. 5 gains, Eq. 23 weights | 1, 4, 6, 7 |
+//! | [`model`] | Eq. 2 | 1, 2 |
+//! | [`reference`] | Sect. 5, Cases 1-2 | 3 |
+//! | [`guidance`] | Eqs. 3-7 | 4 |
+//! | [`filter`] | (reference derivatives) | 5 |
+//! | [`control`] | Eqs. 10-24 | 6 |
+//! | [`observer`] | Eqs. 25-26 | 7 |
+//! | [`disturbance`] | Eq. 27 | 9 |
+//! | [`sim`] | Eq. 28; ZOH + RK4 | 8, 10, 11 |
+//!
+//! Python bindings live in `python` (feature `python`) and nowhere else.
+
+pub mod control;
+pub mod disturbance;
+pub mod error;
+pub mod filter;
+pub mod guidance;
+pub mod model;
+pub mod observer;
+pub mod params;
+pub mod reference;
+pub mod sim;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use error::{CoreError, Result};
+pub use sim::{simulate, ClosedLoop, Input, LoopConfig, Metrics, Sample, Scenario, Trajectory};

@@ -1,0 +1,174 @@
+//! The simplified 4-DOF NPS AUV II plant of the paper's Eq. (2) (SPEC Section 2).
+//!
+//! State `eta = (x, y, z, psi)` (north, east, depth positive down, heading) and
+//! `nu = (u, v, w, r)` (surge, sway, heave, yaw rate); input `tau = (tau_u, tau_r, tau_w)`;
+//! disturbance `f = (f_u, f_v, f_w, f_r)`. The hydrodynamic terms `F_u, F_v, F_w, F_r` are
+//! shared with the controller (Eqs. 12, 16, 20) and the observer (Eq. 25), which evaluate
+//! them on the nominal [`Vehicle`].
+
+use crate::params::{Coefficients, GRAVITY, LENGTH, RHO};
+
+/// Index of x in the 8-element plant state.
+pub const X: usize = 0;
+/// Index of y.
+pub const Y: usize = 1;
+/// Index of z.
+pub const Z: usize = 2;
+/// Index of psi.
+pub const PSI: usize = 3;
+/// Index of u.
+pub const U: usize = 4;
+/// Index of v.
+pub const V: usize = 5;
+/// Index of w.
+pub const W: usize = 6;
+/// Index of r.
+pub const R: usize = 7;
+
+/// A vehicle: the coefficient set with its scale factors and effective inertias
+/// precomputed (SPEC Section 1). The products `r_n * coefficient` are folded once here so
+/// that each `F_*` costs a handful of multiply-adds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Vehicle {
+    /// Mass m = W / g [kg].
+    pub m: f64,
+    /// Surge inertia m11 = m - r3 X_udot [kg].
+    pub m11: f64,
+    /// Sway inertia m22 = m - r3 Y_vdot [kg].
+    pub m22: f64,
+    /// Heave inertia m33 = m - r3 Z_wdot [kg].
+    pub m33: f64,
+    /// Yaw inertia I11 = I_z - r5 N_rdot [kg m^2].
+    pub i11: f64,
+    // Folded products (r_n * coefficient).
+    xrr: f64,
+    xvr: f64,
+    xvv: f64,
+    xww: f64,
+    cd: f64,
+    yr: f64,
+    ywr: f64,
+    yv: f64,
+    yvw: f64,
+    zrr: f64,
+    zvr: f64,
+    zw_wn: f64,
+    zvv: f64,
+    nr: f64,
+    nwr: f64,
+    nv: f64,
+    nvw: f64,
+    nprop: f64,
+}
+
+/// Scale factors r2, r3, r4, r5 = rho/2 L^n.
+pub fn scale_factors() -> [f64; 4] {
+    let h = 0.5 * RHO;
+    let l2 = LENGTH * LENGTH;
+    [h * l2, h * l2 * LENGTH, h * l2 * l2, h * l2 * l2 * LENGTH]
+}
+
+impl Default for Vehicle {
+    fn default() -> Self {
+        Vehicle::new(&Coefficients::nps_auv_ii())
+    }
+}
+
+impl Vehicle {
+    /// Builds a vehicle from a coefficient set (nominal or perturbed).
+    pub fn new(c: &Coefficients) -> Self {
+        let [r2, r3, r4, r5] = scale_factors();
+        let v = &c.values;
+        let m = v[23] / GRAVITY;
+        Vehicle {
+            m,
+            m11: m - r3 * v[0],
+            m22: m - r3 * v[6],
+            m33: m - r3 * v[11],
+            i11: v[24] - r5 * v[17],
+            xrr: r4 * v[1],
+            xvr: r3 * v[2],
+            xvv: r2 * v[3],
+            xww: r2 * v[4],
+            cd: r2 * v[5],
+            yr: r3 * v[7],
+            ywr: r3 * v[8],
+            yv: r2 * v[9],
+            yvw: r2 * v[10],
+            zrr: r4 * v[12],
+            zvr: r3 * v[13],
+            zw_wn: r2 * v[14] + r2 * v[16],
+            zvv: r2 * v[15],
+            nr: r4 * v[18],
+            nwr: r4 * v[19],
+            nv: r3 * v[20],
+            nvw: r3 * v[21],
+            nprop: r3 * v[22],
+        }
+    }
+
+    /// Effective inertias (m11, m22, m33, I11) in the order u, v, w, r.
+    #[inline]
+    pub fn inertias(&self) -> [f64; 4] {
+        [self.m11, self.m22, self.m33, self.i11]
+    }
+
+    /// Surge hydrodynamics F_u (SPEC Section 2), with hull drag -r2 C_d0 u|u|.
+    #[inline(always)]
+    pub fn f_u(&self, u: f64, v: f64, w: f64, r: f64) -> f64 {
+        self.m * v * r + self.xrr * r * r + self.xvr * v * r + self.xvv * v * v + self.xww * w * w
+            - self.cd * u * u.abs()
+    }
+
+    /// Sway hydrodynamics F_v.
+    #[inline(always)]
+    pub fn f_v(&self, u: f64, v: f64, w: f64, r: f64) -> f64 {
+        self.yr * u * r + self.ywr * w * r - self.m * u * r + self.yv * u * v + self.yvw * v * w
+    }
+
+    /// Heave hydrodynamics F_w (Z_w and Z_wn both multiply u w).
+    #[inline(always)]
+    pub fn f_w(&self, u: f64, v: f64, w: f64, r: f64) -> f64 {
+        self.zrr * r * r + self.zvr * v * r + self.zw_wn * u * w + self.zvv * v * v
+    }
+
+    /// Yaw hydrodynamics F_r.
+    #[inline(always)]
+    pub fn f_r(&self, u: f64, v: f64, w: f64, r: f64) -> f64 {
+        self.nr * u * r + self.nwr * w * r + self.nv * u * v + self.nvw * v * w + self.nprop * u * u
+    }
+
+    /// Plant derivative of Eq. (2): writes `ds/dt` for state `s`, input
+    /// `tau = (tau_u, tau_r, tau_w)` and disturbance `f = (f_u, f_v, f_w, f_r)`.
+    #[inline(always)]
+    pub fn derivative(&self, s: &[f64; 8], tau: &[f64; 3], f: &[f64; 4], ds: &mut [f64; 8]) {
+        let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
+        let (sp, cp) = s[PSI].sin_cos();
+        ds[X] = u * cp - v * sp;
+        ds[Y] = u * sp + v * cp;
+        ds[Z] = w;
+        ds[PSI] = r;
+        ds[U] = (self.f_u(u, v, w, r) + tau[0] + f[0]) / self.m11;
+        ds[V] = (self.f_v(u, v, w, r) + f[1]) / self.m22;
+        ds[W] = (self.f_w(u, v, w, r) + tau[2] + f[2]) / self.m33;
+        ds[R] = (self.f_r(u, v, w, r) + tau[1] + f[3]) / self.i11;
+    }
+}
+
+/// Smallest signed angle: wraps `a` to (-pi, pi] (Fossen's `ssa`, SPEC's `wrap`).
+/// Values already in range are returned unchanged, bit for bit.
+#[inline]
+pub fn ssa(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if a > -PI && a <= PI {
+        a
+    } else {
+        let out = a - TAU * ((a - PI) / TAU).ceil();
+        // Guard against round-off landing exactly on -pi.
+        if out <= -PI {
+            out + TAU
+        } else {
+            out
+        }
+    }
+}

@@ -1,0 +1,290 @@
+//! NPS AUV II constants and hydrodynamic derivatives (SPEC Section 1), controller and
+//! observer gains (SPEC Sections 4, 6, 7; the paper's Section 5), OPSMC weights
+//! (Eq. 23, SPEC Section 6) and the plant-only model perturbation (SPEC Section 2).
+//!
+//! Units are SI throughout: N, N m, kg, kg m^2, m, s, rad.
+
+use crate::error::{CoreError, Result};
+
+/// Water density rho [kg/m^3].
+pub const RHO: f64 = 1025.0;
+/// Vehicle length L [m].
+pub const LENGTH: f64 = 5.3;
+/// Gravity g [m/s^2].
+pub const GRAVITY: f64 = 9.81;
+
+/// Names of the perturbable coefficients, in the order of [`Coefficients::as_array`]
+/// (SPEC Section 1 spelling; `W` is weight = buoyancy, `I_z` the yaw inertia).
+pub const COEFFICIENT_NAMES: [&str; 25] = [
+    "X_udot", "X_rr", "X_vr", "X_vv", "X_ww", "C_d0", "Y_vdot", "Y_r", "Y_wr", "Y_v", "Y_vw",
+    "Z_wdot", "Z_rr", "Z_vr", "Z_w", "Z_vv", "Z_wn", "N_rdot", "N_r", "N_wr", "N_v", "N_vw",
+    "N_prop", "W", "I_z",
+];
+
+/// The NPS AUV II coefficient set of SPEC Section 1 (nondimensional derivatives, weight
+/// W [N] and yaw inertia I_z [kg m^2]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coefficients {
+    /// Coefficients in the order of [`COEFFICIENT_NAMES`].
+    pub values: [f64; 25],
+}
+
+impl Default for Coefficients {
+    fn default() -> Self {
+        Self::nps_auv_ii()
+    }
+}
+
+impl Coefficients {
+    /// The nominal NPS AUV II values (Healey and Lienard 1993).
+    pub const fn nps_auv_ii() -> Self {
+        Coefficients {
+            values: [
+                -7.6e-3, // X_udot
+                4.0e-3,  // X_rr
+                2.0e-2,  // X_vr
+                5.3e-2,  // X_vv
+                1.7e-1,  // X_ww
+                3.85e-3, // C_d0
+                -5.5e-2, // Y_vdot
+                3.0e-2,  // Y_r
+                -1.9e-2, // Y_wr
+                -1.0e-1, // Y_v
+                6.8e-2,  // Y_vw
+                -2.4e-1, // Z_wdot
+                -7.4e-3, // Z_rr
+                4.5e-2,  // Z_vr
+                -3.0e-1, // Z_w
+                -6.8e-2, // Z_vv
+                -5.1e-3, // Z_wn
+                -3.4e-3, // N_rdot
+                -1.6e-2, // N_r
+                7.4e-3,  // N_wr
+                -7.4e-3, // N_v
+                -2.7e-2, // N_vw
+                0.0,     // N_prop
+                53400.0, // W
+                13587.0, // I_z
+            ],
+        }
+    }
+
+    /// Index of a coefficient by its SPEC name.
+    pub fn index_of(name: &str) -> Option<usize> {
+        COEFFICIENT_NAMES.iter().position(|n| *n == name)
+    }
+
+    /// Applies relative deltas `c (1 + delta_c)` (SPEC Section 2, model-parameter
+    /// perturbation).
+    pub fn perturbed(&self, p: &Perturbation) -> Self {
+        let mut out = *self;
+        for (v, d) in out.values.iter_mut().zip(p.deltas.iter()) {
+            *v *= 1.0 + d;
+        }
+        out
+    }
+}
+
+/// Relative deltas applied to the plant's coefficients only (SPEC Section 2). Guidance,
+/// controller and observer keep the nominal values.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Perturbation {
+    /// Relative delta per coefficient, in the order of [`COEFFICIENT_NAMES`].
+    pub deltas: [f64; 25],
+}
+
+impl Perturbation {
+    /// No perturbation (the default).
+    pub const fn none() -> Self {
+        Perturbation { deltas: [0.0; 25] }
+    }
+
+    /// Sets one delta by name, validating the name and value (finite, > -1 so that no
+    /// coefficient changes sign or vanishes).
+    pub fn set(&mut self, name: &str, delta: f64) -> Result<()> {
+        let i = Coefficients::index_of(name).ok_or_else(|| {
+            CoreError::invalid(
+                "perturbation",
+                format!("{name:?}"),
+                format!("coefficient names {}", COEFFICIENT_NAMES.join(", ")),
+            )
+        })?;
+        if !(delta.is_finite() && delta > -1.0) {
+            return Err(CoreError::invalid(
+                format!("perturbation[{name:?}]"),
+                delta,
+                "a finite relative delta greater than -1",
+            ));
+        }
+        self.deltas[i] = delta;
+        Ok(())
+    }
+
+    /// Whether every delta is zero.
+    pub fn is_none(&self) -> bool {
+        self.deltas.iter().all(|d| *d == 0.0)
+    }
+}
+
+/// Names of the gains, in the order of [`Gains::as_array`].
+pub const GAIN_NAMES: [&str; 17] = [
+    "k_x1", "k_x2", "k_y1", "k_y2", "k_u", "k_psi", "k_s1", "k_z", "k_s2", "l_u", "l_v", "l_w",
+    "l_r", "l_fu", "l_fv", "l_fw", "l_fr",
+];
+
+/// Guidance (Eq. 7), controller (Eqs. 11, 15, 19) and observer (Eq. 25) gains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gains {
+    /// Along-track virtual law amplitude k_x1 [m/s] (paper 1.2).
+    pub k_x1: f64,
+    /// Along-track virtual law slope k_x2 [1/m] (paper 0.005).
+    pub k_x2: f64,
+    /// Cross-track virtual law amplitude k_y1 [m/s] (paper 0.62).
+    pub k_y1: f64,
+    /// Cross-track virtual law slope k_y2 [1/m] (paper 0.05).
+    pub k_y2: f64,
+    /// Surge error rate k_u [1/s] (paper 0.15).
+    pub k_u: f64,
+    /// Heading sliding-surface slope k_psi [1/s] (paper 0.2).
+    pub k_psi: f64,
+    /// Heading reaching rate k_s1 [1/s] (paper pi/4).
+    pub k_s1: f64,
+    /// Depth sliding-surface slope k_z [1/s] (paper 0.2).
+    pub k_z: f64,
+    /// Depth reaching rate k_s2 [1/s] (paper 0.3).
+    pub k_s2: f64,
+    /// Observer velocity gains l_u, l_v, l_w, l_r [1/s] (paper 1.0).
+    pub l_u: f64,
+    /// See `l_u`.
+    pub l_v: f64,
+    /// See `l_u`.
+    pub l_w: f64,
+    /// See `l_u`.
+    pub l_r: f64,
+    /// Observer disturbance gains l_fu, l_fv, l_fw, l_fr [1/s^2 with kappa] (paper 1.8).
+    pub l_fu: f64,
+    /// See `l_fu`.
+    pub l_fv: f64,
+    /// See `l_fu`.
+    pub l_fw: f64,
+    /// See `l_fu`.
+    pub l_fr: f64,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl Gains {
+    /// The paper's gains (SPEC Sections 4, 6, 7).
+    pub const fn paper() -> Self {
+        Gains {
+            k_x1: 1.2,
+            k_x2: 0.005,
+            k_y1: 0.62,
+            k_y2: 0.05,
+            k_u: 0.15,
+            k_psi: 0.2,
+            k_s1: std::f64::consts::FRAC_PI_4,
+            k_z: 0.2,
+            k_s2: 0.3,
+            l_u: 1.0,
+            l_v: 1.0,
+            l_w: 1.0,
+            l_r: 1.0,
+            l_fu: 1.8,
+            l_fv: 1.8,
+            l_fw: 1.8,
+            l_fr: 1.8,
+        }
+    }
+
+    /// Gains in the order of [`GAIN_NAMES`].
+    pub fn as_array(&self) -> [f64; 17] {
+        [
+            self.k_x1, self.k_x2, self.k_y1, self.k_y2, self.k_u, self.k_psi, self.k_s1, self.k_z,
+            self.k_s2, self.l_u, self.l_v, self.l_w, self.l_r, self.l_fu, self.l_fv, self.l_fw,
+            self.l_fr,
+        ]
+    }
+
+    /// Builds gains from an array in the order of [`GAIN_NAMES`].
+    pub fn from_array(a: [f64; 17]) -> Self {
+        Gains {
+            k_x1: a[0],
+            k_x2: a[1],
+            k_y1: a[2],
+            k_y2: a[3],
+            k_u: a[4],
+            k_psi: a[5],
+            k_s1: a[6],
+            k_z: a[7],
+            k_s2: a[8],
+            l_u: a[9],
+            l_v: a[10],
+            l_w: a[11],
+            l_r: a[12],
+            l_fu: a[13],
+            l_fv: a[14],
+            l_fw: a[15],
+            l_fr: a[16],
+        }
+    }
+
+    /// Overrides one gain by name; gains must be finite and >= 0.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
+        let i = GAIN_NAMES.iter().position(|n| *n == name).ok_or_else(|| {
+            CoreError::invalid(
+                "gains",
+                format!("{name:?}"),
+                format!("gain names {}", GAIN_NAMES.join(", ")),
+            )
+        })?;
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(CoreError::invalid(
+                format!("gains[{name:?}]"),
+                value,
+                "a finite number >= 0",
+            ));
+        }
+        let mut a = self.as_array();
+        a[i] = value;
+        *self = Gains::from_array(a);
+        Ok(())
+    }
+}
+
+/// OPSMC weights (w1, w2, w3) of Eq. (23), the same for the three channels.
+/// Default (SPEC Section 6 choice): w1 = 1.0, w2 = 0.2, w3 = 0.002.
+pub const DEFAULT_OPSMC_WEIGHTS: [f64; 3] = [1.0, 0.2, 0.002];
+
+/// Validates OPSMC weights: each finite and > 0.
+pub fn check_opsmc_weights(w: [f64; 3]) -> Result<[f64; 3]> {
+    for (i, wi) in w.iter().enumerate() {
+        if !(wi.is_finite() && *wi > 0.0) {
+            return Err(CoreError::invalid(
+                "opsmc_weights",
+                format!("({}, {}, {})", w[0], w[1], w[2]),
+                format!("three finite weights > 0 (w{} = {wi} is not)", i + 1),
+            ));
+        }
+    }
+    Ok(w)
+}
+
+/// Validates actuator limits (tau_u_max [N], tau_r_max [N m], tau_w_max [N]): each finite
+/// and > 0.
+pub fn check_tau_limits(l: [f64; 3]) -> Result<[f64; 3]> {
+    for li in l.iter() {
+        if !(li.is_finite() && *li > 0.0) {
+            return Err(CoreError::invalid(
+                "tau_limits",
+                format!("({}, {}, {})", l[0], l[1], l[2]),
+                "three finite limits > 0 (tau_u_max, tau_r_max, tau_w_max)",
+            ));
+        }
+    }
+    Ok(l)
+}

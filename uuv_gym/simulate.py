@@ -1,0 +1,186 @@
+"""Closed-loop simulation of the paper's method: a thin wrapper over the Rust core.
+
+Every number comes from :func:`uuv_gym._core.simulate`; this module only names the
+arguments, documents them and wraps the returned arrays in :class:`SimResult`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uuv_gym import _core
+
+__all__ = ["SimResult", "simulate", "SCENARIOS", "CONTROLLERS", "METRIC_KEYS"]
+
+#: Named paper scenarios (SPEC Section 3).
+SCENARIOS: tuple[str, ...] = ("paper-line", "paper-curve")
+#: Controllers (SPEC Section 6).
+CONTROLLERS: tuple[str, ...] = ("smc", "smc_do", "opsmc_do")
+#: Keys of :attr:`SimResult.metrics` (Eq. 28, SPEC Section 10).
+METRIC_KEYS: tuple[str, ...] = (
+    "iae_xe",
+    "iae_ye",
+    "iae_ze",
+    "isv_tau_u",
+    "isv_tau_r",
+    "isv_tau_w",
+)
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Recorded closed-loop run over the control samples ``k = 0 .. K'-1``.
+
+    ``K'`` is ``round(t_final / dt)``, or the number of samples before the run left the
+    validity envelope (SPEC Section 2) when ``diverged`` is true.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K',)
+        Sample times ``t_k = k dt`` [s].
+    state : ndarray, shape (K', 8)
+        Plant state x, y, z [m], psi [rad] (unwrapped), u, v, w [m/s], r [rad/s].
+    xe, ye, ze : ndarray, shape (K',)
+        Along-track, cross-track and depth errors [m].
+    psi_d, u_d : ndarray, shape (K',)
+        Raw guidance outputs: heading (wrapped to (-pi, pi]) [rad] and speed [m/s].
+    psi_ref, r_ref, rdot_ref, u_ref, udot_ref : ndarray, shape (K',)
+        References the controller used: psi_d, psi_d', psi_d'', u_d, u_d'.
+    p_d : ndarray, shape (K', 3)
+        Reference position x_d, y_d, z_d [m].
+    tau_nom, tau : ndarray, shape (K', 3)
+        SMC(+DO) output and applied input, order tau_u [N], tau_r [N m], tau_w [N].
+    f, fhat : ndarray, shape (K', 4)
+        True disturbance and observer estimate, order u, v, w [N], r [N m].
+    metrics : dict of str to float
+        ``iae_xe``, ``iae_ye``, ``iae_ze`` [m s], ``isv_tau_u``, ``isv_tau_r``,
+        ``isv_tau_w`` over the recorded samples.
+    diverged : bool
+        Whether the run left the validity envelope (u < 0 or a non-finite state).
+    t_end : float
+        Time of divergence, else ``t_final`` [s].
+    final_state : ndarray, shape (8,)
+        Plant state at ``t_end``.
+    """
+
+    t: F64
+    state: F64
+    xe: F64
+    ye: F64
+    ze: F64
+    psi_d: F64
+    u_d: F64
+    psi_ref: F64
+    r_ref: F64
+    rdot_ref: F64
+    u_ref: F64
+    udot_ref: F64
+    p_d: F64
+    tau_nom: F64
+    tau: F64
+    f: F64
+    fhat: F64
+    metrics: dict[str, float] = field(default_factory=dict)
+    diverged: bool = False
+    t_end: float = 0.0
+    final_state: F64 = field(default_factory=lambda: np.zeros(8))
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+
+def simulate(
+    scenario: str,
+    controller: str,
+    t_final: Optional[float] = 3000.0,
+    dt: float = 0.1,
+    n_sub: int = 2,
+    guidance: str = "ppg",
+    derivative: str = "filter",
+    observer_gains: str = "default",
+    gains: Optional[Mapping[str, float]] = None,
+    opsmc_weights: Optional[Sequence[float]] = None,
+    tau_limits: Optional[Sequence[float]] = None,
+    perturbation: Optional[Mapping[str, float]] = None,
+    disturbance: str = "paper",
+    initial_state: Optional[Sequence[float]] = None,
+) -> SimResult:
+    """Simulate one closed loop of the paper's method (SPEC.md, default configuration).
+
+    Parameters
+    ----------
+    scenario : {"paper-line", "paper-curve"}
+        The paper's Case 1 or Case 2 (path and initial state, SPEC Section 3).
+    controller : {"smc", "smc_do", "opsmc_do"}
+        SMC without observer compensation, SMC with the disturbance observer, or SMC+DO
+        followed by the input optimisation (the paper's OPSMC+DO).
+    t_final : float or None, default 3000.0
+        Duration [s]; ``None`` means the scenario's 3000 s. ``K = round(t_final / dt)``.
+    dt : float, default 0.1
+        Control period [s] (zero-order hold).
+    n_sub : int, default 2
+        RK4 steps per control period.
+    guidance : {"ppg", "ppg-atan2"}, default "ppg"
+        The paper's Eq. (7) with guards, or the singularity-free atan2 form.
+    derivative : {"filter", "difference"}, default "filter"
+        Command filter (w_f = 2 rad/s, zeta_f = 1) or backward differences for the
+        reference derivatives (SPEC Section 5).
+    observer_gains : {"default", "literal-gains"}, default "default"
+        kappa_i = nominal inertia (default) or 1 (the literal Eq. 25).
+    gains : mapping, optional
+        Overrides of any of ``k_x1, k_x2, k_y1, k_y2, k_u, k_psi, k_s1, k_z, k_s2, l_u,
+        l_v, l_w, l_r, l_fu, l_fv, l_fw, l_fr`` (finite, >= 0).
+    opsmc_weights : (w1, w2, w3), optional
+        OPSMC weights (each > 0); default (1.0, 0.2, 0.002).
+    tau_limits : (tau_u_max, tau_r_max, tau_w_max), optional
+        Symmetric actuator limits [N, N m, N] applied after the optimisation; none by
+        default.
+    perturbation : mapping, optional
+        Relative deltas of plant coefficients by SPEC Section 1 name (``"Y_v"``,
+        ``"N_r"``, ``"C_d0"``, ``"W"``, ``"I_z"``, ...), each finite and > -1.
+    disturbance : {"paper", "none"}, default "paper"
+        Eq. (27) or no disturbance.
+    initial_state : sequence of 8 floats, optional
+        x, y, z, psi, u, v, w, r; default the paper's (50, 200, 0, 0, 7, 0, 0, 0).
+
+    Returns
+    -------
+    SimResult
+        Arrays over the control samples, metrics, divergence flag and final state.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name or option, or an out-of-range number; the message names the
+        parameter, the value given and what is allowed.
+
+    Examples
+    --------
+    >>> import uuv_gym
+    >>> r = uuv_gym.simulate("paper-line", "opsmc_do", t_final=10.0)
+    >>> r.state.shape, r.diverged
+    ((100, 8), False)
+    """
+    raw = _core.simulate(
+        scenario,
+        controller,
+        t_final=t_final,
+        dt=dt,
+        n_sub=n_sub,
+        guidance=guidance,
+        derivative=derivative,
+        observer_gains=observer_gains,
+        gains=None if gains is None else dict(gains),
+        opsmc_weights=None if opsmc_weights is None else list(opsmc_weights),
+        tau_limits=None if tau_limits is None else list(tau_limits),
+        perturbation=None if perturbation is None else dict(perturbation),
+        disturbance=disturbance,
+        initial_state=None if initial_state is None else list(initial_state),
+    )
+    return SimResult(**raw)
