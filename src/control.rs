@@ -9,7 +9,7 @@ use crate::params::Gains;
 use crate::reference::RefPoint;
 
 /// Which controller produces tau.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ControllerKind {
     /// SMC without disturbance compensation (fhat = 0 in the laws).
     Smc,
@@ -54,7 +54,7 @@ impl ControllerKind {
 }
 
 /// Errors and sliding variables of one SMC evaluation, with the resulting nominal input.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct SmcOutput {
     /// tau_nom = (tau_u, tau_r, tau_w).
     pub tau: [f64; 3],
@@ -108,7 +108,7 @@ pub fn smc(
 
 /// OPSMC recursion of Eq. (23): tau(k) = (w1 tau_nom(k) + w2 tau(k-1)) / (w1 + w2 + w3),
 /// per channel, with tau(-1) := tau_nom(0).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Opsmc {
     w1: f64,
     w2: f64,

@@ -15,7 +15,7 @@ use crate::error::{CoreError, Result};
 pub const MAX_FREQS: usize = 12;
 
 /// A disturbance: sinusoids plus a held bias.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Disturbance {
     n: usize,
     omega: [f64; MAX_FREQS],
@@ -157,7 +157,7 @@ impl Disturbance {
 }
 
 /// Sin/cos of every frequency at the current stage time (see [`Disturbance::cursor`]).
-#[derive(Debug, Clone, Copy)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy)]
 pub struct StageCursor {
     sc: [[f64; 2]; MAX_FREQS],
 }

@@ -13,7 +13,7 @@ pub const W_F: f64 = 2.0;
 pub const ZETA_F: f64 = 1.0;
 
 /// How the reference derivatives are obtained.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DerivativeMode {
     /// Second-order command filter integrated with the plant (SPEC default).
     #[default]
@@ -23,7 +23,7 @@ pub enum DerivativeMode {
 }
 
 /// The references the controller uses at one sample.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct References {
     /// Heading reference psi_d (unwrapped) [rad].
     pub psi: f64,
@@ -54,7 +54,7 @@ pub fn filter_accel(qf: f64, qf_dot: f64, cmd: f64) -> f64 {
 }
 
 /// Memory of the "difference" mode between samples.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct DifferenceState {
     started: bool,
     prev_psi_d: f64,
@@ -64,37 +64,45 @@ pub struct DifferenceState {
 }
 
 impl DifferenceState {
-    /// References at a sample from the raw guidance outputs `psi_d` (wrapped) and `u_d`.
+    /// References at a sample from the raw guidance outputs `psi_d` (wrapped) and `u_d`,
+    /// with the memory to keep for the next sample (pure: `self` is not changed).
     #[inline]
-    pub fn update(&mut self, psi_d: f64, u_d: f64, dt: f64) -> References {
+    pub fn next(&self, psi_d: f64, u_d: f64, dt: f64) -> (References, DifferenceState) {
         if !self.started {
-            self.started = true;
-            self.prev_psi_d = psi_d;
-            self.prev_rate = 0.0;
-            self.prev_u_d = u_d;
-            self.psi_unwrapped = psi_d;
-            return References {
+            let next = DifferenceState {
+                started: true,
+                prev_psi_d: psi_d,
+                prev_rate: 0.0,
+                prev_u_d: u_d,
+                psi_unwrapped: psi_d,
+            };
+            let refs = References {
                 psi: psi_d,
                 r: 0.0,
                 r_dot: 0.0,
                 u: u_d,
                 u_dot: 0.0,
             };
+            return (refs, next);
         }
         let inc = ssa(psi_d - self.prev_psi_d);
         let rate = inc / dt;
         let r_dot = (rate - self.prev_rate) / dt;
         let u_dot = (u_d - self.prev_u_d) / dt;
-        self.psi_unwrapped += inc;
-        self.prev_psi_d = psi_d;
-        self.prev_rate = rate;
-        self.prev_u_d = u_d;
-        References {
-            psi: self.psi_unwrapped,
+        let next = DifferenceState {
+            started: true,
+            prev_psi_d: psi_d,
+            prev_rate: rate,
+            prev_u_d: u_d,
+            psi_unwrapped: self.psi_unwrapped + inc,
+        };
+        let refs = References {
+            psi: next.psi_unwrapped,
             r: rate,
             r_dot,
             u: u_d,
             u_dot,
-        }
+        };
+        (refs, next)
     }
 }

@@ -14,7 +14,7 @@ pub const C_MIN: f64 = 0.1;
 pub const U_D_MAX: f64 = 10.0;
 
 /// Which virtual-control law (Eq. 7) to use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum GuidanceLaw {
     /// The paper's form with guards (SPEC default).
     #[default]
@@ -24,7 +24,7 @@ pub enum GuidanceLaw {
 }
 
 /// Output of the guidance at one control sample.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct GuidanceOutput {
     /// Along-track error x_e [m].
     pub xe: f64,

@@ -16,11 +16,15 @@
 //! | [`observer`] | Eqs. 25-26 | 7 |
 //! | [`disturbance`] | Eq. 27 | 9 |
 //! | [`sim`] | Eq. 28; ZOH + RK4 | 8, 10, 11 |
+//! | [`env`] | RL episode on top of the above | 2 (envelope) |
+//! | [`vec_env`] | many episodes, threads, autoreset | |
 //!
 //! Python bindings live in `python` (feature `python`) and nowhere else.
 
+pub mod config;
 pub mod control;
 pub mod disturbance;
+pub mod env;
 pub mod error;
 pub mod filter;
 pub mod guidance;
@@ -29,6 +33,7 @@ pub mod observer;
 pub mod params;
 pub mod reference;
 pub mod sim;
+pub mod vec_env;
 
 #[cfg(feature = "python")]
 mod python;

@@ -28,7 +28,7 @@ pub const R: usize = 7;
 /// A vehicle: the coefficient set with its scale factors and effective inertias
 /// precomputed (SPEC Section 1). The products `r_n * coefficient` are folded once here so
 /// that each `F_*` costs a handful of multiply-adds.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Vehicle {
     /// Mass m = W / g [kg].
     pub m: f64,
@@ -40,6 +40,8 @@ pub struct Vehicle {
     pub m33: f64,
     /// Yaw inertia I11 = I_z - r5 N_rdot [kg m^2].
     pub i11: f64,
+    /// Reciprocals 1/m11, 1/m22, 1/m33, 1/I11 (divisions folded into multiplications).
+    pub inv: [f64; 4],
     // Folded products (r_n * coefficient).
     xrr: f64,
     xvr: f64,
@@ -80,12 +82,19 @@ impl Vehicle {
         let [r2, r3, r4, r5] = scale_factors();
         let v = &c.values;
         let m = v[23] / GRAVITY;
+        let (m11, m22, m33, i11) = (
+            m - r3 * v[0],
+            m - r3 * v[6],
+            m - r3 * v[11],
+            v[24] - r5 * v[17],
+        );
         Vehicle {
             m,
-            m11: m - r3 * v[0],
-            m22: m - r3 * v[6],
-            m33: m - r3 * v[11],
-            i11: v[24] - r5 * v[17],
+            m11,
+            m22,
+            m33,
+            i11,
+            inv: [1.0 / m11, 1.0 / m22, 1.0 / m33, 1.0 / i11],
             xrr: r4 * v[1],
             xvr: r3 * v[2],
             xvv: r2 * v[3],
@@ -148,10 +157,10 @@ impl Vehicle {
         ds[Y] = u * sp + v * cp;
         ds[Z] = w;
         ds[PSI] = r;
-        ds[U] = (self.f_u(u, v, w, r) + tau[0] + f[0]) / self.m11;
-        ds[V] = (self.f_v(u, v, w, r) + f[1]) / self.m22;
-        ds[W] = (self.f_w(u, v, w, r) + tau[2] + f[2]) / self.m33;
-        ds[R] = (self.f_r(u, v, w, r) + tau[1] + f[3]) / self.i11;
+        ds[U] = (self.f_u(u, v, w, r) + tau[0] + f[0]) * self.inv[0];
+        ds[V] = (self.f_v(u, v, w, r) + f[1]) * self.inv[1];
+        ds[W] = (self.f_w(u, v, w, r) + tau[2] + f[2]) * self.inv[2];
+        ds[R] = (self.f_r(u, v, w, r) + tau[1] + f[3]) * self.inv[3];
     }
 }
 

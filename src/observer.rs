@@ -10,7 +10,7 @@ use crate::model::Vehicle;
 use crate::params::Gains;
 
 /// How the observer's disturbance gains are scaled.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ObserverGainMode {
     /// kappa_i = nominal m11, m22, m33, I11 (SPEC default).
     #[default]
@@ -35,7 +35,7 @@ impl ObserverGainMode {
 }
 
 /// Observer gains with kappa folded in: `l` (velocity) and `lk = l_f kappa` (disturbance).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct ObserverGains {
     /// l_u, l_v, l_w, l_r [1/s].
     pub l: [f64; 4],
@@ -76,10 +76,10 @@ pub fn observer_derivative(
 ) {
     let [u, v, w, r] = *nu;
     let e = [o[0] - u, o[1] - v, o[2] - w, o[3] - r];
-    d[0] = (veh.f_u(o[0], v, w, r) + tau[0] + o[4]) / veh.m11 - og.l[0] * e[0];
-    d[1] = (veh.f_v(u, o[1], w, r) + o[5]) / veh.m22 - og.l[1] * e[1];
-    d[2] = (veh.f_w(u, v, o[2], r) + tau[2] + o[6]) / veh.m33 - og.l[2] * e[2];
-    d[3] = (veh.f_r(u, v, w, o[3]) + tau[1] + o[7]) / veh.i11 - og.l[3] * e[3];
+    d[0] = (veh.f_u(o[0], v, w, r) + tau[0] + o[4]) * veh.inv[0] - og.l[0] * e[0];
+    d[1] = (veh.f_v(u, o[1], w, r) + o[5]) * veh.inv[1] - og.l[1] * e[1];
+    d[2] = (veh.f_w(u, v, o[2], r) + tau[2] + o[6]) * veh.inv[2] - og.l[2] * e[2];
+    d[3] = (veh.f_r(u, v, w, o[3]) + tau[1] + o[7]) * veh.inv[3] - og.l[3] * e[3];
     d[4] = -og.lk[0] * e[0];
     d[5] = -og.lk[1] * e[1];
     d[6] = -og.lk[2] * e[2];

@@ -23,7 +23,7 @@ pub const COEFFICIENT_NAMES: [&str; 25] = [
 
 /// The NPS AUV II coefficient set of SPEC Section 1 (nondimensional derivatives, weight
 /// W [N] and yaw inertia I_z [kg m^2]).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Coefficients {
     /// Coefficients in the order of [`COEFFICIENT_NAMES`].
     pub values: [f64; 25],
@@ -87,7 +87,7 @@ impl Coefficients {
 
 /// Relative deltas applied to the plant's coefficients only (SPEC Section 2). Guidance,
 /// controller and observer keep the nominal values.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct Perturbation {
     /// Relative delta per coefficient, in the order of [`COEFFICIENT_NAMES`].
     pub deltas: [f64; 25],
@@ -133,7 +133,7 @@ pub const GAIN_NAMES: [&str; 17] = [
 ];
 
 /// Guidance (Eq. 7), controller (Eqs. 11, 15, 19) and observer (Eq. 25) gains.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Gains {
     /// Along-track virtual law amplitude k_x1 [m/s] (paper 1.2).
     pub k_x1: f64,

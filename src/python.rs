@@ -6,10 +6,16 @@
 use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use numpy::{PyArray1, PyArrayMethods};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
+
+use crate::config::{ConfigMap, ConfigValue};
+use crate::env::{ActionMode, EnvParams, ResetOptions};
+use crate::vec_env::{Autoreset, Batch, EnvOut};
 
 use crate::control::ControllerKind;
 use crate::disturbance::Disturbance;
@@ -234,9 +240,355 @@ fn paper_gains(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(d)
 }
 
+/// Converts a Python value (None, bool, int, float, str, dict with str keys, sequence,
+/// NumPy array or scalar) into a core configuration value.
+fn to_config(obj: &Bound<'_, PyAny>) -> PyResult<ConfigValue> {
+    if obj.is_none() {
+        return Ok(ConfigValue::Null);
+    }
+    if let Ok(b) = obj.cast::<PyBool>() {
+        return Ok(ConfigValue::Bool(b.is_true()));
+    }
+    if obj.is_instance_of::<PyInt>() {
+        return Ok(ConfigValue::Int(obj.extract::<i64>()?));
+    }
+    if obj.is_instance_of::<PyFloat>() {
+        return Ok(ConfigValue::Float(obj.extract::<f64>()?));
+    }
+    if let Ok(s) = obj.cast::<PyString>() {
+        return Ok(ConfigValue::Str(s.to_str()?.to_owned()));
+    }
+    if let Ok(d) = obj.cast::<PyDict>() {
+        return Ok(ConfigValue::Map(to_config_map(d)?));
+    }
+    if obj.hasattr("tolist")? {
+        // NumPy arrays and scalars.
+        let l = obj.call_method0("tolist")?;
+        if !l.is(obj) {
+            return to_config(&l);
+        }
+    }
+    if let Ok(it) = obj.try_iter() {
+        let mut v = Vec::new();
+        for x in it {
+            v.push(to_config(&x?)?);
+        }
+        return Ok(ConfigValue::Seq(v));
+    }
+    Err(PyTypeError::new_err(format!(
+        "unsupported value {} of type {}",
+        obj.repr()?,
+        obj.get_type().name()?
+    )))
+}
+
+fn to_config_map(d: &Bound<'_, PyDict>) -> PyResult<ConfigMap> {
+    let mut m = ConfigMap::new();
+    for (k, v) in d.iter() {
+        let key: String = k.extract().map_err(|_| {
+            PyTypeError::new_err(format!(
+                "keys must be str, got {}",
+                k.repr().map(|r| r.to_string()).unwrap_or_default()
+            ))
+        })?;
+        m.insert(key, to_config(&v)?);
+    }
+    Ok(m)
+}
+
+/// A batch of environments in the core (see `uuv_gym.vector`). The single-env classes use
+/// a batch of one.
+#[pyclass(module = "uuv_gym._core")]
+struct BatchCore {
+    inner: Batch,
+}
+
+fn out_dict<'py>(
+    py: Python<'py>,
+    out: &[EnvOut],
+    final_obs: Option<(Vec<f32>, usize)>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let n = out.len();
+    let d = PyDict::new(py);
+    let col = |f: &dyn Fn(&EnvOut) -> f64| PyArray1::from_vec(py, out.iter().map(f).collect());
+    let bcol = |f: &dyn Fn(&EnvOut) -> bool| PyArray1::from_vec(py, out.iter().map(f).collect());
+    d.set_item("reward_tracking", col(&|o| o.info.terms[0]))?;
+    d.set_item("reward_effort", col(&|o| o.info.terms[1]))?;
+    d.set_item("reward_action", col(&|o| o.info.terms[2]))?;
+    d.set_item("reward_termination", col(&|o| o.info.terms[3]))?;
+    d.set_item("t", col(&|o| o.info.t))?;
+    d.set_item("diverged", bcol(&|o| o.info.diverged))?;
+    d.set_item("ended", bcol(&|o| o.ended))?;
+    d.set_item("was_reset", bcol(&|o| o.was_reset))?;
+    let mut m = Vec::with_capacity(n * 6);
+    for o in out {
+        m.extend_from_slice(&o.info.metrics.iae);
+        m.extend_from_slice(&o.info.metrics.isv);
+    }
+    d.set_item("metrics", PyArray1::from_vec(py, m).reshape([n, 6])?)?;
+    if let Some((fo, dim)) = final_obs {
+        d.set_item("final_obs", PyArray1::from_vec(py, fo).reshape([n, dim])?)?;
+    }
+    Ok(d)
+}
+
+#[pymethods]
+impl BatchCore {
+    /// `num_envs` environments of `mode` ("residual", "gains", "direct") configured by
+    /// `config` (constructor arguments), env i seeded `seed + i`.
+    #[new]
+    #[pyo3(signature = (mode, num_envs, config, seed, num_threads=1, same_step=false, extra_args=Vec::new()))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        mode: &str,
+        num_envs: usize,
+        config: &Bound<'_, PyDict>,
+        seed: u64,
+        num_threads: usize,
+        same_step: bool,
+        extra_args: Vec<String>,
+    ) -> PyResult<Self> {
+        let map = to_config_map(config)?;
+        let extra: Vec<&str> = extra_args.iter().map(|s| s.as_str()).collect();
+        let mode = ActionMode::parse(mode).map_err(to_pyerr)?;
+        let params = EnvParams::from_map(mode, &map, &extra).map_err(to_pyerr)?;
+        let autoreset = if same_step {
+            Autoreset::SameStep
+        } else {
+            Autoreset::NextStep
+        };
+        let inner = detached(py, move || {
+            Batch::new(params, num_envs, seed, autoreset, num_threads)
+        })?;
+        Ok(BatchCore { inner })
+    }
+
+    /// Number of environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.inner.len()
+    }
+
+    /// Observation dimension.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.inner.obs_dim()
+    }
+
+    /// Action dimension.
+    #[getter]
+    fn act_dim(&self) -> usize {
+        self.inner.act_dim()
+    }
+
+    /// Decision period [s].
+    #[getter]
+    fn decision_period(&self) -> f64 {
+        self.inner.params().decision_period()
+    }
+
+    /// Control period [s].
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.params().base.dt
+    }
+
+    /// Decisions per episode of random scenarios.
+    #[getter]
+    fn max_episode_steps(&self) -> u64 {
+        self.inner.params().max_episode_steps
+    }
+
+    /// (low, high) bounds of the observation, float32 arrays.
+    fn obs_bounds<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
+        let (lo, hi) = self.inner.params().obs_bounds();
+        (PyArray1::from_vec(py, lo), PyArray1::from_vec(py, hi))
+    }
+
+    /// Resets the envs selected by `mask` (all when None) with `options`; `seeds` holds
+    /// one seed per env. Returns every env's observation (N, obs_dim).
+    #[pyo3(signature = (seeds=None, mask=None, options=None, extra_options=Vec::new()))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seeds: Option<Vec<u64>>,
+        mask: Option<PyReadonlyArray1<'py, bool>>,
+        options: Option<&Bound<'py, PyDict>>,
+        extra_options: Vec<String>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let extra: Vec<&str> = extra_options.iter().map(|s| s.as_str()).collect();
+        let opts = match options {
+            Some(d) => ResetOptions::from_map(&to_config_map(d)?, &extra).map_err(to_pyerr)?,
+            None => ResetOptions::default(),
+        };
+        let mask: Option<Vec<bool>> = match mask {
+            Some(m) => Some(m.as_slice()?.to_vec()),
+            None => None,
+        };
+        let (n, d) = (self.inner.len(), self.inner.obs_dim());
+        let inner = &mut self.inner;
+        let obs = detached(py, move || {
+            let mut obs = vec![0.0f32; n * d];
+            inner.reset(seeds.as_deref(), mask.as_deref(), &opts, &mut obs)?;
+            Ok(obs)
+        })?;
+        PyArray1::from_vec(py, obs).reshape([n, d])
+    }
+
+    /// Steps every env with `actions` (N, act_dim) float32. Returns (obs, reward,
+    /// terminated, truncated, info) with info a dict of arrays.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyDict>,
+    )> {
+        let (n, d, a) = (self.inner.len(), self.inner.obs_dim(), self.inner.act_dim());
+        let shape = actions.shape();
+        if shape != [n, a] {
+            return Err(to_pyerr(CoreError::Shape {
+                name: "actions".into(),
+                expected: format!("({n}, {a})"),
+                given: format!("{:?}", shape),
+            }));
+        }
+        let act: Vec<f32> = actions.as_array().iter().copied().collect();
+        let same_step = self.inner.autoreset() == Autoreset::SameStep;
+        let inner = &mut self.inner;
+        let (obs, fo, out) = detached(py, move || {
+            let mut obs = vec![0.0f32; n * d];
+            let mut fo = vec![0.0f32; n * d];
+            let mut out = vec![EnvOut::default(); n];
+            inner.step(&act, &mut obs, &mut fo, &mut out)?;
+            Ok((obs, fo, out))
+        })?;
+        let rew = PyArray1::from_vec(py, out.iter().map(|o| o.info.reward).collect());
+        let term = PyArray1::from_vec(py, out.iter().map(|o| o.info.terminated).collect());
+        let trunc = PyArray1::from_vec(py, out.iter().map(|o| o.info.truncated).collect());
+        let info = out_dict(py, &out, if same_step { Some((fo, d)) } else { None })?;
+        Ok((
+            PyArray1::from_vec(py, obs).reshape([n, d])?,
+            rew,
+            term,
+            trunc,
+            info,
+        ))
+    }
+
+    /// Steps a batch of one: `action` (act_dim,) float32. Returns (obs (obs_dim,),
+    /// reward, terminated, truncated, terms (tracking, effort, action, termination), t,
+    /// diverged, metrics (6 floats)).
+    #[allow(clippy::type_complexity)]
+    fn step_single<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: PyReadonlyArray1<'py, f32>,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f32>>,
+        f64,
+        bool,
+        bool,
+        (f64, f64, f64, f64),
+        f64,
+        bool,
+        (f64, f64, f64, f64, f64, f64),
+    )> {
+        let (n, d, a) = (self.inner.len(), self.inner.obs_dim(), self.inner.act_dim());
+        if n != 1 || action.shape() != [a] {
+            return Err(to_pyerr(CoreError::Shape {
+                name: "action".into(),
+                expected: format!("({a},)"),
+                given: format!("{:?}", action.shape()),
+            }));
+        }
+        let act: Vec<f32> = action.as_array().iter().copied().collect();
+        let mut obs = vec![0.0f32; d];
+        let mut fo = vec![0.0f32; d];
+        let mut out = [EnvOut::default()];
+        self.inner
+            .step(&act, &mut obs, &mut fo, &mut out)
+            .map_err(to_pyerr)?;
+        let i = out[0].info;
+        let t = i.terms;
+        let m = i.metrics;
+        Ok((
+            PyArray1::from_vec(py, obs),
+            i.reward,
+            i.terminated,
+            i.truncated,
+            (t[0], t[1], t[2], t[3]),
+            i.t,
+            i.diverged,
+            (m.iae[0], m.iae[1], m.iae[2], m.isv[0], m.isv[1], m.isv[2]),
+        ))
+    }
+
+    /// Plant state, time, sample index and the current sample's errors, references and
+    /// inputs of env `i` (for infos, rendering and tests).
+    fn env_state<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+        if i >= self.inner.len() {
+            return Err(to_pyerr(CoreError::invalid(
+                "i",
+                i,
+                format!("an env index below {}", self.inner.len()),
+            )));
+        }
+        let e = self.inner.env(i);
+        let cl = e.closed_loop();
+        let s = &e.evaluation().sample;
+        let d = PyDict::new(py);
+        d.set_item("state", PyArray1::from_vec(py, cl.state().to_vec()))?;
+        d.set_item("t", cl.t())?;
+        d.set_item("k", cl.k())?;
+        d.set_item("steps", e.steps())?;
+        d.set_item("limit", e.limit())?;
+        d.set_item("diverged", cl.diverged() || !cl.state_valid())?;
+        d.set_item("p_d", PyArray1::from_vec(py, s.reference.p.to_vec()))?;
+        d.set_item("xe", s.guidance.xe)?;
+        d.set_item("ye", s.guidance.ye)?;
+        d.set_item("ze", s.guidance.ze)?;
+        d.set_item("tau_base", PyArray1::from_vec(py, s.tau_base.to_vec()))?;
+        d.set_item("fhat", PyArray1::from_vec(py, s.fhat.to_vec()))?;
+        d.set_item("metrics", metrics_dict(py, &cl.metrics())?)?;
+        Ok(d)
+    }
+
+    /// The whole batch as bytes (for pickle and deepcopy).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.inner.to_bytes())
+    }
+
+    /// Restores a batch from `to_bytes`.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        Ok(BatchCore {
+            inner: Batch::from_bytes(data).map_err(to_pyerr)?,
+        })
+    }
+}
+
 /// The native module `uuv_gym._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<BatchCore>()?;
+    m.add("ENV_ARGS", crate::env::ENV_ARGS.to_vec())?;
+    m.add("RESET_OPTIONS", crate::env::RESET_OPTIONS.to_vec())?;
+    m.add("PATH_FAMILIES", crate::env::PATH_FAMILIES.to_vec())?;
+    m.add(
+        "DISTURBANCE_FAMILIES",
+        crate::env::DISTURBANCE_FAMILIES.to_vec(),
+    )?;
+    m.add("SCHEDULED_GAINS", crate::env::SCHEDULED_GAINS.to_vec())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(paper_gains, m)?)?;
     m.add("GAIN_NAMES", GAIN_NAMES.to_vec())?;

@@ -9,7 +9,7 @@
 pub const MAX_SEGMENTS: usize = 8;
 
 /// A reference sample: position, velocity and acceleration of the desired point.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct RefPoint {
     /// p_d = (x_d, y_d, z_d) [m].
     pub p: [f64; 3],
@@ -21,7 +21,7 @@ pub struct RefPoint {
 
 /// A reference path.
 #[allow(clippy::large_enum_variant)] // Copy values of fixed size by design
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub enum Path {
     /// Case 1 of the paper: three straight segments, z_d stepping from 20 m to 30 m at
     /// t = 1000 s (SPEC Section 3).

@@ -30,7 +30,7 @@ pub const OBS: usize = 8;
 pub const FIL: usize = 16;
 
 /// A named paper scenario (SPEC Section 3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scenario {
     /// Case 1.
     PaperLine,
@@ -94,7 +94,7 @@ pub fn parse_derivative(name: &str) -> Result<DerivativeMode> {
 
 /// Everything that defines a closed-loop run. `Default` is the paper's Case 1 with
 /// OPSMC+DO and every SPEC default.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct LoopConfig {
     /// Reference path.
     pub path: Path,
@@ -185,7 +185,7 @@ impl LoopConfig {
 }
 
 /// IAE of (x_e, y_e, z_e) and ISV of (tau_u, tau_r, tau_w) (Eq. 28, SPEC Section 10).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct Metrics {
     /// sum_k |e(t_k)| dt for x_e, y_e, z_e [m s].
     pub iae: [f64; 3],
@@ -207,7 +207,7 @@ impl Metrics {
 }
 
 /// How the applied input is formed at a sample.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub enum Input {
     /// The baseline controller's output plus this residual (N, N m, N), then saturation.
     Residual([f64; 3]),
@@ -217,7 +217,7 @@ pub enum Input {
 }
 
 /// What one control sample saw and did (SPEC Section 11).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct Sample {
     /// t_k [s].
     pub t: f64,
@@ -242,8 +242,20 @@ pub struct Sample {
     pub fhat: [f64; 4],
 }
 
+/// The controller's computation at one sample, before it is applied
+/// ([`ClosedLoop::evaluate`], [`ClosedLoop::advance`]).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// The sample as far as it is known before integration (`tau` = `tau_base`, `f` = 0).
+    pub sample: Sample,
+    /// The baseline's output after OPSMC, before saturation.
+    pub tau_opt: [f64; 3],
+    psi_cmd: f64,
+    diff_next: DifferenceState,
+}
+
 /// One vehicle's closed loop, stepped one control period at a time.
-#[derive(Debug, Clone, Copy)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy)]
 pub struct ClosedLoop {
     plant: Vehicle,
     nominal: Vehicle,
@@ -413,31 +425,48 @@ impl ClosedLoop {
             self.diverged = true;
             return None;
         }
+        let ev = self.evaluate();
+        Some(self.advance(&ev, input))
+    }
+
+    /// Everything the controller computes at the current sample t_k (guidance,
+    /// references, SMC, OPSMC, saturation), without changing the loop. Call only while
+    /// [`ClosedLoop::state_valid`] holds.
+    #[inline]
+    pub fn evaluate(&self) -> Evaluation {
         let t = self.t();
         let s = self.state();
         let rp = self.path.eval(t);
         let g = ppg(self.guidance, &self.gains, &s, &rp);
-        // Reference derivatives.
+        let mut diff_next = self.diff;
         let (refs, psi_cmd) = match self.derivative {
             DerivativeMode::Filter => {
-                if self.k == 0 {
-                    self.x[FIL] = g.psi_d;
-                    self.x[FIL + 1] = 0.0;
-                    self.x[FIL + 2] = g.u_d;
-                    self.x[FIL + 3] = 0.0;
-                }
-                let psi_f = self.x[FIL];
+                // The filters start at the first sample's raw guidance, with zero rates.
+                let (psi_f, psi_f_dot, u_f, u_f_dot) = if self.k == 0 {
+                    (g.psi_d, 0.0, g.u_d, 0.0)
+                } else {
+                    (
+                        self.x[FIL],
+                        self.x[FIL + 1],
+                        self.x[FIL + 2],
+                        self.x[FIL + 3],
+                    )
+                };
                 let psi_cmd = psi_f + ssa(g.psi_d - psi_f);
                 let refs = References {
                     psi: psi_f,
-                    r: self.x[FIL + 1],
-                    r_dot: filter_accel(psi_f, self.x[FIL + 1], psi_cmd),
-                    u: self.x[FIL + 2],
-                    u_dot: self.x[FIL + 3],
+                    r: psi_f_dot,
+                    r_dot: filter_accel(psi_f, psi_f_dot, psi_cmd),
+                    u: u_f,
+                    u_dot: u_f_dot,
                 };
                 (refs, psi_cmd)
             }
-            DerivativeMode::Difference => (self.diff.update(g.psi_d, g.u_d, self.dt), 0.0),
+            DerivativeMode::Difference => {
+                let (refs, next) = self.diff.next(g.psi_d, g.u_d, self.dt);
+                diff_next = next;
+                (refs, 0.0)
+            }
         };
         let mut fhat = [0.0; 4];
         fhat.copy_from_slice(&self.x[OBS + 4..OBS + 8]);
@@ -452,29 +481,48 @@ impl ClosedLoop {
             _ => out.tau,
         };
         let tau_base = saturate(tau_opt, self.limits);
-        self.opsmc.commit(tau_base);
-        let tau = match input {
-            Input::Residual(d) => saturate(
-                [tau_opt[0] + d[0], tau_opt[1] + d[1], tau_opt[2] + d[2]],
-                self.limits,
-            ),
+        Evaluation {
+            sample: Sample {
+                t,
+                state: s,
+                guidance: g,
+                reference: rp,
+                refs,
+                smc: out,
+                tau_base,
+                tau: tau_base,
+                f: [0.0; 4],
+                fhat,
+            },
+            tau_opt,
+            psi_cmd,
+            diff_next,
+        }
+    }
+
+    /// Applies an evaluation of the current sample (from [`ClosedLoop::evaluate`], with
+    /// the loop unchanged since) with `input`, records the metrics and integrates to
+    /// t_{k+1}. Returns the completed sample.
+    #[inline]
+    pub fn advance(&mut self, ev: &Evaluation, input: Input) -> Sample {
+        let mut smp = ev.sample;
+        if self.derivative == DerivativeMode::Filter && self.k == 0 {
+            self.x[FIL] = smp.refs.psi;
+            self.x[FIL + 1] = 0.0;
+            self.x[FIL + 2] = smp.refs.u;
+            self.x[FIL + 3] = 0.0;
+        }
+        self.diff = ev.diff_next;
+        self.opsmc.commit(smp.tau_base);
+        let o = ev.tau_opt;
+        smp.tau = match input {
+            Input::Residual(d) => saturate([o[0] + d[0], o[1] + d[1], o[2] + d[2]], self.limits),
             Input::Direct(tau) => saturate(tau, self.limits),
         };
-        self.metrics.add(&g, &tau, self.dt);
-        let f = self.integrate(t, &tau, psi_cmd, g.u_d);
+        self.metrics.add(&smp.guidance, &smp.tau, self.dt);
+        smp.f = self.integrate(smp.t, &smp.tau, ev.psi_cmd, smp.guidance.u_d);
         self.k += 1;
-        Some(Sample {
-            t,
-            state: s,
-            guidance: g,
-            reference: rp,
-            refs,
-            smc: out,
-            tau_base,
-            tau,
-            f,
-            fhat,
-        })
+        smp
     }
 
     /// Integrates the augmented ODE over [t, t + dt] under zero-order hold; returns f(t).
@@ -594,7 +642,7 @@ pub struct Trajectory {
     pub metrics: Metrics,
     /// Whether the run left the validity envelope.
     pub diverged: bool,
-    /// The divergence time, or t_final.
+    /// The divergence time, or K dt (the end of the last control period).
     pub t_end: f64,
     /// The plant state at t_end (at divergence: that sample's state if finite, else the
     /// last recorded sample's).

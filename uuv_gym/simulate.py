@@ -64,7 +64,7 @@ class SimResult:
     diverged : bool
         Whether the run left the validity envelope (u < 0 or a non-finite state).
     t_end : float
-        Time of divergence, else ``t_final`` [s].
+        Time of divergence, else ``K * dt`` (the end of the last period) [s].
     final_state : ndarray, shape (8,)
         Plant state at ``t_end``.
     """

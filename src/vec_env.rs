@@ -1,0 +1,335 @@
+//! Many episodes stepped at once: a batch of [`Env`] values, stepped in one call across a
+//! rayon pool of `num_threads` threads, with Gymnasium's next-step or same-step
+//! autoreset. Env i owns its generator (seeded `seed + i`, as in envpool), so results do
+//! not depend on the thread count or on scheduling.
+//!
+//! The physics is the paper's closed loop of [`crate::sim`] (Eqs. 2-28), unchanged.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Env, EnvParams, ResetOptions, StepInfo};
+use crate::error::{CoreError, Result};
+
+/// When a finished episode is reset.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Autoreset {
+    /// The step after the one that ended the episode resets it (its action is ignored).
+    NextStep,
+    /// The step that ends the episode resets it and reports the final observation apart.
+    SameStep,
+}
+
+/// Per-env outcome of one batched step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EnvOut {
+    /// The decision's outcome (zeros for an env that was reset instead, next-step mode).
+    pub info: StepInfo,
+    /// Next-step mode: this step reset the env instead of stepping it.
+    pub was_reset: bool,
+    /// The episode ended at this step (same-step mode: the final observation is in
+    /// `final_obs` and the returned observation is the new episode's first).
+    pub ended: bool,
+}
+
+/// A batch of environments with shared parameters.
+#[derive(Serialize, Deserialize, Debug, Clone)]
+pub struct Batch {
+    params: EnvParams,
+    envs: Vec<Env>,
+    needs_reset: Vec<bool>,
+    autoreset: Autoreset,
+    num_threads: usize,
+    #[serde(skip)]
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+    /// Process that built `pool`: a forked child (SubprocVecEnv, AsyncVectorEnv) has no
+    /// pool threads and builds its own.
+    #[serde(skip)]
+    pool_pid: u32,
+}
+
+impl Batch {
+    /// `n` environments; env i is seeded `seed + i` (wrapping).
+    pub fn new(
+        params: EnvParams,
+        n: usize,
+        seed: u64,
+        autoreset: Autoreset,
+        num_threads: usize,
+    ) -> Result<Self> {
+        if n == 0 {
+            return Err(CoreError::invalid("num_envs", n, "an integer >= 1"));
+        }
+        if num_threads == 0 || num_threads > 1024 {
+            return Err(CoreError::invalid(
+                "num_threads",
+                num_threads,
+                "an integer from 1 to 1024",
+            ));
+        }
+        let envs = (0..n)
+            .map(|i| Env::new(&params, seed.wrapping_add(i as u64)))
+            .collect::<Result<Vec<_>>>()?;
+        let mut b = Batch {
+            params,
+            envs,
+            needs_reset: vec![false; n],
+            autoreset,
+            num_threads,
+            pool: None,
+            pool_pid: 0,
+        };
+        b.ensure_pool();
+        Ok(b)
+    }
+
+    fn ensure_pool(&mut self) {
+        let pid = std::process::id();
+        if self.pool_pid != pid {
+            // A pool inherited through fork has no threads here; never touch it.
+            std::mem::forget(self.pool.take());
+            self.pool_pid = pid;
+        }
+        if self.pool.is_none() && self.num_threads > 1 {
+            self.pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(self.num_threads)
+                .build()
+                .ok()
+                .map(std::sync::Arc::new);
+        }
+    }
+
+    /// Drops the thread pool (e.g. in a forked child, where it cannot be used); it is
+    /// rebuilt at the next batched call.
+    pub fn drop_pool(&mut self) {
+        self.pool = None;
+    }
+
+    /// Number of environments.
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Whether the batch is empty (never: at least one env).
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    /// Shared parameters.
+    pub fn params(&self) -> &EnvParams {
+        &self.params
+    }
+
+    /// The autoreset mode.
+    pub fn autoreset(&self) -> Autoreset {
+        self.autoreset
+    }
+
+    /// Env `i`.
+    pub fn env(&self, i: usize) -> &Env {
+        &self.envs[i]
+    }
+
+    /// Observation dimension.
+    pub fn obs_dim(&self) -> usize {
+        self.params.mode.obs_dim()
+    }
+
+    /// Action dimension.
+    pub fn act_dim(&self) -> usize {
+        self.params.mode.act_dim()
+    }
+
+    fn run<F>(&mut self, f: F)
+    where
+        F: FnOnce(&mut Self) + Send,
+    {
+        self.ensure_pool();
+        match self.pool.clone() {
+            Some(pool) if self.envs.len() > 1 => pool.install(|| f(self)),
+            _ => f(self),
+        }
+    }
+
+    /// Resets the envs selected by `mask` (all when `None`) with `options`; `seeds`, when
+    /// given, holds one seed per env of the batch (only the selected ones are used).
+    /// Writes every env's current observation into `obs` (N x obs_dim). On error nothing
+    /// changes.
+    pub fn reset(
+        &mut self,
+        seeds: Option<&[u64]>,
+        mask: Option<&[bool]>,
+        options: &ResetOptions,
+        obs: &mut [f32],
+    ) -> Result<()> {
+        let n = self.envs.len();
+        let d = self.obs_dim();
+        if let Some(s) = seeds {
+            if s.len() != n {
+                return Err(CoreError::Shape {
+                    name: "seed".into(),
+                    expected: format!("({n},)"),
+                    given: format!("({},)", s.len()),
+                });
+            }
+        }
+        if let Some(m) = mask {
+            if m.len() != n {
+                return Err(CoreError::Shape {
+                    name: "options[\"reset_mask\"]".into(),
+                    expected: format!("({n},)"),
+                    given: format!("({},)", m.len()),
+                });
+            }
+        }
+        if obs.len() != n * d {
+            return Err(CoreError::Shape {
+                name: "obs".into(),
+                expected: format!("({n}, {d})"),
+                given: format!("({},)", obs.len()),
+            });
+        }
+        let params = self.params;
+        let selected = |i: usize| mask.is_none_or(|m| m[i]);
+        // Draw into copies first so that an error leaves the batch unchanged.
+        let mut fresh: Vec<(usize, Env)> = Vec::new();
+        for i in (0..n).filter(|i| selected(*i)) {
+            let mut e = self.envs[i].clone();
+            e.reset(&params, seeds.map(|s| s[i]), options, None)?;
+            fresh.push((i, e));
+        }
+        for (i, e) in fresh {
+            self.envs[i] = e;
+            self.needs_reset[i] = false;
+        }
+        for (e, o) in self.envs.iter().zip(obs.chunks_mut(d)) {
+            e.observe(&params, o);
+        }
+        Ok(())
+    }
+
+    /// Steps every env with its row of `actions` (N x act_dim). Non-finite actions are
+    /// rejected before anything changes. Writes observations into `obs` (N x obs_dim),
+    /// final observations of episodes that ended into `final_obs` (same-step mode; other
+    /// rows are left alone) and per-env outcomes into `out`.
+    pub fn step(
+        &mut self,
+        actions: &[f32],
+        obs: &mut [f32],
+        final_obs: &mut [f32],
+        out: &mut [EnvOut],
+    ) -> Result<()> {
+        let n = self.envs.len();
+        let (a, d) = (self.act_dim(), self.obs_dim());
+        if actions.len() != n * a {
+            return Err(CoreError::Shape {
+                name: "actions".into(),
+                expected: format!("({n}, {a})"),
+                given: format!("({},)", actions.len()),
+            });
+        }
+        if obs.len() != n * d || final_obs.len() != n * d || out.len() != n {
+            return Err(CoreError::Shape {
+                name: "step buffers".into(),
+                expected: format!("({n}, {d})"),
+                given: format!("({},)", obs.len()),
+            });
+        }
+        if let Some(j) = actions.iter().position(|x| !x.is_finite()) {
+            return Err(CoreError::invalid(
+                "actions",
+                format!("{} at env {}, index {}", actions[j], j / a, j % a),
+                "finite numbers (out-of-range values are clipped to [-1, 1])",
+            ));
+        }
+        let autoreset = self.autoreset;
+        let params = self.params;
+        let min_len = (n / (8 * self.num_threads.max(1))).max(1);
+        self.run(move |b: &mut Batch| {
+            b.envs
+                .par_iter_mut()
+                .zip(b.needs_reset.par_iter_mut())
+                .zip(actions.par_chunks(a))
+                .zip(obs.par_chunks_mut(d))
+                .zip(final_obs.par_chunks_mut(d))
+                .zip(out.par_iter_mut())
+                .with_min_len(min_len)
+                .for_each(|(((((env, needs), act), o), fo), res)| {
+                    step_one(&params, autoreset, env, needs, act, o, fo, res);
+                });
+        });
+        Ok(())
+    }
+
+    /// Serialises the whole batch (parameters, every env's state and generator).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        postcard::to_stdvec(self).unwrap_or_default()
+    }
+
+    /// Restores a batch from [`Batch::to_bytes`].
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let mut b: Batch = postcard::from_bytes(bytes).map_err(|e| {
+            CoreError::invalid(
+                "state",
+                format!("{} bytes", bytes.len()),
+                format!("bytes from the same uuv-gym version ({e})"),
+            )
+        })?;
+        b.ensure_pool();
+        Ok(b)
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn step_one(
+    params: &EnvParams,
+    autoreset: Autoreset,
+    env: &mut Env,
+    needs_reset: &mut bool,
+    action: &[f32],
+    obs: &mut [f32],
+    final_obs: &mut [f32],
+    out: &mut EnvOut,
+) {
+    let defaults = ResetOptions::default();
+    match autoreset {
+        Autoreset::NextStep => {
+            if *needs_reset {
+                // Drawing from the env's own distribution cannot fail once it has
+                // succeeded for these parameters.
+                let _ = env.reset(params, None, &defaults, Some(obs));
+                *needs_reset = false;
+                *out = EnvOut {
+                    info: StepInfo {
+                        t: env.closed_loop().t(),
+                        ..StepInfo::default()
+                    },
+                    was_reset: true,
+                    ended: false,
+                };
+                return;
+            }
+            let info = env.step(params, action, obs);
+            *needs_reset = info.terminated || info.truncated;
+            *out = EnvOut {
+                info,
+                was_reset: false,
+                ended: *needs_reset,
+            };
+        }
+        Autoreset::SameStep => {
+            let info = env.step(params, action, obs);
+            let ended = info.terminated || info.truncated;
+            if ended {
+                final_obs.copy_from_slice(obs);
+                let _ = env.reset(params, None, &defaults, Some(obs));
+            }
+            *out = EnvOut {
+                info,
+                was_reset: false,
+                ended,
+            };
+        }
+    }
+}
