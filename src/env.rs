@@ -480,12 +480,14 @@ impl EnvParams {
         }
         lo[21] = 0.0;
         hi[21] = 1.0;
-        for i in OBS_BASE + 3..n {
+        // Previous action (after the baseline's tau in the residual and gains modes).
+        let first_action = match self.mode {
+            ActionMode::Direct => OBS_BASE,
+            _ => OBS_BASE + 3,
+        };
+        for i in first_action..n {
             lo[i] = -1.0;
             hi[i] = 1.0;
-        }
-        if self.mode == ActionMode::Direct {
-            // The last three entries are the previous action.
         }
         (lo, hi)
     }
@@ -1064,6 +1066,9 @@ pub struct StepInfo {
     pub diverged: bool,
     /// Time at the new sample [s].
     pub t: f64,
+    /// Path-frame errors x_e, y_e, z_e at the new sample (the last valid one after
+    /// divergence) [m].
+    pub errors: [f64; 3],
     /// Episode metrics so far (Eq. 28 over the samples stepped).
     pub metrics: Metrics,
 }
@@ -1322,6 +1327,10 @@ impl Env {
             truncated,
             diverged: self.diverged,
             t: self.cl.t(),
+            errors: {
+                let g = &self.ev.sample.guidance;
+                [g.xe, g.ye, g.ze]
+            },
             metrics: self.cl.metrics(),
         }
     }
@@ -1383,12 +1392,6 @@ impl Env {
         for c in 0..k {
             put(i, self.prev_action[c], 1.0);
             i += 1;
-        }
-        if p.mode == ActionMode::Direct {
-            for c in 0..3 {
-                put(i, s.tau_base[c] / TAU_SCALE[c], b);
-                i += 1;
-            }
         }
     }
 }

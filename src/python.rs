@@ -317,6 +317,9 @@ fn out_dict<'py>(
     d.set_item("reward_action", col(&|o| o.info.terms[2]))?;
     d.set_item("reward_termination", col(&|o| o.info.terms[3]))?;
     d.set_item("t", col(&|o| o.info.t))?;
+    d.set_item("xe", col(&|o| o.info.errors[0]))?;
+    d.set_item("ye", col(&|o| o.info.errors[1]))?;
+    d.set_item("ze", col(&|o| o.info.errors[2]))?;
     d.set_item("diverged", bcol(&|o| o.info.diverged))?;
     d.set_item("ended", bcol(&|o| o.ended))?;
     d.set_item("was_reset", bcol(&|o| o.was_reset))?;
@@ -487,7 +490,7 @@ impl BatchCore {
 
     /// Steps a batch of one: `action` (act_dim,) float32. Returns (obs (obs_dim,),
     /// reward, terminated, truncated, terms (tracking, effort, action, termination), t,
-    /// diverged, metrics (6 floats)).
+    /// diverged, metrics (6 floats), errors (x_e, y_e, z_e)).
     #[allow(clippy::type_complexity)]
     fn step_single<'py>(
         &mut self,
@@ -502,6 +505,7 @@ impl BatchCore {
         f64,
         bool,
         (f64, f64, f64, f64, f64, f64),
+        (f64, f64, f64),
     )> {
         let (n, d, a) = (self.inner.len(), self.inner.obs_dim(), self.inner.act_dim());
         if n != 1 || action.shape() != [a] {
@@ -530,6 +534,7 @@ impl BatchCore {
             i.t,
             i.diverged,
             (m.iae[0], m.iae[1], m.iae[2], m.isv[0], m.isv[1], m.isv[2]),
+            (i.errors[0], i.errors[1], i.errors[2]),
         ))
     }
 

@@ -171,6 +171,25 @@ impl LoopConfig {
                 "8 finite numbers x, y, z, psi, u, v, w, r",
             ));
         }
+        for (name, d) in crate::params::COEFFICIENT_NAMES
+            .iter()
+            .zip(self.perturbation.deltas)
+        {
+            if !(d.is_finite() && d > -1.0) {
+                return Err(CoreError::invalid(
+                    format!("perturbation[{name:?}]"),
+                    d,
+                    "a finite relative delta greater than -1",
+                ));
+            }
+        }
+        if self.disturbance.bias.iter().any(|b| !b.is_finite()) {
+            return Err(CoreError::invalid(
+                "disturbance.bias",
+                format!("{:?}", self.disturbance.bias),
+                "4 finite numbers",
+            ));
+        }
         for (name, v) in crate::params::GAIN_NAMES.iter().zip(self.gains.as_array()) {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(CoreError::invalid(

@@ -1,10 +1,15 @@
 """uuv-gym: trajectory tracking of an underactuated UUV as Gymnasium environments.
 
 The numerics (NPS AUV II plant, PPG guidance, SMC/OPSMC, disturbance observer, RK4) live
-in the Rust core :mod:`uuv_gym._core`; this package holds thin Python front ends.
+in the Rust core :mod:`uuv_gym._core`; this package holds thin Python front ends:
+:func:`simulate` for the paper's closed loop, the environments ``uuv_gym/TrackResidual-v0``,
+``uuv_gym/TrackGains-v0`` and ``uuv_gym/TrackDirect-v0`` (registered on import, each with a
+native vector entry point), and the ``uuv-gym`` command line.
 """
 
 from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
 
 from uuv_gym._core import COEFFICIENT_NAMES, GAIN_NAMES, __version__, paper_gains
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, SCENARIOS, SimResult, simulate
@@ -12,6 +17,7 @@ from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, SCENARIOS, SimResult, sim
 __all__ = [
     "COEFFICIENT_NAMES",
     "CONTROLLERS",
+    "ENV_IDS",
     "GAIN_NAMES",
     "METRIC_KEYS",
     "SCENARIOS",
@@ -20,3 +26,28 @@ __all__ = [
     "paper_gains",
     "simulate",
 ]
+
+#: The registered environment ids.
+ENV_IDS: tuple[str, ...] = (
+    "uuv_gym/TrackResidual-v0",
+    "uuv_gym/TrackGains-v0",
+    "uuv_gym/TrackDirect-v0",
+)
+
+
+def _register() -> None:
+    for env_id in ENV_IDS:
+        name = env_id.split("/")[1].split("-")[0]
+        if env_id in registry:
+            continue
+        register(
+            id=env_id,
+            entry_point=f"uuv_gym.envs:{name}Env",
+            vector_entry_point=f"uuv_gym.vector:{name}VectorEnv",
+            # The env truncates itself (600 decisions, or the paper's 3000 s).
+            max_episode_steps=None,
+            kwargs={"max_episode_steps": 600},
+        )
+
+
+_register()

@@ -152,9 +152,10 @@ class BatchCore:
         float,
         bool,
         tuple[float, float, float, float, float, float],
+        tuple[float, float, float],
     ]:
         """Steps a batch of one: (obs, reward, terminated, truncated, terms, t, diverged,
-        metrics)."""
+        metrics, errors)."""
     def env_state(self, i: int) -> dict[str, Any]:
         """State, time and the current sample's quantities of env ``i``."""
     def to_bytes(self) -> bytes:

@@ -1,0 +1,205 @@
+//! Validity envelope (SPEC Sections 2, 10, 11): with the defaults "smc" leaves it (u < 0)
+//! at about t = 190 s on both paper paths; the record then holds exactly the samples
+//! before, the metrics cover those, and t_end is the divergence time. "smc_do" and
+//! "opsmc_do" stay inside for the full 3000 s, OPSMC+DO within a few per cent of SMC+DO.
+
+mod common;
+
+use uuv_gym::control::ControllerKind;
+use uuv_gym::sim::Trajectory;
+use uuv_gym::{simulate, ClosedLoop, CoreError, Input, LoopConfig, Metrics, Scenario};
+
+const PATHS: [Scenario; 2] = [Scenario::PaperLine, Scenario::PaperCurve];
+
+/// Metrics of Eq. (28) recomputed from the recorded arrays.
+fn recompute(tr: &Trajectory, dt: f64) -> Metrics {
+    let mut m = Metrics::default();
+    for k in 0..tr.len() {
+        m.iae[0] += tr.xe[k].abs() * dt;
+        m.iae[1] += tr.ye[k].abs() * dt;
+        m.iae[2] += tr.ze[k].abs() * dt;
+        for i in 0..3 {
+            m.isv[i] += tr.tau[3 * k + i].powi(2) * dt;
+        }
+    }
+    m
+}
+
+#[track_caller]
+fn assert_metrics_match(got: &Metrics, want: &Metrics) {
+    for i in 0..3 {
+        common::assert_rel(got.iae[i], want.iae[i], 1e-12, 1e-300, "IAE");
+        common::assert_rel(got.isv[i], want.isv[i], 1e-12, 1e-300, "ISV");
+    }
+}
+
+fn u_of(tr: &Trajectory, k: usize) -> f64 {
+    tr.state[8 * k + 4]
+}
+
+#[test]
+fn smc_leaves_the_envelope_near_190_s() {
+    for sc in PATHS {
+        let cfg = LoopConfig::paper(sc, ControllerKind::Smc);
+        let tr = simulate(&cfg, sc.t_final(), true).unwrap();
+        assert!(tr.diverged, "{sc:?}: smc did not diverge");
+        assert!(
+            (180.0..=200.0).contains(&tr.t_end),
+            "{sc:?}: smc diverged at {} s, SPEC says about 190 s",
+            tr.t_end
+        );
+        // Exactly the samples before the divergence sample are recorded.
+        let n = tr.len();
+        assert_eq!(tr.t_end.to_bits(), (n as f64 * cfg.dt).to_bits());
+        assert_eq!(tr.t[n - 1].to_bits(), ((n - 1) as f64 * cfg.dt).to_bits());
+        assert_eq!(tr.state.len(), 8 * n);
+        // All recorded samples are valid; the state at t_end is the first with u < 0.
+        for k in 0..n {
+            assert!(u_of(&tr, k) >= 0.0, "{sc:?}: u < 0 recorded at k = {k}");
+            assert!(tr.state[8 * k..8 * k + 8].iter().all(|v| v.is_finite()));
+        }
+        assert!(tr.final_state.iter().all(|v| v.is_finite()));
+        assert!(
+            tr.final_state[4] < 0.0,
+            "{sc:?}: final state {:?}",
+            tr.final_state
+        );
+        // The cause SPEC Section 10 names: u falls from the cruise speed to below zero.
+        assert!(u_of(&tr, n - 1) < 1.0);
+        // The metrics cover exactly the recorded samples.
+        assert_metrics_match(&tr.metrics, &recompute(&tr, cfg.dt));
+        // An unrecorded run reports the same.
+        let quiet = simulate(&cfg, sc.t_final(), false).unwrap();
+        assert!(quiet.diverged);
+        assert_eq!(quiet.t_end, tr.t_end);
+        assert_eq!(quiet.metrics, tr.metrics);
+        assert_eq!(quiet.final_state, tr.final_state);
+    }
+}
+
+#[test]
+fn closed_loop_stops_at_the_divergence_sample() {
+    let cfg = LoopConfig::paper(Scenario::PaperLine, ControllerKind::Smc);
+    let tr = simulate(&cfg, 3000.0, true).unwrap();
+    let mut cl = ClosedLoop::new(&cfg).unwrap();
+    let mut n = 0;
+    while cl.step(Input::Residual([0.0; 3])).is_some() {
+        n += 1;
+    }
+    assert_eq!(n, tr.len());
+    assert!(cl.diverged());
+    assert!(!cl.state_valid());
+    assert!(cl.state()[4] < 0.0);
+    let (k, state, metrics) = (cl.k(), cl.state(), cl.metrics());
+    // Further steps do nothing.
+    assert!(cl.step(Input::Residual([0.0; 3])).is_none());
+    assert_eq!((cl.k(), cl.state(), cl.metrics()), (k, state, metrics));
+    assert_eq!(metrics, tr.metrics);
+}
+
+#[test]
+fn observer_controllers_stay_inside_for_3000_s() {
+    for sc in PATHS {
+        let mut iae = vec![];
+        for c in [ControllerKind::SmcDo, ControllerKind::OpsmcDo] {
+            let cfg = LoopConfig::paper(sc, c);
+            let tr = simulate(&cfg, sc.t_final(), true).unwrap();
+            assert!(
+                !tr.diverged,
+                "{sc:?} {}: diverged at {}",
+                c.name(),
+                tr.t_end
+            );
+            assert_eq!(tr.len(), 30000);
+            assert_eq!(tr.t_end.to_bits(), (30000.0f64 * 0.1).to_bits());
+            assert!((0..tr.len()).all(|k| u_of(&tr, k) >= 0.0));
+            assert!(tr.final_state.iter().all(|v| v.is_finite()));
+            assert_metrics_match(&tr.metrics, &recompute(&tr, cfg.dt));
+            iae.push(tr.metrics.iae);
+        }
+        // SPEC Section 6: OPSMC+DO behaves almost exactly like SMC+DO, slightly worse.
+        let (smc_do, opsmc_do) = (iae[0], iae[1]);
+        for (i, tol) in [(0, 0.015), (1, 0.015), (2, 0.03)] {
+            let r = opsmc_do[i] / smc_do[i];
+            assert!(
+                (1.0..=1.0 + tol).contains(&r),
+                "{sc:?}: IAE[{i}] opsmc_do / smc_do = {r}"
+            );
+        }
+        let total = |v: [f64; 3]| v[0] + v[1] + v[2];
+        let r = total(opsmc_do) / total(smc_do);
+        assert!((1.0..=1.015).contains(&r), "{sc:?}: total IAE ratio {r}");
+    }
+}
+
+#[test]
+fn non_finite_initial_state_is_rejected() {
+    for i in 0..8 {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut cfg = LoopConfig::default();
+            cfg.initial_state[i] = bad;
+            for err in [
+                ClosedLoop::new(&cfg).err(),
+                simulate(&cfg, 10.0, true).err(),
+            ] {
+                match err {
+                    Some(CoreError::InvalidParameter { name, .. }) => {
+                        assert_eq!(name, "initial_state")
+                    }
+                    other => panic!("initial_state[{i}] = {bad}: {other:?}"),
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn reverse_initial_speed_ends_the_run_at_once() {
+    // A finite state outside the envelope is not a configuration error: the run ends at
+    // its first sample, flagged diverged, with nothing recorded.
+    let mut cfg = LoopConfig::default();
+    cfg.initial_state[4] = -0.5;
+    let tr = simulate(&cfg, 100.0, true).unwrap();
+    assert!(tr.diverged);
+    assert!(tr.is_empty());
+    assert_eq!(tr.t_end, 0.0);
+    assert_eq!(tr.metrics, Metrics::default());
+    assert_eq!(tr.final_state, cfg.initial_state);
+    // u = 0 is still inside.
+    cfg.initial_state[4] = 0.0;
+    let mut cl = ClosedLoop::new(&cfg).unwrap();
+    assert!(cl.state_valid());
+    assert!(cl.step(Input::Residual([0.0; 3])).is_some());
+}
+
+#[test]
+fn a_state_that_becomes_invalid_ends_the_run() {
+    // A direct reverse thrust drives u below zero within one period...
+    let cfg = LoopConfig::default();
+    let mut cl = ClosedLoop::new(&cfg).unwrap();
+    let s0 = cl.step(Input::Direct([-6e5, 0.0, 0.0])).unwrap();
+    assert_eq!(s0.tau, [-6e5, 0.0, 0.0]);
+    assert!(cl.state()[4] < 0.0);
+    let after = (cl.k(), cl.state(), cl.metrics());
+    assert!(cl.step(Input::Residual([0.0; 3])).is_none());
+    assert!(cl.diverged());
+    assert_eq!((cl.k(), cl.state(), cl.metrics()), after);
+    // The metrics hold the one valid sample.
+    let m = cl.metrics();
+    common::assert_rel(
+        m.isv[0],
+        6e5 * 6e5 * 0.1,
+        1e-12,
+        1.0,
+        "ISV of the valid sample",
+    );
+    assert_eq!(m.isv[1], 0.0);
+
+    // ...and a non-finite input makes the state non-finite.
+    let mut cl = ClosedLoop::new(&cfg).unwrap();
+    cl.step(Input::Direct([f64::INFINITY, 0.0, 0.0])).unwrap();
+    assert!(!cl.state_valid());
+    assert!(cl.step(Input::Residual([0.0; 3])).is_none());
+    assert!(cl.diverged());
+    assert_eq!(cl.k(), 1);
+}

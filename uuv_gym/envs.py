@@ -1,0 +1,450 @@
+"""Gymnasium environments: trajectory tracking with the paper's PPG + OPSMC + DO loop.
+
+The classes here are thin: each holds a :class:`uuv_gym._core.BatchCore` of one
+environment (the same Rust code the vector environments and :func:`uuv_gym.simulate`
+run), builds the spaces from the core's declared bounds, turns the core's outputs into
+``info`` dicts and draws pictures. No physics is computed in Python.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, ClassVar, Optional, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from uuv_gym import _core
+from uuv_gym.render import TrackCanvas
+from uuv_gym.simulate import METRIC_KEYS
+
+__all__ = [
+    "ENV_IDS",
+    "MODES",
+    "REWARD_TERMS",
+    "TrackDirectEnv",
+    "TrackEnv",
+    "TrackGainsEnv",
+    "TrackResidualEnv",
+    "fresh_seed",
+]
+
+#: Registered ids and their action modes.
+MODES: dict[str, str] = {
+    "uuv_gym/TrackResidual-v0": "residual",
+    "uuv_gym/TrackGains-v0": "gains",
+    "uuv_gym/TrackDirect-v0": "direct",
+}
+#: Registered ids.
+ENV_IDS: tuple[str, ...] = tuple(MODES)
+#: Names of the reward terms, in the order the core reports them; each is in ``info``.
+REWARD_TERMS: tuple[str, ...] = (
+    "reward_tracking",
+    "reward_effort",
+    "reward_action",
+    "reward_termination",
+)
+#: Constructor arguments handled in Python (everything else goes to the core).
+PYTHON_ARGS: tuple[str, ...] = ("render_mode",)
+
+ObsType = NDArray[np.float32]
+ActType = NDArray[np.float32]
+
+
+def fresh_seed() -> int:
+    """A 64-bit seed from operating-system entropy."""
+    return int(np.random.SeedSequence().entropy) % (2**64)  # type: ignore[arg-type]
+
+
+def check_action(action: Any, shape: tuple[int, ...]) -> NDArray[np.float32]:
+    """Validates an action's shape and dtype and returns it as a float32 array.
+
+    Parameters
+    ----------
+    action : array_like
+        The action.
+    shape : tuple of int
+        Expected shape.
+
+    Returns
+    -------
+    ndarray of float32
+        The action (a copy only when a cast is needed).
+
+    Raises
+    ------
+    ValueError
+        For a wrong shape or a non-numeric dtype (non-finite values are rejected by the
+        core, which then leaves the state unchanged).
+    """
+    a = np.asarray(action)
+    if a.dtype.kind not in "fiu":
+        raise ValueError(
+            f"action has dtype {a.dtype}; expected a real numeric array "
+            f"(float32) of shape {shape}"
+        )
+    if a.shape != shape:
+        raise ValueError(f"action has shape {a.shape}; expected shape {shape}")
+    return np.ascontiguousarray(a, dtype=np.float32)
+
+
+class TrackEnv(gym.Env[ObsType, ActType]):
+    """Trajectory tracking of the NPS AUV II with the paper's guidance and control.
+
+    ## Description
+
+    A 4-DOF underactuated underwater vehicle (surge, sway, heave, yaw; Eq. 2 of Liu,
+    Zhang, Zhang 2024, NPS AUV II coefficients) tracks a 3-D reference trajectory. The
+    baseline is the paper's method: projected perpendicular guidance (Eqs. 3-7) turns the
+    path errors into a virtual heading and speed, sliding-mode controllers (Eqs. 10-20)
+    with a disturbance observer (Eq. 25) compute the surge force, yaw moment and heave
+    force, and an input optimisation (Eq. 23) smooths them. Everything follows the
+    project's ``SPEC.md`` (control period 0.1 s, zero-order hold, RK4). The agent acts
+    once per *decision* (``decision_period``, 1 s by default: ten control periods with
+    the action held) in one of three modes:
+
+    - ``TrackResidual-v0``: adds a residual to the baseline's input;
+    - ``TrackGains-v0``: schedules the baseline's nine guidance and controller gains;
+    - ``TrackDirect-v0``: sets the input itself (no baseline).
+
+    A zero action in the residual and gains modes reproduces the baseline exactly: with
+    ``scenario="paper-line"`` an episode of zero actions is bitwise the trajectory of
+    ``uuv_gym.simulate("paper-line", "opsmc_do")``.
+
+    ## Action Space
+
+    ``Box(-1, 1, (n,), float32)``; values outside are clipped to the box.
+
+    | mode | n | applied input |
+    |---|---|---|
+    | residual | 3 | tau = tau_base + a * residual_scale (tau_u [N], tau_r [N m], tau_w [N]) |
+    | gains | 9 | baseline with gain_i = paper_gain_i * gain_range ** a_i, gains k_x1, k_x2, k_y1, k_y2, k_u, k_psi, k_s1, k_z, k_s2 |
+    | direct | 3 | tau = a * tau_max |
+
+    Actuator limits (``tau_limits``), when set, saturate the applied input; the OPSMC
+    recursion runs on the baseline's own output and the observer sees the applied input.
+
+    ## Observation Space
+
+    ``Box(low, high, (d,), float32)`` with d = 28 (residual), 34 (gains), 25 (direct).
+    Each entry is a scaled physical quantity clipped to its bounds (+-10 unless given),
+    evaluated at the decision's sample. The set is what a policy needs to act like (and
+    better than) the controller: the path-frame errors the guidance works on, heading and
+    speed errors against the references the controller follows, the velocities, the
+    sliding variables the SMC drives to zero, the observer's disturbance estimate, the
+    path's turn rate and speed (the feed-forward the guidance uses), the episode's time
+    fraction (so that values are well defined near truncation), the baseline's input (so
+    that a residual is relative to something seen) and the previous action.
+
+    | index | quantity | scale | min | max |
+    |---|---|---|---|---|
+    | 0 | along-track error x_e | 50 m | -10 | 10 |
+    | 1 | cross-track error y_e | 50 m | -10 | 10 |
+    | 2 | depth error z_e = z - z_d | 10 m | -10 | 10 |
+    | 3, 4 | sin, cos of course error psi + beta - theta | 1 | -1 | 1 |
+    | 5, 6 | sin, cos of heading error psi - psi_ref | 1 | -1 | 1 |
+    | 7 | speed error u - u_ref | 1 m/s | -10 | 10 |
+    | 8 | surge speed u | 5 m/s | -10 | 10 |
+    | 9 | sway speed v | 1 m/s | -10 | 10 |
+    | 10 | heave speed w | 1 m/s | -10 | 10 |
+    | 11 | yaw rate r | 0.1 rad/s | -10 | 10 |
+    | 12 | heading sliding variable s_psi | 0.1 rad/s | -10 | 10 |
+    | 13 | depth sliding variable s_z | 1 m/s | -10 | 10 |
+    | 14-17 | observer estimates fhat_u, fhat_v, fhat_w, fhat_r | 4e3 N, 1e3 N, 2e3 N, 3e3 N m | -10 | 10 |
+    | 18 | path tangent rate theta' | 0.01 rad/s | -10 | 10 |
+    | 19 | reference horizontal speed | 5 m/s | -10 | 10 |
+    | 20 | reference depth rate z_d' | 0.5 m/s | -10 | 10 |
+    | 21 | time / episode duration | 1 | 0 | 1 |
+    | 22-24 | baseline input tau_base (residual, gains) | 5e3 N, N m, N | -10 | 10 |
+    | last 3 or 9 | previous action | 1 | -1 | 1 |
+
+    ## Rewards
+
+    The reward of a decision is the sum of four terms, each in ``info``; tracking and
+    effort are means over the decision's control samples, in the spirit of the paper's
+    IAE and ISV (Eq. 28):
+
+    - ``reward_tracking`` = -(w_xe |x_e| + w_ye |y_e| + w_ze |z_e|), defaults 0.01, 0.05,
+      0.05 per m;
+    - ``reward_effort`` = -w_effort * sum_i (tau_i / 5e3)^2, default 0.05;
+    - ``reward_action`` = -w_action * mean_i a_i^2 (residual and gains modes), default
+      0.05;
+    - ``reward_termination`` = -w_termination (default 100) when the episode terminates.
+
+    ## Starting State
+
+    ``scenario="random"`` (default) draws per episode, from the env's own generator: a
+    path (paper line, paper curve, 3-D polyline of 3-6 segments at 3-6 m/s, sinusoid,
+    helix), a disturbance (Eq. 27 with random phases, random Fourier series at
+    0.005-0.1 rad/s, first-order Gauss-Markov, random steps, none, or a mixture) scaled by
+    ``disturbance_scale`` in [0.5, 1.5] of the paper's amplitudes, a plant perturbation of
+    every coefficient, W and I_z in [-p, p] (``perturbation``, 0.2; controller and
+    observer stay nominal), and an initial state offset from the path's start by up to
+    20 m along, 50 m across, 10 m in depth and 45 deg in heading, at 3-7 m/s.
+    ``scenario="paper-line"`` or ``"paper-curve"`` runs the paper's case exactly as
+    ``simulate`` does. ``reset(options=...)`` can fix any part for one episode:
+    ``scenario``, ``path`` (a family name, a list of names, or a dict such as
+    ``{"type": "helix", "radius": 500, "omega": 0.01}``), ``disturbance`` (family name or
+    dict such as ``{"type": "paper", "scale": 1.2}``), ``perturbation`` (a maximum p or a
+    dict of relative deltas by coefficient name) and ``initial_state`` (8 numbers).
+
+    ## Episode End
+
+    - Termination: the state leaves the validity envelope of the model (u < 0 or a
+      non-finite state; ``info["diverged"]``), or |y_e| > ``max_cross_track`` (500 m) or
+      |z_e| > ``max_depth_error`` (100 m).
+    - Truncation: ``max_episode_steps`` decisions (600) for random scenarios; the paper
+      scenarios run their full 3000 s. (The env truncates itself; ``gym.make(...,
+      max_episode_steps=N)`` adds Gymnasium's TimeLimit on top, which can only shorten
+      episodes.)
+
+    At episode end ``info["metrics"]`` holds the episode's IAE and ISV with the keys of
+    ``simulate``. Nothing returned is ever NaN.
+
+    ## Arguments
+
+    >>> import gymnasium as gym
+    >>> import uuv_gym
+    >>> env = gym.make("uuv_gym/TrackResidual-v0", scenario="paper-line")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape
+    (28,)
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample() * 0)
+    >>> sorted(k for k in info if k.startswith("reward_"))
+    ['reward_action', 'reward_effort', 'reward_termination', 'reward_tracking']
+
+    | parameter | type | default | description |
+    |---|---|---|---|
+    | scenario | str | "random" | "random", "paper-line", "paper-curve" |
+    | baseline | str | "opsmc_do" | baseline controller: "opsmc_do", "smc_do", "smc" |
+    | decision_period | float | 1.0 | seconds per decision, a whole multiple of dt |
+    | max_episode_steps | int | 600 | decisions per random episode |
+    | residual_scale | float or 3 floats | 2000 | residual per unit action [N, N m, N] |
+    | gain_range | float | 4.0 | gain factor range [1/gain_range, gain_range] |
+    | tau_max | float or 3 floats | 2e4 | direct-mode input per unit action |
+    | tau_limits | 3 floats or None | None | actuator limits [N, N m, N] |
+    | path | str or list | "mix" | path families of random scenarios |
+    | disturbance | str or list | "mix" | disturbance families of random scenarios |
+    | disturbance_scale | 2 floats | (0.5, 1.5) | amplitude scale range |
+    | perturbation | float | 0.2 | maximum relative plant perturbation |
+    | max_along_offset, max_cross_offset, max_depth_offset | float | 20, 50, 10 | initial offsets [m] |
+    | max_heading_error | float | pi/4 | initial heading error [rad] |
+    | speed_range | 2 floats | (3, 7) | initial surge speed [m/s] |
+    | w_xe, w_ye, w_ze, w_effort, w_action, w_termination | float | 0.01, 0.05, 0.05, 0.05, 0.05, 100 | reward weights |
+    | max_cross_track, max_depth_error | float | 500, 100 | termination bounds [m] |
+    | dt, n_sub, guidance, derivative, observer_gains, gains, opsmc_weights | | SPEC | as in ``simulate`` |
+    | render_mode | str or None | None | "rgb_array" or "human" |
+
+    ## Version History
+
+    - v0: initial release.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {  # type: ignore[misc]
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 30,
+    }
+    #: Action mode of the class.
+    mode: ClassVar[str] = "residual"
+
+    def __init__(self, render_mode: Optional[str] = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"invalid render_mode: got {render_mode!r}; allowed: None, "
+                + ", ".join(repr(m) for m in self.metadata["render_modes"])
+            )
+        self.render_mode = render_mode
+        self._kwargs: dict[str, Any] = dict(kwargs)
+        self._core = _core.BatchCore(
+            self.mode, 1, dict(kwargs), fresh_seed(), extra_args=list(PYTHON_ARGS)
+        )
+        low, high = self._core.obs_bounds()
+        self.observation_space = spaces.Box(low=low, high=high, dtype=np.float32)
+        self.action_space = spaces.Box(
+            low=-1.0, high=1.0, shape=(self._core.act_dim,), dtype=np.float32
+        )
+        self._act_shape: tuple[int, ...] = (self._core.act_dim,)
+        self._canvas: Optional[TrackCanvas] = None
+        self._human: Any = None
+        self._closed = False
+
+    # -- Gymnasium API ---------------------------------------------------------------
+
+    def reset(
+        self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        """Start an episode.
+
+        Parameters
+        ----------
+        seed : int, optional
+            Restarts the env's generator (the episode then depends on ``seed`` only).
+        options : dict, optional
+            Fixes parts of this episode: ``scenario``, ``path``, ``disturbance``,
+            ``perturbation``, ``initial_state`` (see the class docstring).
+
+        Returns
+        -------
+        obs : ndarray of float32
+            First observation.
+        info : dict
+            ``t``, ``xe``, ``ye``, ``ze`` and ``diverged`` at the first sample.
+        """
+        super().reset(seed=seed)
+        if seed is not None:
+            seed = int(seed)
+            if not 0 <= seed < 2**64:
+                raise ValueError(f"invalid seed: got {seed}; allowed: 0 <= seed < 2**64")
+        obs = self._core.reset(
+            seeds=None if seed is None else [seed], options=options
+        )[0]
+        st = self._core.env_state(0)
+        info = {
+            "t": st["t"],
+            "xe": st["xe"],
+            "ye": st["ye"],
+            "ze": st["ze"],
+            "diverged": st["diverged"],
+        }
+        if self.render_mode is not None:
+            self._canvas = TrackCanvas()
+            self._record(st)
+            if self.render_mode == "human":
+                self.render()
+        return obs, info
+
+    def step(
+        self, action: ActType
+    ) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Take one decision.
+
+        Parameters
+        ----------
+        action : ndarray of shape (n,)
+            Action in [-1, 1] (clipped).
+
+        Returns
+        -------
+        obs, reward, terminated, truncated, info
+            ``info`` holds every reward term, ``t``, ``xe``, ``ye``, ``ze``,
+            ``diverged`` and, at episode end, ``metrics``.
+
+        Raises
+        ------
+        ValueError
+            For an action of the wrong shape or dtype or with non-finite values (the
+            state is then unchanged).
+        """
+        a = check_action(action, self._act_shape)
+        obs, reward, terminated, truncated, terms, t, diverged, metrics, err = (
+            self._core.step_single(a)
+        )
+        info: dict[str, Any] = dict(zip(REWARD_TERMS, terms))
+        info["t"] = t
+        info["xe"], info["ye"], info["ze"] = err
+        info["diverged"] = diverged
+        if terminated or truncated:
+            info["metrics"] = dict(zip(METRIC_KEYS, metrics))
+        if self.render_mode is not None:
+            self._record(self._core.env_state(0))
+            if self.render_mode == "human":
+                self.render()
+        return obs, reward, terminated, truncated, info
+
+    def render(self) -> Optional[NDArray[np.uint8]]:  # type: ignore[override]
+        """Picture of the track so far: plan view (left) and depth against time (right).
+
+        Returns
+        -------
+        ndarray of uint8, shape (H, W, 3), or None
+            The frame for ``render_mode="rgb_array"``; ``"human"`` shows it in a
+            matplotlib window and returns None.
+        """
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; returning None")
+            return None
+        if self._canvas is None:
+            self._canvas = TrackCanvas()
+            self._record(self._core.env_state(0))
+        frame = self._canvas.draw()
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def close(self) -> None:
+        """Release the window, if any (safe to call more than once)."""
+        if self._human is not None:
+            try:
+                import matplotlib.pyplot as plt
+
+                plt.close(self._human[0])
+            except Exception:  # pragma: no cover - best effort on shutdown
+                pass
+            self._human = None
+        self._closed = True
+
+    # -- state of the core, pickling -----------------------------------------------------
+
+    def core_state(self) -> dict[str, Any]:
+        """The current sample of the core: ``state`` (x, y, z, psi, u, v, w, r), ``t``,
+        ``k``, ``p_d``, errors, ``tau_base``, ``fhat``, ``metrics`` and episode counters.
+        """
+        return self._core.env_state(0)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = {k: v for k, v in self.__dict__.items() if k not in ("_core", "_human")}
+        state["_core_bytes"] = self._core.to_bytes()
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        core = _core.BatchCore.from_bytes(state.pop("_core_bytes"))
+        self.__dict__.update(state)
+        self._core = core
+        self._human = None
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> "TrackEnv":
+        new = type(self).__new__(type(self))
+        new.__setstate__(copy.deepcopy(self.__getstate__(), memo))
+        return new
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _record(self, st: dict[str, Any]) -> None:
+        if self._canvas is not None:
+            self._canvas.add(st["t"], st["state"][:3], st["p_d"])
+
+    def _show(self, frame: NDArray[np.uint8]) -> None:
+        import matplotlib.pyplot as plt
+
+        if self._human is None:
+            fig, ax = plt.subplots(figsize=(frame.shape[1] / 100, frame.shape[0] / 100))
+            ax.set_axis_off()
+            im = ax.imshow(frame)
+            self._human = (fig, im)
+            plt.show(block=False)
+        else:
+            self._human[1].set_data(frame)
+        plt.pause(1.0 / self.metadata["render_fps"])
+
+
+class TrackResidualEnv(TrackEnv):
+    __doc__ = TrackEnv.__doc__
+    mode = "residual"
+
+
+class TrackGainsEnv(TrackEnv):
+    __doc__ = (TrackEnv.__doc__ or "").replace(
+        'gym.make("uuv_gym/TrackResidual-v0"', 'gym.make("uuv_gym/TrackGains-v0"'
+    ).replace("(28,)", "(34,)")
+    mode = "gains"
+
+
+class TrackDirectEnv(TrackEnv):
+    __doc__ = (TrackEnv.__doc__ or "").replace(
+        'gym.make("uuv_gym/TrackResidual-v0"', 'gym.make("uuv_gym/TrackDirect-v0"'
+    ).replace("(28,)", "(25,)")
+    mode = "direct"
