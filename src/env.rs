@@ -219,6 +219,11 @@ fn parse_scenario_kind(v: &ConfigValue, name: &str) -> Result<ScenarioKind> {
     }
 }
 
+/// Scale of the elapsed-time entry of the observation [s]: it saturates at 1 after the
+/// initial transient, whatever the episode length (so a policy trained on short episodes
+/// sees the same feature on long ones).
+pub const TIME_SCALE: f64 = 600.0;
+
 /// Scale of the effort term and of the tau entries of the observation [N, N m, N].
 pub const TAU_SCALE: [f64; 3] = [5e3, 5e3, 5e3];
 
@@ -527,6 +532,8 @@ pub struct Process {
     pub step_interval: f64,
     gm: [f64; 4],
     step: [f64; 4],
+    gm_a: [f64; 4],
+    gm_b: [f64; 4],
 }
 
 impl Process {
@@ -555,13 +562,24 @@ impl Process {
         ]
     }
 
-    /// Exact discretisation of the Gauss-Markov part over dt, Poisson steps.
-    fn update(&mut self, dt: f64, rng: &mut Xoshiro256PlusPlus) {
+    /// Precomputes the exact discretisation of the Gauss-Markov part over `dt`.
+    fn prepare(&mut self, dt: f64) {
         for ch in 0..4 {
             if self.gm_sigma[ch] > 0.0 {
                 let a = (-dt / self.gm_tau[ch]).exp();
+                self.gm_a[ch] = a;
+                self.gm_b[ch] = self.gm_sigma[ch] * (1.0 - a * a).sqrt();
+            }
+        }
+    }
+
+    /// Advances the processes by one control period (see [`Process::prepare`]): the
+    /// Gauss-Markov part exactly, the steps as a Poisson process.
+    fn update(&mut self, dt: f64, rng: &mut Xoshiro256PlusPlus) {
+        for ch in 0..4 {
+            if self.gm_sigma[ch] > 0.0 {
                 let n: f64 = rng.sample(StandardNormal);
-                self.gm[ch] = a * self.gm[ch] + self.gm_sigma[ch] * (1.0 - a * a).sqrt() * n;
+                self.gm[ch] = self.gm_a[ch] * self.gm[ch] + self.gm_b[ch] * n;
             }
         }
         if self.step_interval > 0.0 && rng.random::<f64>() < dt / self.step_interval {
@@ -1169,6 +1187,7 @@ impl Env {
             cfg.initial_state = s;
         }
         process.init(rng);
+        process.prepare(cfg.dt);
         let mut cl = ClosedLoop::new(&cfg)?;
         cl.disturbance_mut().bias = process.bias();
         Ok((cl, process, paper))
@@ -1345,7 +1364,6 @@ impl Env {
         let chi_e = st[3] + beta - g.theta;
         let psi_e = st[3] - s.refs.psi;
         let speed_ref = s.reference.dp[0].hypot(s.reference.dp[1]);
-        let horizon = self.limit as f64 * p.decision_period();
         let raw: [f64; OBS_BASE] = [
             g.xe / 50.0,
             g.ye / 50.0,
@@ -1368,7 +1386,7 @@ impl Env {
             g.theta_dot / 0.01,
             speed_ref / 5.0,
             s.reference.dp[2] / 0.5,
-            (self.cl.t() / horizon).min(1.0),
+            (self.cl.t() / TIME_SCALE).min(1.0),
         ];
         let b = OBS_BOUND as f64;
         let mut put = |i: usize, x: f64, bound: f64| {

@@ -151,8 +151,22 @@ impl Vehicle {
     /// `tau = (tau_u, tau_r, tau_w)` and disturbance `f = (f_u, f_v, f_w, f_r)`.
     #[inline(always)]
     pub fn derivative(&self, s: &[f64; 8], tau: &[f64; 3], f: &[f64; 4], ds: &mut [f64; 8]) {
-        let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
         let (sp, cp) = s[PSI].sin_cos();
+        self.derivative_sc(s, sp, cp, tau, f, ds);
+    }
+
+    /// [`Vehicle::derivative`] with sin(psi), cos(psi) given.
+    #[inline(always)]
+    pub fn derivative_sc(
+        &self,
+        s: &[f64; 8],
+        sp: f64,
+        cp: f64,
+        tau: &[f64; 3],
+        f: &[f64; 4],
+        ds: &mut [f64; 8],
+    ) {
+        let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
         ds[X] = u * cp - v * sp;
         ds[Y] = u * sp + v * cp;
         ds[Z] = w;
@@ -179,5 +193,23 @@ pub fn ssa(a: f64) -> f64 {
         } else {
             out
         }
+    }
+}
+
+/// sin and cos of `psi`, given `(s0, c0)` = sin and cos of a nearby `psi0`: for
+/// |psi - psi0| < 0.02 rad by rotating with a Taylor series of the difference (truncation
+/// below 1e-20, so the result is within a few ulp of `psi.sin_cos()`), else directly.
+/// The RK stages of one step differ in heading by h r / 2 or h r, so three of their four
+/// sin/cos evaluations reduce to a few multiply-adds.
+#[inline(always)]
+pub fn sin_cos_near(psi: f64, psi0: f64, s0: f64, c0: f64) -> (f64, f64) {
+    let d = psi - psi0;
+    if d.abs() < 0.02 {
+        let d2 = d * d;
+        let sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
+        let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+        (s0 * cd + c0 * sd, c0 * cd - s0 * sd)
+    } else {
+        psi.sin_cos()
     }
 }

@@ -15,7 +15,7 @@ use crate::disturbance::Disturbance;
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
-use crate::model::{ssa, Vehicle, U};
+use crate::model::{sin_cos_near, ssa, Vehicle, PSI, U};
 use crate::observer::{observer_derivative, ObserverGainMode, ObserverGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
@@ -562,19 +562,24 @@ impl ClosedLoop {
             let f_mid = cur.value(&self.dist);
             cur.advance(&self.dist);
             let f_end = cur.value(&self.dist);
-            self.deriv(&x, tau, psi_cmd, u_cmd, &f_start, &mut k1);
+            let psi0 = x[PSI];
+            let (s0, c0) = psi0.sin_cos();
+            self.deriv(&x, (s0, c0), tau, psi_cmd, u_cmd, &f_start, &mut k1);
             for i in 0..N_AUG {
                 xs[i] = x[i] + 0.5 * h * k1[i];
             }
-            self.deriv(&xs, tau, psi_cmd, u_cmd, &f_mid, &mut k2);
+            let sc = sin_cos_near(xs[PSI], psi0, s0, c0);
+            self.deriv(&xs, sc, tau, psi_cmd, u_cmd, &f_mid, &mut k2);
             for i in 0..N_AUG {
                 xs[i] = x[i] + 0.5 * h * k2[i];
             }
-            self.deriv(&xs, tau, psi_cmd, u_cmd, &f_mid, &mut k3);
+            let sc = sin_cos_near(xs[PSI], psi0, s0, c0);
+            self.deriv(&xs, sc, tau, psi_cmd, u_cmd, &f_mid, &mut k3);
             for i in 0..N_AUG {
                 xs[i] = x[i] + h * k3[i];
             }
-            self.deriv(&xs, tau, psi_cmd, u_cmd, &f_end, &mut k4);
+            let sc = sin_cos_near(xs[PSI], psi0, s0, c0);
+            self.deriv(&xs, sc, tau, psi_cmd, u_cmd, &f_end, &mut k4);
             for i in 0..N_AUG {
                 x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
             }
@@ -586,9 +591,11 @@ impl ClosedLoop {
 
     /// Derivative of the augmented state.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn deriv(
         &self,
         x: &[f64; N_AUG],
+        (sp, cp): (f64, f64),
         tau: &[f64; 3],
         psi_cmd: f64,
         u_cmd: f64,
@@ -598,7 +605,8 @@ impl ClosedLoop {
         let (plant, rest) = dx.split_at_mut(8);
         let (obs, fil) = rest.split_at_mut(8);
         let s: &[f64; 8] = x[..8].try_into().unwrap();
-        self.plant.derivative(s, tau, f, plant.try_into().unwrap());
+        self.plant
+            .derivative_sc(s, sp, cp, tau, f, plant.try_into().unwrap());
         let o: &[f64; 8] = x[OBS..OBS + 8].try_into().unwrap();
         let nu = [x[4], x[5], x[6], x[7]];
         observer_derivative(

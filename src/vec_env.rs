@@ -245,6 +245,22 @@ impl Batch {
         let autoreset = self.autoreset;
         let params = self.params;
         let min_len = (n / (8 * self.num_threads.max(1))).max(1);
+        if self.num_threads == 1 || n == 1 {
+            // One thread: plain iteration, no pool (rayon's global pool would use every
+            // core).
+            for (((((env, needs), act), o), fo), res) in self
+                .envs
+                .iter_mut()
+                .zip(self.needs_reset.iter_mut())
+                .zip(actions.chunks(a))
+                .zip(obs.chunks_mut(d))
+                .zip(final_obs.chunks_mut(d))
+                .zip(out.iter_mut())
+            {
+                step_one(&params, autoreset, env, needs, act, o, fo, res);
+            }
+            return Ok(());
+        }
         self.run(move |b: &mut Batch| {
             b.envs
                 .par_iter_mut()

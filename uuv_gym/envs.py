@@ -59,35 +59,43 @@ def fresh_seed() -> int:
 
 
 def check_action(action: Any, shape: tuple[int, ...]) -> NDArray[np.float32]:
-    """Validates an action's shape and dtype and returns it as a float32 array.
+    """Validates an action (or a batch of actions) and returns it as float32.
 
     Parameters
     ----------
     action : array_like
-        The action.
+        The action, or one row per env.
     shape : tuple of int
-        Expected shape.
+        Expected shape: ``(act_dim,)`` or ``(num_envs, act_dim)``.
 
     Returns
     -------
-    ndarray of float32
-        The action (a copy only when a cast is needed).
+    ndarray of float32, C-contiguous
+        The action. Other real dtypes (e.g. float64) are cast; their finite values are
+        first clipped to the Box [-1, 1] so that a large finite value stays finite.
+        Non-finite values are passed on: the core rejects them with a ``ValueError`` and
+        leaves every state unchanged.
 
     Raises
     ------
     ValueError
-        For a wrong shape or a non-numeric dtype (non-finite values are rejected by the
-        core, which then leaves the state unchanged).
+        For a non-numeric dtype or a wrong shape (the message names the expected and the
+        given shape).
     """
     a = np.asarray(action)
     if a.dtype.kind not in "fiu":
         raise ValueError(
-            f"action has dtype {a.dtype}; expected a real numeric array "
-            f"(float32) of shape {shape}"
+            f"action has dtype {a.dtype} and shape {a.shape}; expected a real "
+            f"numeric (float32) array of shape {shape}"
         )
     if a.shape != shape:
         raise ValueError(f"action has shape {a.shape}; expected shape {shape}")
-    return np.ascontiguousarray(a, dtype=np.float32)
+    if a.dtype == np.float32:
+        return np.ascontiguousarray(a)
+    a64 = a.astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        a64 = np.where(np.isfinite(a64), np.clip(a64, -1.0, 1.0), a64)
+    return np.ascontiguousarray(a64, dtype=np.float32)
 
 
 class TrackEnv(gym.Env[ObsType, ActType]):
@@ -134,8 +142,9 @@ class TrackEnv(gym.Env[ObsType, ActType]):
     better than) the controller: the path-frame errors the guidance works on, heading and
     speed errors against the references the controller follows, the velocities, the
     sliding variables the SMC drives to zero, the observer's disturbance estimate, the
-    path's turn rate and speed (the feed-forward the guidance uses), the episode's time
-    fraction (so that values are well defined near truncation), the baseline's input (so
+    path's turn rate and speed (the feed-forward the guidance uses), the elapsed time
+    (saturating at 600 s, so the initial transient is recognisable whatever the episode
+    length; truncation is handled by the learner's bootstrapping), the baseline's input (so
     that a residual is relative to something seen) and the previous action.
 
     | index | quantity | scale | min | max |
@@ -156,7 +165,7 @@ class TrackEnv(gym.Env[ObsType, ActType]):
     | 18 | path tangent rate theta' | 0.01 rad/s | -10 | 10 |
     | 19 | reference horizontal speed | 5 m/s | -10 | 10 |
     | 20 | reference depth rate z_d' | 0.5 m/s | -10 | 10 |
-    | 21 | time / episode duration | 1 | 0 | 1 |
+    | 21 | time since the episode start, saturating | 600 s | 0 | 1 |
     | 22-24 | baseline input tau_base (residual, gains) | 5e3 N, N m, N | -10 | 10 |
     | last 3 or 9 | previous action | 1 | -1 | 1 |
 

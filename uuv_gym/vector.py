@@ -1,0 +1,593 @@
+"""Native vector environments: a batch of tracking episodes stepped in one Rust call.
+
+``gymnasium.make_vec("uuv_gym/TrackResidual-v0", num_envs=N)`` (and the Gains and
+Direct ids) builds one of the classes here through the ids' ``vector_entry_point``. Each
+holds a single :class:`uuv_gym._core.BatchCore` of N environments; :meth:`step` is one
+call into the core, which releases the GIL and spreads the envs over ``num_threads``
+threads. Env i owns its generator, so results never depend on the thread count: row i
+of ``reset(seed=s)`` and of every later step is bitwise what the single environment
+(:mod:`uuv_gym.envs`) gives after ``reset(seed=s + i)`` with the same actions.
+
+The vector env reproduces :class:`gymnasium.vector.SyncVectorEnv` over the single env
+step for step, in both autoreset modes, including the layout of ``infos``:
+
+``AutoresetMode.NEXT_STEP`` (default)
+    The step after an episode ended resets that env and ignores its action: its
+    reward is 0, ``terminated`` and ``truncated`` are False and its row of ``infos``
+    holds the reset info (``t``, ``xe``, ``ye``, ``ze``, ``diverged``), so the reward
+    terms are masked out (``infos["_reward_tracking"][i]`` is False). The step that ends
+    an episode reports ``infos["metrics"]`` (a dict of arrays with ``_iae_xe`` ...
+    masks) with ``infos["_metrics"]`` True for the envs that ended.
+
+``AutoresetMode.SAME_STEP``
+    The step that ends an episode also resets the env: the returned observation is the
+    new episode's first; ``infos["final_obs"]`` (object array, ``None`` for the other
+    envs) holds the last observation of the episode and ``infos["final_info"]`` its
+    info (a dict of arrays with masks, including ``metrics``), with ``_final_obs`` and
+    ``_final_info`` masks. The top level of ``infos`` holds, for those envs, the new
+    episode's reset info. The keys appear only at steps where some episode ended.
+
+Every key ``k`` of ``infos`` comes with a boolean mask ``infos["_k"]`` (Gymnasium's
+vector-info convention); all arrays are fresh at every call.
+
+Actions outside the Box [-1, 1] are clipped to it (by the core, as in the single env);
+wrong shapes or dtypes raise ``ValueError`` with the expected and given shapes, and
+non-finite actions raise ``ValueError`` before any env changes.
+"""
+
+from __future__ import annotations
+
+import copy
+import operator
+from typing import Any, ClassVar, Optional, Sequence, Union
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import ArrayLike, NDArray
+
+from uuv_gym import _core
+from uuv_gym.envs import REWARD_TERMS, TrackEnv, check_action, fresh_seed
+from uuv_gym.simulate import METRIC_KEYS
+
+__all__ = [
+    "STEP_INFO_KEYS",
+    "RESET_INFO_KEYS",
+    "TrackDirectVectorEnv",
+    "TrackGainsVectorEnv",
+    "TrackResidualVectorEnv",
+    "TrackVectorEnv",
+    "check_actions",
+    "reset_batch",
+    "reset_info_rows",
+    "seed_list",
+]
+
+#: Keys of a single env's step info (besides ``metrics`` at episode end).
+STEP_INFO_KEYS: tuple[str, ...] = REWARD_TERMS + ("t", "xe", "ye", "ze", "diverged")
+#: Keys of a single env's reset info.
+RESET_INFO_KEYS: tuple[str, ...] = ("t", "xe", "ye", "ze", "diverged")
+#: Constructor arguments handled in Python (the core's error lists them too).
+VECTOR_ARGS: tuple[str, ...] = (
+    "num_envs",
+    "num_threads",
+    "autoreset_mode",
+    "render_mode",
+)
+#: Reset options handled in Python.
+VECTOR_OPTIONS: tuple[str, ...] = ("reset_mask",)
+
+_SEED_LIMIT = 2**64
+
+ObsArray = NDArray[np.float32]
+ActArray = NDArray[np.float32]
+BoolArray = NDArray[np.bool_]
+
+
+# -- helpers shared with uuv_gym.sb3 -------------------------------------------------
+
+
+def _seed(value: Any, name: str) -> int:
+    try:
+        s = operator.index(value)
+    except TypeError:
+        raise ValueError(
+            f"invalid {name}: got {value!r}; allowed: None or an integer in [0, 2**64)"
+        ) from None
+    if not 0 <= s < _SEED_LIMIT:
+        raise ValueError(f"invalid {name}: got {s}; allowed: an integer in [0, 2**64)")
+    return s
+
+
+def seed_list(seed: Any, num_envs: int) -> list[Optional[int]]:
+    """Per-env seeds of ``reset(seed=...)``.
+
+    Parameters
+    ----------
+    seed : None, int or sequence of (int or None)
+        ``None``: no reseeding; an int ``s``: env i gets ``s + i``; a sequence: one seed
+        (or ``None``) per env.
+    num_envs : int
+        Number of envs.
+
+    Returns
+    -------
+    list of (int or None)
+        One entry per env.
+
+    Raises
+    ------
+    ValueError
+        For negative seeds, seeds from ``2**64`` on, or a sequence of the wrong length.
+    """
+    if seed is None:
+        return [None] * num_envs
+    if isinstance(seed, (list, tuple, np.ndarray)):
+        seeds = list(seed)
+        if len(seeds) != num_envs:
+            raise ValueError(
+                f"invalid seed: got a sequence of length {len(seeds)}; allowed: None, "
+                f"an int, or a sequence of {num_envs} seeds (int or None)"
+            )
+        return [
+            None if s is None else _seed(s, f"seed[{i}]") for i, s in enumerate(seeds)
+        ]
+    s = _seed(seed, "seed")
+    if s + num_envs - 1 >= _SEED_LIMIT:
+        raise ValueError(
+            f"invalid seed: got {s}; allowed: seed + num_envs - 1 < 2**64 (env i is "
+            "seeded seed + i)"
+        )
+    return [s + i for i in range(num_envs)]
+
+
+def reset_batch(
+    core: _core.BatchCore,
+    seeds: Sequence[Optional[int]],
+    mask: Optional[NDArray[np.bool_]],
+    options: Optional[dict[str, Any]],
+    extra_options: Sequence[str] = VECTOR_OPTIONS,
+) -> ObsArray:
+    """Resets the envs of ``core`` selected by ``mask`` (all when None).
+
+    Envs with an int seed restart their generator from it, envs with ``None`` draw
+    their next episode. ``options`` go to the core, which validates them (an unknown
+    name raises ``ValueError`` listing the allowed ones, including ``extra_options``).
+
+    Parameters
+    ----------
+    core : BatchCore
+        The batch.
+    seeds : sequence of (int or None)
+        One entry per env.
+    mask : ndarray of bool, optional
+        Envs to reset.
+    options : dict, optional
+        Reset options for every selected env.
+    extra_options : sequence of str
+        Option names handled by the caller (listed in the core's error).
+
+    Returns
+    -------
+    ndarray of float32, shape (N, obs_dim)
+        Every env's current observation.
+    """
+    n = core.num_envs
+    sel = np.ones(n, dtype=np.bool_) if mask is None else mask
+    has_seed = np.array([s is not None for s in seeds], dtype=np.bool_)
+    extra = list(extra_options)
+    seeded = sel & has_seed
+    unseeded = sel & ~has_seed
+    obs: Optional[ObsArray] = None
+    if seeded.any():
+        filled = [0 if s is None else int(s) for s in seeds]
+        obs = core.reset(
+            seeds=filled,
+            mask=None if seeded.all() else seeded,
+            options=options,
+            extra_options=extra,
+        )
+    if unseeded.any() or obs is None:
+        obs = core.reset(
+            seeds=None,
+            mask=None if unseeded.all() else unseeded,
+            options=options,
+            extra_options=extra,
+        )
+    return obs
+
+
+check_actions = check_action
+
+
+def reset_info_rows(core: _core.BatchCore, rows: Sequence[int]) -> dict[str, list[Any]]:
+    """Reset-info values (:data:`RESET_INFO_KEYS`) of the envs ``rows``, one list per
+    key."""
+    out: dict[str, list[Any]] = {k: [] for k in RESET_INFO_KEYS}
+    for i in rows:
+        st = core.env_state(int(i))
+        for k in RESET_INFO_KEYS:
+            out[k].append(st[k])
+    return out
+
+
+def _parse_autoreset(mode: Union[str, AutoresetMode]) -> AutoresetMode:
+    allowed = (
+        "AutoresetMode.NEXT_STEP ('NextStep') or AutoresetMode.SAME_STEP ('SameStep')"
+    )
+    if isinstance(mode, AutoresetMode):
+        m = mode
+    else:
+        try:
+            m = AutoresetMode(mode)
+        except ValueError:
+            try:
+                m = AutoresetMode[str(mode).upper()]
+            except KeyError:
+                raise ValueError(
+                    f"invalid autoreset_mode: got {mode!r}; allowed: {allowed}"
+                ) from None
+    if m not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+        raise ValueError(f"invalid autoreset_mode: got {m}; allowed: {allowed}")
+    return m
+
+
+def _check_mask(mask: Any, num_envs: int) -> NDArray[np.bool_]:
+    m = np.asarray(mask)
+    if m.dtype != np.bool_ or m.shape != (num_envs,):
+        raise ValueError(
+            f'invalid options["reset_mask"]: got dtype {m.dtype} and shape {m.shape}; '
+            f"expected a bool array of shape ({num_envs},)"
+        )
+    if not m.any():
+        raise ValueError(
+            'invalid options["reset_mask"]: no env selected; expected at least one True'
+        )
+    return m.copy()
+
+
+# -- the vector env ------------------------------------------------------------------
+
+
+class TrackVectorEnv(VectorEnv[ObsArray, ActArray, NDArray[Any]]):
+    """A batch of trajectory-tracking envs in one Rust core (see the module docstring).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of envs (>= 1).
+    num_threads : int
+        Threads the core steps the envs on (1 to 1024); results do not depend on it.
+    autoreset_mode : str or AutoresetMode
+        ``NEXT_STEP`` (default) or ``SAME_STEP``; in ``metadata["autoreset_mode"]``.
+    render_mode : str or None
+        Accepted for compatibility with the single env (``"rgb_array"``, ``"human"``);
+        the vector env does not render (:meth:`render` returns None): render a single
+        env, e.g. ``gymnasium.make(id, render_mode="rgb_array")``, instead.
+    **kwargs
+        Environment arguments, as for the single env (validated by the core: unknown
+        names raise ``ValueError`` listing the allowed ones).
+
+    Notes
+    -----
+    - ``reset(seed=s)`` seeds env i with ``s + i``; a list gives one seed (or None) per
+      env. Without a seed the first reset draws from generators seeded from fresh OS
+      entropy at construction.
+    - ``reset(options={"reset_mask": m})`` resets only the envs where ``m`` (bool array
+      of shape (num_envs,)) is True and returns every env's current observation; other
+      options (``scenario``, ``path``, ``disturbance``, ``perturbation``,
+      ``initial_state``) apply to every env reset.
+    - Actions are clipped to [-1, 1]; see :func:`check_actions` for validation.
+    - Envs survive ``pickle`` and ``copy.deepcopy`` mid-episode (the core is serialised
+      whole, generators included). ``close()`` may be called more than once; ``step``
+      and ``reset`` then raise ``RuntimeError``.
+    """
+
+    metadata: dict[str, Any] = {
+        **TrackEnv.metadata,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+    #: Action mode of the class.
+    mode: ClassVar[str] = "residual"
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        num_threads: int = 1,
+        autoreset_mode: Union[str, AutoresetMode] = AutoresetMode.NEXT_STEP,
+        render_mode: Optional[str] = None,
+        **kwargs: Any,
+    ) -> None:
+        try:
+            n = operator.index(num_envs)
+        except TypeError:
+            raise ValueError(
+                f"invalid num_envs: got {num_envs!r}; allowed: an integer >= 1"
+            ) from None
+        if n < 1:
+            raise ValueError(f"invalid num_envs: got {n}; allowed: an integer >= 1")
+        try:
+            threads = operator.index(num_threads)
+        except TypeError:
+            raise ValueError(
+                f"invalid num_threads: got {num_threads!r}; allowed: an integer from 1 "
+                "to 1024"
+            ) from None
+        if not 1 <= threads <= 1024:
+            raise ValueError(
+                f"invalid num_threads: got {threads}; allowed: an integer from 1 to "
+                "1024"
+            )
+        modes = TrackEnv.metadata["render_modes"]
+        if render_mode is not None and render_mode not in modes:
+            raise ValueError(
+                f"invalid render_mode: got {render_mode!r}; allowed: None, "
+                + ", ".join(repr(m) for m in modes)
+            )
+        self.autoreset_mode = _parse_autoreset(autoreset_mode)
+        self.num_envs = n
+        self.num_threads = threads
+        self.render_mode = render_mode
+        self._kwargs: dict[str, Any] = dict(kwargs)
+        self._core: Optional[_core.BatchCore] = _core.BatchCore(
+            self.mode,
+            n,
+            dict(kwargs),
+            fresh_seed() % (_SEED_LIMIT - n),
+            threads,
+            self.autoreset_mode == AutoresetMode.SAME_STEP,
+            extra_args=list(VECTOR_ARGS),
+        )
+        core = self._core
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        low, high = core.obs_bounds()
+        self.single_observation_space = spaces.Box(low=low, high=high, dtype=np.float32)
+        self.single_action_space = spaces.Box(
+            low=-1.0, high=1.0, shape=(core.act_dim,), dtype=np.float32
+        )
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self._act_shape: tuple[int, int] = (n, core.act_dim)
+        self.closed = False
+
+    # -- Gymnasium API ----------------------------------------------------------------
+
+    def reset(
+        self,
+        *,
+        seed: Union[int, Sequence[Optional[int]], None] = None,
+        options: Optional[dict[str, Any]] = None,
+    ) -> tuple[ObsArray, dict[str, Any]]:
+        """Resets every env, or those selected by ``options["reset_mask"]``.
+
+        Parameters
+        ----------
+        seed : int, sequence of (int or None), or None
+            An int ``s`` seeds env i with ``s + i``; a sequence gives one seed per env;
+            None draws the next episode of every env's generator.
+        options : dict, optional
+            ``reset_mask`` (bool array of shape (num_envs,)) and the single env's reset
+            options, applied to every env reset.
+
+        Returns
+        -------
+        obs : ndarray of float32, shape (num_envs, obs_dim)
+            Every env's current observation.
+        infos : dict
+            Reset info (``t``, ``xe``, ``ye``, ``ze``, ``diverged``) of the envs reset,
+            with ``_key`` masks.
+
+        Raises
+        ------
+        ValueError
+            For invalid seeds, masks or options (nothing changes then).
+        """
+        core = self._live_core()
+        seeds = seed_list(seed, self.num_envs)
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(
+                f"invalid options: got {type(options).__name__}; allowed: a dict or "
+                "None"
+            )
+        opts = dict(options) if options else {}
+        mask: Optional[NDArray[np.bool_]] = None
+        if "reset_mask" in opts:
+            mask = _check_mask(opts.pop("reset_mask"), self.num_envs)
+        if seed is not None and not isinstance(seed, (list, tuple, np.ndarray)):
+            super().reset(seed=seeds[0])
+        obs = reset_batch(core, seeds, mask, opts or None)
+        rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        vals = reset_info_rows(core, rows.tolist())
+        infos: dict[str, Any] = {}
+        sel = np.zeros(self.num_envs, dtype=np.bool_)
+        sel[rows] = True
+        for k in RESET_INFO_KEYS:
+            dtype = np.bool_ if k == "diverged" else np.float64
+            arr = np.zeros(self.num_envs, dtype=dtype)
+            arr[rows] = vals[k]
+            infos[k] = arr
+            infos[f"_{k}"] = sel.copy()
+        return obs, infos
+
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[ObsArray, NDArray[np.float64], BoolArray, BoolArray, dict[str, Any]]:
+        """Steps every env (autoresetting as set by ``autoreset_mode``).
+
+        Parameters
+        ----------
+        actions : array_like, shape (num_envs, act_dim)
+            float32 (other real dtypes, e.g. float64, are cast), clipped to [-1, 1].
+
+        Returns
+        -------
+        obs : ndarray of float32, shape (num_envs, obs_dim)
+        rewards : ndarray of float64, shape (num_envs,)
+        terminations, truncations : ndarray of bool, shape (num_envs,)
+        infos : dict
+            Dict of arrays with ``_key`` masks (see the module docstring).
+
+        Raises
+        ------
+        ValueError
+            For a wrong shape or dtype, or non-finite values (then no env changes).
+        """
+        core = self._live_core()
+        a = check_actions(actions, self._act_shape)
+        obs, rewards, terminated, truncated, ci = core.step(a)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            infos = self._same_step_infos(core, ci)
+        else:
+            infos = self._next_step_infos(core, ci)
+        return obs, rewards, terminated, truncated, infos
+
+    def render(self) -> None:
+        """Does nothing and returns None: the vector env does not render.
+
+        Render a single env instead (``gymnasium.make(id, render_mode="rgb_array")``),
+        e.g. reset with the seed of the row of interest.
+        """
+        return None
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Releases the core (``close()`` may be called more than once)."""
+        self._core = None
+
+    # -- extras -----------------------------------------------------------------------
+
+    def env_state(self, i: int) -> dict[str, Any]:
+        """The core's current sample of env ``i`` (as the single env's
+        ``core_state``)."""
+        return self._live_core().env_state(i)
+
+    def __repr__(self) -> str:
+        name = type(self).__name__
+        ident = f"{self.spec.id}, " if self.spec is not None else ""
+        return (
+            f"{name}({ident}num_envs={self.num_envs}, "
+            f"autoreset_mode={self.autoreset_mode})"
+        )
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = {k: v for k, v in self.__dict__.items() if k != "_core"}
+        state["_core_bytes"] = None if self._core is None else self._core.to_bytes()
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        data = state.pop("_core_bytes")
+        self.__dict__.update(state)
+        self._core = None if data is None else _core.BatchCore.from_bytes(data)
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> TrackVectorEnv:
+        new = type(self).__new__(type(self))
+        new.__setstate__(copy.deepcopy(self.__getstate__(), memo))
+        return new
+
+    # -- internals --------------------------------------------------------------------
+
+    def _live_core(self) -> _core.BatchCore:
+        if self._core is None:
+            raise RuntimeError(f"{type(self).__name__} is closed")
+        return self._core
+
+    def _next_step_infos(
+        self, core: _core.BatchCore, ci: dict[str, NDArray[Any]]
+    ) -> dict[str, Any]:
+        n = self.num_envs
+        was_reset = ci["was_reset"]
+        ended = ci["ended"]
+        stepped = ~was_reset
+        reset_rows = np.flatnonzero(was_reset)
+        vals = reset_info_rows(core, reset_rows.tolist()) if reset_rows.size else None
+        infos: dict[str, Any] = {}
+        for k in STEP_INFO_KEYS:
+            arr = ci[k]
+            if k in RESET_INFO_KEYS:
+                if vals is not None:
+                    arr[reset_rows] = vals[k]
+                mask = np.ones(n, dtype=np.bool_)
+            else:
+                if vals is not None:
+                    arr[reset_rows] = 0
+                mask = stepped.copy()
+            if mask.any():
+                infos[k] = arr
+                infos[f"_{k}"] = mask
+        if ended.any():
+            infos["metrics"] = _metrics_info(ci["metrics"], ended)
+            infos["_metrics"] = ended.copy()
+        return infos
+
+    def _same_step_infos(
+        self, core: _core.BatchCore, ci: dict[str, NDArray[Any]]
+    ) -> dict[str, Any]:
+        n = self.num_envs
+        ended = ci["ended"]
+        infos: dict[str, Any] = {}
+        if not ended.any():
+            for k in STEP_INFO_KEYS:
+                infos[k] = ci[k]
+                infos[f"_{k}"] = np.ones(n, dtype=np.bool_)
+            return infos
+        rows = np.flatnonzero(ended)
+        final_obs = np.full(n, None, dtype=object)
+        fo = ci["final_obs"]
+        for i in rows:
+            final_obs[i] = fo[i].copy()
+        infos["final_obs"] = final_obs
+        infos["_final_obs"] = ended.copy()
+        final: dict[str, Any] = {}
+        for k in STEP_INFO_KEYS:
+            v = ci[k]
+            final[k] = np.where(ended, v, np.zeros((), dtype=v.dtype))
+            final[f"_{k}"] = ended.copy()
+        final["metrics"] = _metrics_info(ci["metrics"], ended)
+        final["_metrics"] = ended.copy()
+        infos["final_info"] = final
+        infos["_final_info"] = ended.copy()
+        vals = reset_info_rows(core, rows.tolist())
+        kept = ~ended
+        for k in STEP_INFO_KEYS:
+            arr = ci[k].copy()
+            if k in RESET_INFO_KEYS:
+                arr[rows] = vals[k]
+                mask = np.ones(n, dtype=np.bool_)
+            else:
+                arr[rows] = 0
+                mask = kept.copy()
+            if mask.any():
+                infos[k] = arr
+                infos[f"_{k}"] = mask
+        return infos
+
+
+def _metrics_info(
+    metrics: NDArray[np.float64], ended: NDArray[np.bool_]
+) -> dict[str, Any]:
+    """The ``metrics`` sub-dict of a vector info: one masked array per metric."""
+    out: dict[str, Any] = {}
+    for j, k in enumerate(METRIC_KEYS):
+        out[k] = np.where(ended, metrics[:, j], 0.0)
+        out[f"_{k}"] = ended.copy()
+    return out
+
+
+class TrackResidualVectorEnv(TrackVectorEnv):
+    """Vector ``uuv_gym/TrackResidual-v0``: residual on the baseline's input."""
+
+    mode = "residual"
+
+
+class TrackGainsVectorEnv(TrackVectorEnv):
+    """Vector ``uuv_gym/TrackGains-v0``: scheduling of the baseline's gains."""
+
+    mode = "gains"
+
+
+class TrackDirectVectorEnv(TrackVectorEnv):
+    """Vector ``uuv_gym/TrackDirect-v0``: the input itself."""
+
+    mode = "direct"
