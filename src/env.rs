@@ -757,16 +757,34 @@ fn parse_path(v: &ConfigValue) -> Result<Choice<Path>> {
             ))
         }
     };
-    // The path must have a defined tangent at all times: speed > 0 in the plane.
-    let rp = path.eval(0.0);
-    if rp.dp[0].hypot(rp.dp[1]).partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+    // The path must have a defined tangent at all times (PPG divides by the horizontal
+    // speed): every polyline segment moves horizontally, a sinusoid's lateral speed stays
+    // below its mean speed, a helix turns.
+    if min_horizontal_speed(&path).partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         return Err(CoreError::invalid(
             "options[\"path\"]",
             v,
-            "a path with non-zero horizontal speed",
+            "a path whose horizontal speed never vanishes (polyline segments with \
+             horizontal movement, sinusoid speed > |amp * omega|, helix radius * omega != 0)",
         ));
     }
     Ok(Choice::Fixed(path))
+}
+
+/// A lower bound of a path's horizontal speed over all times [m/s] (0 or negative: it
+/// can vanish).
+fn min_horizontal_speed(path: &Path) -> f64 {
+    match *path {
+        Path::PaperLine | Path::PaperCurve => 3.0,
+        Path::Polyline { n, vel, .. } => vel[..n]
+            .iter()
+            .map(|v| v[0].hypot(v[1]))
+            .fold(f64::INFINITY, f64::min),
+        Path::Sinusoid {
+            speed, amp, omega, ..
+        } => speed - (amp * omega).abs(),
+        Path::Helix { radius, omega, .. } => (radius * omega).abs(),
+    }
 }
 
 fn parse_disturbance(v: &ConfigValue) -> Result<Choice<EpisodeDisturbance>> {
@@ -1223,9 +1241,9 @@ impl Env {
         self.prev_action = [0.0; 9];
         self.done = false;
         self.diverged = !self.cl.state_valid();
-        if !self.diverged {
-            self.ev = self.cl.evaluate();
-        }
+        // The initial state is finite (validated), so the first sample can always be
+        // evaluated, also when it starts outside the envelope (u < 0).
+        self.ev = self.cl.evaluate();
         if let Some(obs) = obs {
             self.observe(p, obs);
         }
