@@ -22,7 +22,7 @@ ENV_KWARGS: dict[str, Any] = {**TRAIN_ENV, "baseline": "opsmc_do", "gain_range":
 
 
 def main() -> None:
-    p = base_parser(__doc__.splitlines()[0], timesteps=600_000, n_envs=16)
+    p = base_parser(__doc__.splitlines()[0], timesteps=2_000_000, n_envs=16)
     args = p.parse_args()
     model_kwargs: dict[str, Any] = dict(
         n_steps=256, batch_size=512, n_epochs=10, learning_rate=3e-4, gamma=0.99,

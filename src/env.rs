@@ -192,7 +192,7 @@ impl Default for RewardWeights {
         RewardWeights {
             xe: 0.01,
             ye: 0.05,
-            ze: 0.05,
+            ze: 0.5,
             effort: 0.05,
             action: 0.05,
             termination: 100.0,
@@ -1317,6 +1317,11 @@ impl Env {
             if j > 0 || reevaluate {
                 self.ev = self.cl.evaluate();
             }
+            // The error bounds end the episode at the first control sample beyond them,
+            // like the validity envelope (so the decision period does not matter).
+            if out_of_bounds(&self.ev, p) {
+                break;
+            }
             let s = self.cl.advance(&self.ev, input);
             if self.process.active() {
                 self.process.update(dt, &mut self.rng);
@@ -1333,8 +1338,7 @@ impl Env {
         let mut out_of_bounds = false;
         if !self.diverged && self.cl.state_valid() {
             self.ev = self.cl.evaluate();
-            let g = &self.ev.sample.guidance;
-            out_of_bounds = g.ye.abs() > p.max_cross_track || g.ze.abs() > p.max_depth_error;
+            out_of_bounds = self::out_of_bounds(&self.ev, p);
         } else {
             self.diverged = true;
         }
@@ -1430,6 +1434,13 @@ impl Env {
             i += 1;
         }
     }
+}
+
+/// Whether a sample is beyond the termination bounds on |y_e| and |z_e|.
+#[inline]
+fn out_of_bounds(ev: &Evaluation, p: &EnvParams) -> bool {
+    let g = &ev.sample.guidance;
+    g.ye.abs() > p.max_cross_track || g.ze.abs() > p.max_depth_error
 }
 
 fn draw_perturbation(p: f64, rng: &mut Xoshiro256PlusPlus) -> Perturbation {

@@ -185,7 +185,7 @@ fn from_map_defaults() {
                 p.reward.action,
                 p.reward.termination
             ],
-            [0.01, 0.05, 0.05, 0.05, 0.05, 100.0]
+            [0.01, 0.05, 0.5, 0.05, 0.05, 100.0]
         );
         assert_eq!(p.max_cross_track, 500.0);
         assert_eq!(p.max_depth_error, 100.0);

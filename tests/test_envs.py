@@ -337,7 +337,7 @@ def test_info_has_every_reward_term_and_reward_is_their_sum(env_id: str) -> None
 def test_reward_weights_scale_the_terms() -> None:
     base = TrackResidualEnv(scenario="paper-line")
     heavy = TrackResidualEnv(
-        scenario="paper-line", w_xe=0.02, w_ye=0.1, w_ze=0.1, w_effort=0.1, w_action=0.1
+        scenario="paper-line", w_xe=0.02, w_ye=0.1, w_ze=1.0, w_effort=0.1, w_action=0.1
     )
     a = np.array([0.5, -0.5, 0.25], np.float32)
     base.reset(seed=0)

@@ -61,6 +61,10 @@ SUBCOMMANDS: dict[str, Subcommand] = {
         "uuv_gym.perf",
         "benchmark the simulation core",
     ),
+    "bench": Subcommand(
+        "uuv_gym.bench",
+        "evaluate controllers and trained policies on named, seeded test suites",
+    ),
 }
 
 

@@ -176,7 +176,8 @@ class TrackEnv(gym.Env[ObsType, ActType]):
     IAE and ISV (Eq. 28):
 
     - ``reward_tracking`` = -(w_xe |x_e| + w_ye |y_e| + w_ze |z_e|), defaults 0.01, 0.05,
-      0.05 per m;
+      0.5 per m (depth errors are an order of magnitude smaller than the others under
+      the baseline, so they weigh more per metre);
     - ``reward_effort`` = -w_effort * sum_i (tau_i / 5e3)^2, default 0.05;
     - ``reward_action`` = -w_action * mean_i a_i^2 (residual and gains modes), default
       0.05;
@@ -203,7 +204,8 @@ class TrackEnv(gym.Env[ObsType, ActType]):
 
     - Termination: the state leaves the validity envelope of the model (u < 0 or a
       non-finite state; ``info["diverged"]``), or |y_e| > ``max_cross_track`` (500 m) or
-      |z_e| > ``max_depth_error`` (100 m).
+      |z_e| > ``max_depth_error`` (100 m), at the first control sample where it happens
+      (also inside a decision).
     - Truncation: ``max_episode_steps`` decisions (600) for random scenarios; the paper
       scenarios run their full 3000 s. (The env truncates itself; ``gym.make(...,
       max_episode_steps=N)`` adds Gymnasium's TimeLimit on top, which can only shorten
@@ -241,7 +243,7 @@ class TrackEnv(gym.Env[ObsType, ActType]):
     | max_along_offset, max_cross_offset, max_depth_offset | float | 20, 50, 10 | initial offsets [m] |
     | max_heading_error | float | pi/4 | initial heading error [rad] |
     | speed_range | 2 floats | (3, 7) | initial surge speed [m/s] |
-    | w_xe, w_ye, w_ze, w_effort, w_action, w_termination | float | 0.01, 0.05, 0.05, 0.05, 0.05, 100 | reward weights |
+    | w_xe, w_ye, w_ze, w_effort, w_action, w_termination | float | 0.01, 0.05, 0.5, 0.05, 0.05, 100 | reward weights |
     | max_cross_track, max_depth_error | float | 500, 100 | termination bounds [m] |
     | dt, n_sub, guidance, derivative, observer_gains, gains, opsmc_weights | | SPEC | as in ``simulate`` |
     | render_mode | str or None | None | "rgb_array" or "human" |
