@@ -24,7 +24,7 @@ from common import TRAIN_ENV, base_parser, train
 ENV_KWARGS: dict[str, Any] = {**TRAIN_ENV, "baseline": "opsmc_do", "residual_scale": 2000.0}
 
 #: Budgets (env steps) that finish within 20 minutes on 2 cores.
-BUDGET = {"ppo": 2_000_000, "sac": 300_000}
+BUDGET = {"ppo": 2_000_000, "sac": 400_000}
 
 
 def main() -> None:
@@ -43,8 +43,8 @@ def main() -> None:
         if args.n_envs == 16:
             args.n_envs = 4
         model_kwargs = dict(
-            learning_rate=3e-4, buffer_size=300_000, batch_size=256, gamma=0.99, tau=0.005,
-            train_freq=4, gradient_steps=2, learning_starts=10_000, ent_coef="auto_0.01",
+            learning_rate=3e-4, buffer_size=400_000, batch_size=256, gamma=0.99, tau=0.005,
+            train_freq=4, gradient_steps=2, learning_starts=5_000,
             policy_kwargs=dict(net_arch=[64, 64], log_std_init=-2.0),
         )
     name = args.name or f"residual_{args.algo}"

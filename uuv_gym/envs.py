@@ -8,7 +8,6 @@ run), builds the spaces from the core's declared bounds, turns the core's output
 
 from __future__ import annotations
 
-import copy
 from typing import Any, ClassVar, Optional, SupportsFloat
 
 import gymnasium as gym
@@ -17,6 +16,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from uuv_gym import _core
+from uuv_gym._pickle import CorePickle
 from uuv_gym.render import TrackCanvas
 from uuv_gym.simulate import METRIC_KEYS
 
@@ -98,7 +98,7 @@ def check_action(action: Any, shape: tuple[int, ...]) -> NDArray[np.float32]:
     return np.ascontiguousarray(a64, dtype=np.float32)
 
 
-class TrackEnv(gym.Env[ObsType, ActType]):
+class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
     """Trajectory tracking of the NPS AUV II with the paper's guidance and control.
 
     ## Description
@@ -259,6 +259,7 @@ class TrackEnv(gym.Env[ObsType, ActType]):
     }
     #: Action mode of the class.
     mode: ClassVar[str] = "residual"
+    _transient: ClassVar[tuple[str, ...]] = ("_human",)
 
     def __init__(self, render_mode: Optional[str] = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -397,30 +398,13 @@ class TrackEnv(gym.Env[ObsType, ActType]):
             self._human = None
         self._closed = True
 
-    # -- state of the core, pickling -----------------------------------------------------
+    # -- state of the core -----------------------------------------------------
 
     def core_state(self) -> dict[str, Any]:
         """The current sample of the core: ``state`` (x, y, z, psi, u, v, w, r), ``t``,
         ``k``, ``p_d``, errors, ``tau_base``, ``fhat``, ``metrics`` and episode counters.
         """
         return self._core.env_state(0)
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = {k: v for k, v in self.__dict__.items() if k not in ("_core", "_human")}
-        state["_core_bytes"] = self._core.to_bytes()
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        state = dict(state)
-        core = _core.BatchCore.from_bytes(state.pop("_core_bytes"))
-        self.__dict__.update(state)
-        self._core = core
-        self._human = None
-
-    def __deepcopy__(self, memo: dict[int, Any]) -> "TrackEnv":
-        new = type(self).__new__(type(self))
-        new.__setstate__(copy.deepcopy(self.__getstate__(), memo))
-        return new
 
     # -- helpers -----------------------------------------------------------------------------
 

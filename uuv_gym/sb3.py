@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from uuv_gym import _core
+from uuv_gym._pickle import CorePickle
 from uuv_gym.envs import MODES, TrackEnv, fresh_seed
 from uuv_gym.simulate import METRIC_KEYS
 from uuv_gym.vector import (
@@ -116,7 +117,7 @@ def make_vec_env(
     return env
 
 
-class TrackVecEnv(VecEnv):
+class TrackVecEnv(CorePickle, VecEnv):
     """SB3 VecEnv over one :class:`uuv_gym._core.BatchCore` (see the module docstring).
 
     Parameters
@@ -368,24 +369,6 @@ class TrackVecEnv(VecEnv):
     def render(self, mode: Optional[str] = None) -> Optional[NDArray[Any]]:
         """Returns None: the VecEnv does not render (render a single env instead)."""
         return None
-
-    # -- pickling ---------------------------------------------------------------------
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = {k: v for k, v in self.__dict__.items() if k != "_core"}
-        state["_core_bytes"] = None if self._core is None else self._core.to_bytes()
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        state = dict(state)
-        data = state.pop("_core_bytes")
-        self.__dict__.update(state)
-        self._core = None if data is None else _core.BatchCore.from_bytes(data)
-
-    def __deepcopy__(self, memo: dict[int, Any]) -> TrackVecEnv:
-        new = type(self).__new__(type(self))
-        new.__setstate__(copy.deepcopy(self.__getstate__(), memo))
-        return new
 
     def __repr__(self) -> str:
         ident = self.spec.id if self.spec is not None else self.mode

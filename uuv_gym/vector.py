@@ -37,7 +37,6 @@ non-finite actions raise ``ValueError`` before any env changes.
 
 from __future__ import annotations
 
-import copy
 import operator
 from typing import Any, ClassVar, Optional, Sequence, Union
 
@@ -48,6 +47,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
 from uuv_gym import _core
+from uuv_gym._pickle import CorePickle
 from uuv_gym.envs import REWARD_TERMS, TrackEnv, check_action, fresh_seed
 from uuv_gym.simulate import METRIC_KEYS
 
@@ -250,7 +250,7 @@ def _check_mask(mask: Any, num_envs: int) -> NDArray[np.bool_]:
 # -- the vector env ------------------------------------------------------------------
 
 
-class TrackVectorEnv(VectorEnv[ObsArray, ActArray, NDArray[Any]]):
+class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
     """A batch of trajectory-tracking envs in one Rust core (see the module docstring).
 
     Parameters
@@ -469,22 +469,6 @@ class TrackVectorEnv(VectorEnv[ObsArray, ActArray, NDArray[Any]]):
             f"{name}({ident}num_envs={self.num_envs}, "
             f"autoreset_mode={self.autoreset_mode})"
         )
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = {k: v for k, v in self.__dict__.items() if k != "_core"}
-        state["_core_bytes"] = None if self._core is None else self._core.to_bytes()
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        state = dict(state)
-        data = state.pop("_core_bytes")
-        self.__dict__.update(state)
-        self._core = None if data is None else _core.BatchCore.from_bytes(data)
-
-    def __deepcopy__(self, memo: dict[int, Any]) -> TrackVectorEnv:
-        new = type(self).__new__(type(self))
-        new.__setstate__(copy.deepcopy(self.__getstate__(), memo))
-        return new
 
     # -- internals --------------------------------------------------------------------
 
