@@ -24,7 +24,7 @@ from common import TRAIN_ENV, base_parser, train
 ENV_KWARGS: dict[str, Any] = {**TRAIN_ENV, "baseline": "opsmc_do", "residual_scale": 2000.0}
 
 #: Budgets (env steps) that finish within 20 minutes on 2 cores.
-BUDGET = {"ppo": 2_000_000, "sac": 400_000}
+BUDGET = {"ppo": 2_000_000, "sac": 300_000}
 
 
 def main() -> None:
@@ -33,6 +33,7 @@ def main() -> None:
     args = p.parse_args()
     if args.timesteps <= 0:
         args.timesteps = BUDGET[args.algo]
+    env_kwargs = dict(ENV_KWARGS)
     if args.algo == "ppo":
         model_kwargs: dict[str, Any] = dict(
             n_steps=256, batch_size=512, n_epochs=10, learning_rate=3e-4, gamma=0.99,
@@ -43,12 +44,12 @@ def main() -> None:
         if args.n_envs == 16:
             args.n_envs = 4
         model_kwargs = dict(
-            learning_rate=3e-4, buffer_size=400_000, batch_size=256, gamma=0.99, tau=0.005,
-            train_freq=4, gradient_steps=2, learning_starts=5_000,
+            learning_rate=3e-4, buffer_size=200_000, batch_size=256, gamma=0.99, tau=0.005,
+            train_freq=4, gradient_steps=2, learning_starts=2_000,
             policy_kwargs=dict(net_arch=[64, 64], log_std_init=-2.0),
         )
     name = args.name or f"residual_{args.algo}"
-    train(args.algo, "uuv_gym/TrackResidual-v0", ENV_KWARGS, args, model_kwargs, name)
+    train(args.algo, "uuv_gym/TrackResidual-v0", env_kwargs, args, model_kwargs, name)
 
 
 if __name__ == "__main__":

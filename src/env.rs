@@ -1322,16 +1322,14 @@ impl Env {
             if out_of_bounds(&self.ev, p) {
                 break;
             }
-            let s = self.cl.advance(&self.ev, input);
+            let (tau, _) = self.cl.apply(&self.ev, input);
             if self.process.active() {
                 self.process.update(dt, &mut self.rng);
                 self.cl.disturbance_mut().bias = self.process.bias();
             }
-            let g = &s.guidance;
+            let g = &self.ev.sample.guidance;
             track += w.xe * g.xe.abs() + w.ye * g.ye.abs() + w.ze * g.ze.abs();
-            effort += (0..3)
-                .map(|i| (s.tau[i] / TAU_SCALE[i]).powi(2))
-                .sum::<f64>();
+            effort += (0..3).map(|i| (tau[i] / TAU_SCALE[i]).powi(2)).sum::<f64>();
             n += 1;
         }
         self.steps += 1;

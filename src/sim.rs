@@ -525,6 +525,15 @@ impl ClosedLoop {
     #[inline]
     pub fn advance(&mut self, ev: &Evaluation, input: Input) -> Sample {
         let mut smp = ev.sample;
+        (smp.tau, smp.f) = self.apply(ev, input);
+        smp
+    }
+
+    /// [`ClosedLoop::advance`] without building the sample: returns the applied input
+    /// and the true disturbance at t_k (the rest is in `ev.sample`).
+    #[inline]
+    pub fn apply(&mut self, ev: &Evaluation, input: Input) -> ([f64; 3], [f64; 4]) {
+        let smp = &ev.sample;
         if self.derivative == DerivativeMode::Filter && self.k == 0 {
             self.x[FIL] = smp.refs.psi;
             self.x[FIL + 1] = 0.0;
@@ -534,14 +543,14 @@ impl ClosedLoop {
         self.diff = ev.diff_next;
         self.opsmc.commit(smp.tau_base);
         let o = ev.tau_opt;
-        smp.tau = match input {
+        let tau = match input {
             Input::Residual(d) => saturate([o[0] + d[0], o[1] + d[1], o[2] + d[2]], self.limits),
             Input::Direct(tau) => saturate(tau, self.limits),
         };
-        self.metrics.add(&smp.guidance, &smp.tau, self.dt);
-        smp.f = self.integrate(smp.t, &smp.tau, ev.psi_cmd, smp.guidance.u_d);
+        self.metrics.add(&smp.guidance, &tau, self.dt);
+        let f = self.integrate(smp.t, &tau, ev.psi_cmd, smp.guidance.u_d);
         self.k += 1;
-        smp
+        (tau, f)
     }
 
     /// Integrates the augmented ODE over [t, t + dt] under zero-order hold; returns f(t).
