@@ -1250,6 +1250,13 @@ impl Env {
         Ok(())
     }
 
+    /// Time [s], errors (x_e, y_e, z_e) [m] and envelope flag of the current sample
+    /// (after a reset: the episode's first).
+    pub fn first_sample(&self) -> (f64, [f64; 3], bool) {
+        let g = &self.ev.sample.guidance;
+        (self.cl.t(), [g.xe, g.ye, g.ze], self.diverged)
+    }
+
     /// Whether the episode has ended (terminated or truncated).
     pub fn done(&self) -> bool {
         self.done

@@ -323,6 +323,12 @@ fn out_dict<'py>(
     d.set_item("diverged", bcol(&|o| o.info.diverged))?;
     d.set_item("ended", bcol(&|o| o.ended))?;
     d.set_item("was_reset", bcol(&|o| o.was_reset))?;
+    // The new episode's first sample where this step reset an env.
+    d.set_item("reset_t", col(&|o| o.reset_info.0))?;
+    d.set_item("reset_xe", col(&|o| o.reset_info.1[0]))?;
+    d.set_item("reset_ye", col(&|o| o.reset_info.1[1]))?;
+    d.set_item("reset_ze", col(&|o| o.reset_info.1[2]))?;
+    d.set_item("reset_diverged", bcol(&|o| o.reset_info.2))?;
     let mut m = Vec::with_capacity(n * 6);
     for o in out {
         m.extend_from_slice(&o.info.metrics.iae);

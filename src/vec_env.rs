@@ -30,6 +30,10 @@ pub struct EnvOut {
     /// The episode ended at this step (same-step mode: the final observation is in
     /// `final_obs` and the returned observation is the new episode's first).
     pub ended: bool,
+    /// Where this step reset the env (`was_reset`, or `ended` in same-step mode): the new
+    /// episode's first sample, time t [s], errors (x_e, y_e, z_e) [m], outside the
+    /// envelope.
+    pub reset_info: (f64, [f64; 3], bool),
 }
 
 /// A batch of environments with shared parameters.
@@ -323,6 +327,7 @@ fn step_one(
                     },
                     was_reset: true,
                     ended: false,
+                    reset_info: env.first_sample(),
                 };
                 return;
             }
@@ -332,19 +337,23 @@ fn step_one(
                 info,
                 was_reset: false,
                 ended: *needs_reset,
+                reset_info: Default::default(),
             };
         }
         Autoreset::SameStep => {
             let info = env.step(params, action, obs);
             let ended = info.terminated || info.truncated;
+            let mut reset_info = Default::default();
             if ended {
                 final_obs.copy_from_slice(obs);
                 let _ = env.reset(params, None, &defaults, Some(obs));
+                reset_info = env.first_sample();
             }
             *out = EnvOut {
                 info,
                 was_reset: false,
                 ended,
+                reset_info,
             };
         }
     }

@@ -283,7 +283,7 @@ class TrackVecEnv(CorePickle, VecEnv):
         if rows.size:
             final_obs = ci["final_obs"]
             metrics = ci["metrics"]
-            vals = reset_info_rows(core, rows.tolist())
+            vals = reset_info_rows(core, rows.tolist(), ci)
             for j, i in enumerate(rows.tolist()):
                 infos[i]["terminal_observation"] = final_obs[i].copy()
                 infos[i]["metrics"] = dict(zip(METRIC_KEYS, metrics[i].tolist()))

@@ -201,9 +201,16 @@ def reset_batch(
 check_actions = check_action
 
 
-def reset_info_rows(core: _core.BatchCore, rows: Sequence[int]) -> dict[str, list[Any]]:
+def reset_info_rows(
+    core: _core.BatchCore,
+    rows: Sequence[int],
+    step_info: Optional[dict[str, NDArray[Any]]] = None,
+) -> dict[str, list[Any]]:
     """Reset-info values (:data:`RESET_INFO_KEYS`) of the envs ``rows``, one list per
-    key."""
+    key: from a step's core info (its ``reset_*`` arrays, for the envs that step reset)
+    or, after :meth:`reset`, from the core's state of each env."""
+    if step_info is not None:
+        return {k: step_info[f"reset_{k}"][list(rows)].tolist() for k in RESET_INFO_KEYS}
     out: dict[str, list[Any]] = {k: [] for k in RESET_INFO_KEYS}
     for i in rows:
         st = core.env_state(int(i))
@@ -485,7 +492,7 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
         ended = ci["ended"]
         stepped = ~was_reset
         reset_rows = np.flatnonzero(was_reset)
-        vals = reset_info_rows(core, reset_rows.tolist()) if reset_rows.size else None
+        vals = reset_info_rows(core, reset_rows.tolist(), ci) if reset_rows.size else None
         infos: dict[str, Any] = {}
         for k in STEP_INFO_KEYS:
             arr = ci[k]
@@ -532,7 +539,7 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
         final["_metrics"] = ended.copy()
         infos["final_info"] = final
         infos["_final_info"] = ended.copy()
-        vals = reset_info_rows(core, rows.tolist())
+        vals = reset_info_rows(core, rows.tolist(), ci)
         kept = ~ended
         for k in STEP_INFO_KEYS:
             arr = ci[k].copy()
