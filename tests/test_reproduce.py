@@ -231,3 +231,16 @@ def test_percent_change_helper() -> None:
     assert reproduce.percent_change(1.0, 0.0) is None
     assert math.isclose(reproduce.percent_change(3.05e4, 3.63e4) or 0.0, -15.977961,
                         rel_tol=1e-6)
+
+
+def test_perf_quick_runs_and_writes_json(tmp_path: Path) -> None:
+    """``uuv-gym perf --quick`` runs every section and writes its JSON (no timing is
+    asserted: the numbers are only checked to be positive)."""
+    from uuv_gym.cli import main
+
+    out = tmp_path / "perf.json"
+    assert main(["perf", "--quick", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["sim"]["ms_per_run"] > 0 and data["sim"]["speedup"] > 0
+    assert all(v > 0 for row in data["env"]["native"].values() for v in row.values())
+    assert data["env"]["single_0p1"] > 0 and data["env"]["bytes_per_env"] > 0

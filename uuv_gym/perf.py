@@ -29,6 +29,7 @@ import time
 from typing import Any, Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["add_arguments", "run", "cpu_name", "bench_sim", "bench_env"]
 
@@ -107,37 +108,35 @@ def bench_sim(repeats: int = 11, ref_seconds: float = 30.0) -> dict[str, float]:
     }
 
 
+def _steps_per_s(step: Callable[[NDArray[np.float32]], Any], n: int, seconds: float) -> float:
+    """Env steps per second of ``step`` (one call steps ``n`` envs) over at least
+    ``seconds``, with small random residual actions, after one warm-up call."""
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.1, 0.1, size=(8, n, 3)).astype(np.float32)
+    step(actions[0])
+    steps, t0 = 0, time.perf_counter()
+    while True:
+        step(actions[steps % 8])
+        steps += 1
+        el = time.perf_counter() - t0
+        if el >= seconds and steps >= 3:
+            return steps * n / el
+
+
 def _vector_steps_per_s(n: int, threads: int, seconds: float) -> float:
     from uuv_gym._core import BatchCore
 
     core = BatchCore("residual", n, {}, 0, num_threads=threads)
     core.reset(seeds=list(range(n)))
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-0.1, 0.1, size=(8, n, 3)).astype(np.float32)
-    core.step(actions[0])
-    steps, t0 = 0, time.perf_counter()
-    while True:
-        core.step(actions[steps % 8])
-        steps += 1
-        el = time.perf_counter() - t0
-        if el >= seconds and steps >= 3:
-            return steps * n / el
+    return _steps_per_s(core.step, n, seconds)
 
 
 def _python_vector_steps_per_s(make: Callable[[], Any], n: int, seconds: float) -> float:
     env = make()
     env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-0.1, 0.1, size=(8, n, 3)).astype(np.float32)
-    env.step(actions[0])
-    steps, t0 = 0, time.perf_counter()
-    while True:
-        env.step(actions[steps % 8])
-        steps += 1
-        el = time.perf_counter() - t0
-        if el >= seconds and steps >= 3:
-            env.close()
-            return steps * n / el
+    rate = _steps_per_s(env.step, n, seconds)
+    env.close()
+    return rate
 
 
 def bench_env(seconds: float = 1.0, sizes: tuple[int, ...] = (1, 16, 256, 4096),
@@ -202,6 +201,7 @@ def bench_env(seconds: float = 1.0, sizes: tuple[int, ...] = (1, 16, 256, 4096),
         "ratio_256_2threads": native[2].get(256, float("nan")) / sync,
         "single_0p1": single,
         "bytes_per_env": bytes_per_env,
+        "memory_envs": memory_envs,
     }
     return out
 
@@ -266,10 +266,11 @@ def run(args: argparse.Namespace) -> int:
         print("  threads " + "".join(f"{'N=' + str(n):>12}" for n in sizes))
         for th, row in e["native"].items():
             print(f"  {th:7d} " + "".join(f"{row[n]:12.0f}" for n in sizes))
-        print(f"SyncVectorEnv of the single env, N=256: {e['sync_256']:.0f} steps/s; "
-              f"native N=256, 2 threads is {e['ratio_256_2threads']:.0f}x faster")
+        ratio = e["ratio_256_2threads"]
+        tail = (f"; native N=256, 2 threads is {ratio:.0f}x faster" if ratio == ratio else "")
+        print(f"SyncVectorEnv of the single env, N=256: {e['sync_256']:.0f} steps/s{tail}")
         print(f"gym.make single env, 0.1-s decisions: {e['single_0p1']:.0f} steps/s")
-        print(f"memory per env (batch of 100 000): {e['bytes_per_env']:.0f} bytes")
+        print(f"memory per env (batch of {e['memory_envs']}): {e['bytes_per_env']:.0f} bytes")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(results, f, indent=2, default=str)
