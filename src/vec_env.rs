@@ -5,7 +5,6 @@
 //!
 //! The physics is the paper's closed loop of [`crate::sim`] (Eqs. 2-28), unchanged.
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::env::{Env, EnvParams, ResetOptions, StepInfo};
@@ -19,6 +18,19 @@ pub enum Autoreset {
     /// The step that ends the episode resets it and reports the final observation apart.
     SameStep,
 }
+
+/// Batches smaller than this step on the calling thread whatever `num_threads` is.
+pub const PARALLEL_MIN_ENVS: usize = 64;
+
+/// One thread's contiguous share of a batched step: envs, their reset flags, actions,
+/// observations, final observations and outcomes.
+type Part<'a> = (
+    (
+        (((&'a mut [Env], &'a mut [bool]), &'a [f32]), &'a mut [f32]),
+        &'a mut [f32],
+    ),
+    &'a mut [EnvOut],
+);
 
 /// Per-env outcome of one batched step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -96,7 +108,7 @@ impl Batch {
         }
         if self.pool.is_none() && self.num_threads > 1 {
             self.pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(self.num_threads)
+                .num_threads(self.num_threads - 1)
                 .build()
                 .ok()
                 .map(std::sync::Arc::new);
@@ -142,17 +154,6 @@ impl Batch {
     /// Action dimension.
     pub fn act_dim(&self) -> usize {
         self.params.mode.act_dim()
-    }
-
-    fn run<F>(&mut self, f: F)
-    where
-        F: FnOnce(&mut Self) + Send,
-    {
-        self.ensure_pool();
-        match self.pool.clone() {
-            Some(pool) if self.envs.len() > 1 => pool.install(|| f(self)),
-            _ => f(self),
-        }
     }
 
     /// Resets the envs selected by `mask` (all when `None`) with `options`; `seeds`, when
@@ -248,10 +249,9 @@ impl Batch {
         }
         let autoreset = self.autoreset;
         let params = self.params;
-        let min_len = (n / (8 * self.num_threads.max(1))).max(1);
-        if self.num_threads == 1 || n == 1 {
-            // One thread: plain iteration, no pool (rayon's global pool would use every
-            // core).
+        if self.num_threads == 1 || n < PARALLEL_MIN_ENVS {
+            // One thread, or too little work to repay waking another (an env step costs
+            // about 5 us, a wake-up tens of us): plain iteration on the calling thread.
             for (((((env, needs), act), o), fo), res) in self
                 .envs
                 .iter_mut()
@@ -265,18 +265,42 @@ impl Batch {
             }
             return Ok(());
         }
-        self.run(move |b: &mut Batch| {
-            b.envs
-                .par_iter_mut()
-                .zip(b.needs_reset.par_iter_mut())
-                .zip(actions.par_chunks(a))
-                .zip(obs.par_chunks_mut(d))
-                .zip(final_obs.par_chunks_mut(d))
-                .zip(out.par_iter_mut())
-                .with_min_len(min_len)
-                .for_each(|(((((env, needs), act), o), fo), res)| {
-                    step_one(&params, autoreset, env, needs, act, o, fo, res);
-                });
+        // The calling thread steps the first of `num_threads` contiguous chunks itself
+        // and the pool's `num_threads - 1` workers the others: no hand-off of the whole
+        // call to the pool and back (each costs a thread wake-up).
+        self.ensure_pool();
+        let Some(pool) = self.pool.clone() else {
+            unreachable!("ensure_pool builds a pool for num_threads > 1")
+        };
+        let chunk = n.div_ceil(self.num_threads);
+        let mut parts = self
+            .envs
+            .chunks_mut(chunk)
+            .zip(self.needs_reset.chunks_mut(chunk))
+            .zip(actions.chunks(chunk * a))
+            .zip(obs.chunks_mut(chunk * d))
+            .zip(final_obs.chunks_mut(chunk * d))
+            .zip(out.chunks_mut(chunk));
+        let first = parts.next();
+        let run = move |(((((envs, needs), act), o), fo), res): Part<'_>| {
+            for (((((env, nr), ac), ob), fob), r) in envs
+                .iter_mut()
+                .zip(needs.iter_mut())
+                .zip(act.chunks(a))
+                .zip(o.chunks_mut(d))
+                .zip(fo.chunks_mut(d))
+                .zip(res.iter_mut())
+            {
+                step_one(&params, autoreset, env, nr, ac, ob, fob, r);
+            }
+        };
+        pool.in_place_scope(|scope| {
+            for part in parts {
+                scope.spawn(move |_| run(part));
+            }
+            if let Some(part) = first {
+                run(part);
+            }
         });
         Ok(())
     }

@@ -754,6 +754,21 @@ fn short_random(mode: ActionMode) -> EnvParams {
 }
 
 #[test]
+fn large_batch_is_independent_of_thread_count() {
+    // Above PARALLEL_MIN_ENVS, so the pool really splits the batch (with 3 threads into
+    // uneven chunks: 34 + 34 + 33).
+    let n = uuv_gym::vec_env::PARALLEL_MIN_ENVS + 37;
+    for autoreset in [Autoreset::NextStep, Autoreset::SameStep] {
+        let p = short_random(ActionMode::Residual);
+        let one = batch_run(p, n, 500, autoreset, 1, 20);
+        for threads in [2, 3, 4] {
+            let other = batch_run(p, n, 500, autoreset, threads, 20);
+            assert!(one == other, "{autoreset:?}: 1 vs {threads} threads");
+        }
+    }
+}
+
+#[test]
 fn batch_is_independent_of_thread_count() {
     for mode in MODES {
         for autoreset in [Autoreset::NextStep, Autoreset::SameStep] {

@@ -456,3 +456,24 @@ def test_render_returns_none() -> None:
     env.reset(seed=0)
     assert env.render_mode == "rgb_array"
     assert env.render() is None  # type: ignore[func-returns-value]
+
+
+def test_large_batch_threads_match_one_thread() -> None:
+    """Above the core's parallel threshold (64 envs) the threads really split the batch;
+    the result is bitwise that of one thread."""
+    runs = []
+    for threads in (1, 2):
+        env = gym.make_vec("uuv_gym/TrackResidual-v0", num_envs=70, num_threads=threads,
+                           max_episode_steps=4)
+        obs, _ = env.reset(seed=9)
+        rec = [obs]
+        rng = np.random.default_rng(0)
+        for _ in range(6):
+            obs, rew, term, trunc, _ = env.step(
+                rng.uniform(-1, 1, size=(70, 3)).astype(np.float32)
+            )
+            rec += [obs, rew, term, trunc]
+        env.close()
+        runs.append(rec)
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
