@@ -566,13 +566,20 @@ impl ClosedLoop {
         let mut k3 = [0.0; N_AUG];
         let mut k4 = [0.0; N_AUG];
         let mut xs = [0.0; N_AUG];
+        let psi_k = x[PSI];
+        let (s_k, c_k) = psi_k.sin_cos();
         for _ in 0..self.n_sub {
             cur.advance(&self.dist);
             let f_mid = cur.value(&self.dist);
             cur.advance(&self.dist);
             let f_end = cur.value(&self.dist);
             let psi0 = x[PSI];
-            let (s0, c0) = psi0.sin_cos();
+            // One sin/cos per control period; the later steps rotate from it.
+            let (s0, c0) = if psi0 == psi_k {
+                (s_k, c_k)
+            } else {
+                sin_cos_near(psi0, psi_k, s_k, c_k)
+            };
             self.deriv(&x, (s0, c0), tau, psi_cmd, u_cmd, &f_start, &mut k1);
             for i in 0..N_AUG {
                 xs[i] = x[i] + 0.5 * h * k1[i];
