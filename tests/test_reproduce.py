@@ -243,4 +243,5 @@ def test_perf_quick_runs_and_writes_json(tmp_path: Path) -> None:
     data = json.loads(out.read_text())
     assert data["sim"]["ms_per_run"] > 0 and data["sim"]["speedup"] > 0
     assert all(v > 0 for row in data["env"]["native"].values() for v in row.values())
-    assert data["env"]["single_0p1"] > 0 and data["env"]["bytes_per_env"] > 0
+    # Resident-set growth: 0 is possible for the small quick batch (reused free pages).
+    assert data["env"]["single_0p1"] > 0 and data["env"]["bytes_per_env"] >= 0
