@@ -121,16 +121,6 @@ impl Disturbance {
         }
     }
 
-    /// Multiplies every sinusoid amplitude by `k` (the bias is left alone).
-    pub fn scale(&mut self, k: f64) {
-        for j in 0..self.n {
-            for ch in 0..4 {
-                self.a[j][ch] *= k;
-                self.b[j][ch] *= k;
-            }
-        }
-    }
-
     /// f(t), evaluated directly.
     pub fn eval(&self, t: f64) -> [f64; 4] {
         let mut f = self.bias;

@@ -1107,6 +1107,9 @@ pub struct StepInfo {
     pub errors: [f64; 3],
     /// Episode metrics so far (Eq. 28 over the samples stepped).
     pub metrics: Metrics,
+    /// Control samples of the episode so far whose applied input was at an actuator
+    /// limit in some channel (0 without limits).
+    pub saturated: u64,
 }
 
 /// One vehicle's episode.
@@ -1121,14 +1124,15 @@ pub struct Env {
     prev_action: [f64; 9],
     done: bool,
     diverged: bool,
-    paper: bool,
+    saturated: u64,
 }
 
 impl Env {
     /// A new env, reset with `seed`.
     pub fn new(p: &EnvParams, seed: u64) -> Result<Self> {
-        let rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        let (cl, process, paper) = Self::draw(p, &ResetOptions::default(), &mut rng.clone())?;
+        let o = ResetOptions::default();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let (cl, process) = Self::draw(p, &o, &mut rng)?;
         let mut env = Env {
             ev: cl.evaluate(),
             cl,
@@ -1139,9 +1143,9 @@ impl Env {
             prev_action: [0.0; 9],
             done: false,
             diverged: false,
-            paper,
+            saturated: 0,
         };
-        env.reset(p, Some(seed), &ResetOptions::default(), None)?;
+        env.start(p, &o);
         Ok(env)
     }
 
@@ -1149,11 +1153,10 @@ impl Env {
         p: &EnvParams,
         o: &ResetOptions,
         rng: &mut Xoshiro256PlusPlus,
-    ) -> Result<(ClosedLoop, Process, bool)> {
+    ) -> Result<(ClosedLoop, Process)> {
         let mut cfg = p.base;
         let scenario = o.scenario.unwrap_or(p.scenario);
         let mut process = Process::default();
-        let paper = matches!(scenario, ScenarioKind::Paper(_));
         match scenario {
             ScenarioKind::Paper(sc) => {
                 cfg.path = sc.path();
@@ -1208,7 +1211,7 @@ impl Env {
         process.prepare(cfg.dt);
         let mut cl = ClosedLoop::new(&cfg)?;
         cl.disturbance_mut().bias = process.bias();
-        Ok((cl, process, paper))
+        Ok((cl, process))
     }
 
     /// Starts an episode. With `seed`, the env's generator restarts from it; without, the
@@ -1225,29 +1228,32 @@ impl Env {
             Some(s) => Xoshiro256PlusPlus::seed_from_u64(s),
             None => self.rng.clone(),
         };
-        let (cl, process, paper) = Self::draw(p, o, &mut rng)?;
-        let scenario = o.scenario.unwrap_or(p.scenario);
+        let (cl, process) = Self::draw(p, o, &mut rng)?;
         self.cl = cl;
         self.rng = rng;
         self.process = process;
-        self.paper = paper;
-        self.steps = 0;
-        self.limit = if let ScenarioKind::Paper(sc) = scenario {
-            // Paper scenarios run their full duration (3000 s).
-            ((sc.t_final() / p.decision_period()).round() as u64).max(1)
-        } else {
-            p.max_episode_steps
-        };
-        self.prev_action = [0.0; 9];
-        self.done = false;
-        self.diverged = !self.cl.state_valid();
-        // The initial state is finite (validated), so the first sample can always be
-        // evaluated, also when it starts outside the envelope (u < 0).
-        self.ev = self.cl.evaluate();
+        self.start(p, o);
         if let Some(obs) = obs {
             self.observe(p, obs);
         }
         Ok(())
+    }
+
+    /// Episode counters and the first sample's evaluation of a freshly drawn loop.
+    fn start(&mut self, p: &EnvParams, o: &ResetOptions) {
+        self.steps = 0;
+        self.limit = match o.scenario.unwrap_or(p.scenario) {
+            // Paper scenarios run their full duration (3000 s).
+            ScenarioKind::Paper(sc) => ((sc.t_final() / p.decision_period()).round() as u64).max(1),
+            ScenarioKind::Random => p.max_episode_steps,
+        };
+        self.prev_action = [0.0; 9];
+        self.done = false;
+        self.saturated = 0;
+        self.diverged = !self.cl.state_valid();
+        // The initial state is finite (validated), so the first sample can always be
+        // evaluated, also when it starts outside the envelope (u < 0).
+        self.ev = self.cl.evaluate();
     }
 
     /// Time [s], errors (x_e, y_e, z_e) [m] and envelope flag of the current sample
@@ -1330,6 +1336,11 @@ impl Env {
                 break;
             }
             let (tau, _) = self.cl.apply(&self.ev, input);
+            if let Some(l) = p.base.tau_limits {
+                if (0..3).any(|i| tau[i].abs() >= l[i]) {
+                    self.saturated += 1;
+                }
+            }
             if self.process.active() {
                 self.process.update(dt, &mut self.rng);
                 self.cl.disturbance_mut().bias = self.process.bias();
@@ -1378,6 +1389,7 @@ impl Env {
                 [g.xe, g.ye, g.ze]
             },
             metrics: self.cl.metrics(),
+            saturated: self.saturated,
         }
     }
 

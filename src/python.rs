@@ -323,6 +323,13 @@ fn out_dict<'py>(
     d.set_item("diverged", bcol(&|o| o.info.diverged))?;
     d.set_item("ended", bcol(&|o| o.ended))?;
     d.set_item("was_reset", bcol(&|o| o.was_reset))?;
+    d.set_item(
+        "saturated",
+        PyArray1::from_vec(
+            py,
+            out.iter().map(|o| o.info.saturated).collect::<Vec<u64>>(),
+        ),
+    )?;
     // The new episode's first sample where this step reset an env.
     d.set_item("reset_t", col(&|o| o.reset_info.0))?;
     d.set_item("reset_xe", col(&|o| o.reset_info.1[0]))?;
@@ -603,6 +610,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(paper_gains, m)?)?;
     m.add("GAIN_NAMES", GAIN_NAMES.to_vec())?;
+    m.add(
+        "PAPER_INITIAL_STATE",
+        crate::reference::PAPER_INITIAL_STATE.to_vec(),
+    )?;
+    m.add(
+        "DEFAULT_OPSMC_WEIGHTS",
+        crate::params::DEFAULT_OPSMC_WEIGHTS.to_vec(),
+    )?;
     m.add("COEFFICIENT_NAMES", COEFFICIENT_NAMES.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

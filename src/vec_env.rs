@@ -115,12 +115,6 @@ impl Batch {
         }
     }
 
-    /// Drops the thread pool (e.g. in a forked child, where it cannot be used); it is
-    /// rebuilt at the next batched call.
-    pub fn drop_pool(&mut self) {
-        self.pool = None;
-    }
-
     /// Number of environments.
     pub fn len(&self) -> usize {
         self.envs.len()

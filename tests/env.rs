@@ -2147,3 +2147,37 @@ fn reset_into_invalid_state_observes_the_new_episode() {
         "first observation depends on the history"
     );
 }
+
+#[test]
+fn saturated_samples_are_counted_per_control_sample() {
+    let step_n = |p: &EnvParams, n: usize| {
+        let mut env = Env::new(p, 4).unwrap();
+        let mut obs = vec![0.0f32; p.mode.obs_dim()];
+        let mut info = StepInfo::default();
+        for _ in 0..n {
+            info = env.step(p, &[0.0; 3], &mut obs);
+        }
+        info.saturated
+    };
+    // Tiny limits: the applied input is at a limit at every control sample.
+    let tight = params(
+        ActionMode::Residual,
+        &[
+            ("tau_limits", fs(&[1.0, 1.0, 1.0])),
+            ("w_termination", f(0.0)),
+        ],
+    );
+    assert_eq!(step_n(&tight, 3), 3 * tight.hold as u64);
+    // No limits: nothing is counted.
+    let free = params(ActionMode::Residual, &[]);
+    assert_eq!(step_n(&free, 3), 0);
+    // Limits the baseline never reaches on a short paper run: nothing is counted.
+    let loose = params(
+        ActionMode::Residual,
+        &[
+            ("scenario", ConfigValue::Str("paper-line".into())),
+            ("tau_limits", fs(&[1e9, 1e9, 1e9])),
+        ],
+    );
+    assert_eq!(step_n(&loose, 3), 0);
+}

@@ -12,7 +12,16 @@ from __future__ import annotations
 from gymnasium.envs.registration import register, registry
 
 from uuv_gym._core import COEFFICIENT_NAMES, GAIN_NAMES, __version__, paper_gains
-from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, SCENARIOS, SimResult, simulate
+from uuv_gym.simulate import (
+    CONTROLLERS,
+    METRIC_KEYS,
+    METRIC_LABELS,
+    METRIC_TITLES,
+    METRIC_UNITS,
+    SCENARIOS,
+    SimResult,
+    simulate,
+)
 
 __all__ = [
     "COEFFICIENT_NAMES",
@@ -20,6 +29,9 @@ __all__ = [
     "ENV_IDS",
     "GAIN_NAMES",
     "METRIC_KEYS",
+    "METRIC_LABELS",
+    "METRIC_TITLES",
+    "METRIC_UNITS",
     "SCENARIOS",
     "SimResult",
     "__version__",

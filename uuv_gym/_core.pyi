@@ -13,9 +13,11 @@ from numpy.typing import NDArray
 __all__ = [
     "BatchCore",
     "COEFFICIENT_NAMES",
+    "DEFAULT_OPSMC_WEIGHTS",
     "DISTURBANCE_FAMILIES",
     "ENV_ARGS",
     "GAIN_NAMES",
+    "PAPER_INITIAL_STATE",
     "PATH_FAMILIES",
     "RESET_OPTIONS",
     "SCHEDULED_GAINS",
@@ -74,6 +76,12 @@ def simulate(
 
 def paper_gains() -> dict[str, float]:
     """The paper's gains as a dict keyed by :data:`GAIN_NAMES`."""
+
+PAPER_INITIAL_STATE: list[float]
+"""The paper's initial state x, y, z, psi, u, v, w, r (SPEC Section 3)."""
+
+DEFAULT_OPSMC_WEIGHTS: list[float]
+"""The default OPSMC weights (w1, w2, w3) of SPEC Section 6."""
 
 ENV_ARGS: list[str]
 """Environment constructor arguments the core accepts."""

@@ -49,9 +49,9 @@ disturbances and initial states, and the same perturbation pattern at twice the 
 The ``disturbance`` suite keeps the plant nominal, so it measures disturbance rejection
 alone. In the ``stress`` suite the actuator limits bind: with smc_do and opsmc_do the
 input is at a limit at about 3 % of all control samples (2.8 % surge, 0.4 % yaw, 0.03 %
-heave; measured with 0.1-s decisions), in three quarters of the episodes; every result
-with limits reports the fraction over its decision samples as ``saturation_rate`` (3.3 %
-for these two). The paper groups switch the termination bounds off (1e6 m) so that every
+heave), in three quarters of the episodes; every result with limits reports that
+fraction, counted by the core at every control sample, as ``saturation_rate`` (3.2 %
+and 3.1 % for these two). The paper groups switch the termination bounds off (1e6 m) so that every
 controller runs the paper's full 3000 s as in ``uuv-gym reproduce`` (SMC without the
 observer overshoots to |y_e| = 772 m at t = 63 s in Case 1 and leaves the validity
 envelope at t = 190 s, as in the paper reproduction).
@@ -110,9 +110,9 @@ and are included in the statistics, next to the divergence rate (so that a contr
 that diverges early does not look good by accident, read both). Success: the episode
 neither diverged nor left the termination bounds and ends with |y_e| <=
 :data:`SUCCESS_MAX_CROSS_TRACK` (10 m) and |z_e| <= :data:`SUCCESS_MAX_DEPTH_ERROR`
-(2 m). With actuator limits, ``saturation_rate`` is the fraction of decision samples at
-which the baseline's input (observation entries 22-24, already saturated by the core) is
-at a limit in some channel.
+(2 m). With actuator limits, ``saturation_rate`` is the fraction of control samples at
+which the applied input is at a limit in some channel (counted by the core, so it does
+not depend on the decision period).
 
 Note that the model's validity envelope (SPEC Section 2) ends a run only at u < 0 or a
 non-finite state: a diverging run can first grow to astronomically large errors and
@@ -173,7 +173,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uuv_gym import _core
-from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS
+from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, METRIC_TITLES
 
 if TYPE_CHECKING:  # pragma: no cover
     from uuv_gym.policy import Policy
@@ -264,17 +264,6 @@ SCENARIO_DEFAULTS: dict[str, Any] = {
     "max_cross_track": 500.0,
     "max_depth_error": 100.0,
 }
-_METRIC_TITLES: dict[str, str] = {
-    "iae_xe": "IAE x_e [m s]",
-    "iae_ye": "IAE y_e [m s]",
-    "iae_ze": "IAE z_e [m s]",
-    "isv_tau_u": "ISV tau_u [N^2 s]",
-    "isv_tau_r": "ISV tau_r [N^2 m^2 s]",
-    "isv_tau_w": "ISV tau_w [N^2 s]",
-}
-#: Observation entries of the baseline's input (residual and gains modes) and its scale.
-_TAU_OBS = slice(22, 25)
-_TAU_OBS_SCALE = 5e3
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _SEED_LIMIT = 2**64
 
@@ -812,13 +801,10 @@ class EpisodeResults:
     final_errors : ndarray, shape (N, 3)
         x_e, y_e, z_e at the last sample [m].
     saturated, samples : ndarray of int, shape (N,)
-        Decision samples with the baseline's input at the actuator limits, and decision
-        samples seen (``saturated`` is zero without limits).
+        Control samples with the applied input at an actuator limit in some channel
+        (counted by the core; zero without limits), and control samples of the episode.
     decisions : int
         Core calls made.
-    tau_observed : bool
-        Whether the observation holds the baseline's input (residual and gains modes),
-        i.e. whether ``saturated`` is measured.
     """
 
     metrics: NDArray[np.float64]
@@ -829,7 +815,6 @@ class EpisodeResults:
     saturated: NDArray[np.int64]
     samples: NDArray[np.int64]
     decisions: int
-    tau_observed: bool = True
 
     @property
     def success(self) -> NDArray[np.bool_]:
@@ -897,13 +882,6 @@ def run_group(
             f"({policy.obs_dim}, {policy.act_dim}); the {spec.mode} env has "
             f"({core.obs_dim}, {core.act_dim})"
         )
-    limits = cfg.get("tau_limits")
-    lim = (
-        None
-        if limits is None
-        else np.asarray(limits, dtype=np.float64) / _TAU_OBS_SCALE * (1.0 - 1e-6)
-    )
-    has_tau = spec.mode in ("residual", "gains")
     zeros = np.zeros((n, core.act_dim), dtype=np.float32)
     obs = core.reset(mask=np.zeros(n, dtype=np.bool_))  # the first observations
     metrics = np.zeros((n, len(METRIC_KEYS)))
@@ -914,15 +892,6 @@ def run_group(
     saturated = np.zeros(n, dtype=np.int64)
     samples = np.zeros(n, dtype=np.int64)
     done = np.zeros(n, dtype=np.bool_)
-
-    def count(o: NDArray[np.float32], live: NDArray[np.bool_]) -> None:
-        samples[live] += 1
-        if lim is not None and has_tau:
-            # The core saturates the baseline's input: at the limit means saturated.
-            over = (np.abs(o[:, _TAU_OBS].astype(np.float64)) >= lim).any(axis=1)
-            saturated[live & over] += 1
-
-    count(obs, ~done)
     calls = 0
     reported = 0
     while not done.all():
@@ -934,9 +903,7 @@ def run_group(
         actions = zeros if policy is None else policy.act(obs)
         obs, _, terminated, _, info = core.step(actions)
         calls += 1
-        live = ~done
-        count(obs, live)
-        new = info["ended"] & live
+        new = info["ended"] & ~done
         if new.any():
             metrics[new] = info["metrics"][new]
             diverged[new] = info["diverged"][new]
@@ -945,6 +912,9 @@ def run_group(
             final[new, 0] = info["xe"][new]
             final[new, 1] = info["ye"][new]
             final[new, 2] = info["ze"][new]
+            # The core counts the control samples at an actuator limit.
+            saturated[new] = info["saturated"][new]
+            samples[new] = np.rint(info["t"][new] / core.dt).astype(np.int64)
             done |= new
         if progress is not None:
             progress(1)
@@ -952,7 +922,7 @@ def run_group(
     if progress is not None and reported < steps:
         progress(steps - reported)
     return EpisodeResults(
-        metrics, diverged, oob, t_end, final, saturated, samples, calls, has_tau
+        metrics, diverged, oob, t_end, final, saturated, samples, calls
     )
 
 
@@ -1160,7 +1130,7 @@ def _summary(r: EpisodeResults, has_limits: bool) -> dict[str, Any]:
         "out_of_bounds_rate": float(r.out_of_bounds.mean()),
         "saturation_rate": (
             float(r.saturated.sum() / max(1, int(r.samples.sum())))
-            if has_limits and r.tau_observed
+            if has_limits
             else None
         ),
         "not_diverged": {
@@ -1361,7 +1331,7 @@ def format_markdown(report: Mapping[str, Any]) -> str:
         "Diverged and out-of-bounds episodes count with their metrics up to their end.",
         "",
     ]
-    titles = [_METRIC_TITLES[k] for k in METRIC_KEYS]
+    titles = [METRIC_TITLES[k] for k in METRIC_KEYS]
     for g in report["groups"]:
         env = ", ".join(f"{k}={_fmt_value(val)}" for k, val in g["env"].items())
         n_ep = g["episodes"]
@@ -1532,7 +1502,7 @@ def _box_plots(report: Mapping[str, Any], out_dir: Path, dpi: int = 110) -> list
                     ax.set_ylim(top=top)
                     ax.text(0.98, 0.97, f"{off} above the axis", transform=ax.transAxes,
                             ha="right", va="top", fontsize=7, color="tab:red")
-            ax.set_title(_METRIC_TITLES[k], fontsize=10)
+            ax.set_title(METRIC_TITLES[k], fontsize=10)
             ax.tick_params(axis="x", labelrotation=20, labelsize=8)
             ax.grid(alpha=0.3, axis="y")
         fig.suptitle(

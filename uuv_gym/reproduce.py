@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, TextIO
 
 import uuv_gym
-from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, SCENARIOS, SimResult
+from uuv_gym import _core
+from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, METRIC_TITLES, SCENARIOS, SimResult
 
 __all__ = [
     "PAPER_VALUES",
@@ -54,11 +55,11 @@ SIM_CONFIG: dict[str, Any] = {
     "guidance": "ppg",
     "derivative": "filter",
     "observer_gains": "default",
-    "opsmc_weights": [1.0, 0.2, 0.002],
+    "opsmc_weights": list(_core.DEFAULT_OPSMC_WEIGHTS),
     "tau_limits": None,
     "perturbation": None,
     "disturbance": "paper",
-    "initial_state": [50.0, 200.0, 0.0, 0.0, 7.0, 0.0, 0.0, 0.0],
+    "initial_state": list(_core.PAPER_INITIAL_STATE),
 }
 
 #: Paper values, Tables 1 and 2 (SPEC Section 10); ``None`` where the paper has none.
@@ -95,14 +96,6 @@ _CONTROLLER_NAMES: dict[str, str] = {"opsmc_do": "OPSMC+DO", "smc_do": "SMC+DO",
                                      "smc": "SMC"}
 #: Table row order, as in the paper's tables.
 _TABLE_ORDER: tuple[str, ...] = ("opsmc_do", "smc_do", "smc")
-_COLUMN_TITLES: dict[str, str] = {
-    "iae_xe": "IAE x_e [m s]",
-    "iae_ye": "IAE y_e [m s]",
-    "iae_ze": "IAE z_e [m s]",
-    "isv_tau_u": "ISV tau_u [N^2 s]",
-    "isv_tau_r": "ISV tau_r [N^2 m^2 s]",
-    "isv_tau_w": "ISV tau_w [N^2 s]",
-}
 _CHANGE_ROW = "OPSMC+DO vs SMC+DO [%]"
 
 
@@ -321,7 +314,7 @@ def format_markdown(report: Mapping[str, Any]) -> str:
     if t_final != PAPER_T_FINAL:
         lines.append(f"**Note:** t_final = {t_final:g} s differs from the paper's "
                      f"{PAPER_T_FINAL:g} s; the integrals are not comparable.")
-    header = "| controller | source | " + " | ".join(_COLUMN_TITLES[k] for k in METRIC_KEYS) + " |"
+    header = "| controller | source | " + " | ".join(METRIC_TITLES[k] for k in METRIC_KEYS) + " |"
     rule = "|" + "---|" * (len(METRIC_KEYS) + 2)
     for case in report["cases"]:
         lines += ["", f"## {_CASE_NAMES.get(case, case)}: `{case}`", "", header, rule]

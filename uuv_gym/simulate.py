@@ -14,7 +14,16 @@ from numpy.typing import NDArray
 
 from uuv_gym import _core
 
-__all__ = ["SimResult", "simulate", "SCENARIOS", "CONTROLLERS", "METRIC_KEYS"]
+__all__ = [
+    "CONTROLLERS",
+    "METRIC_KEYS",
+    "METRIC_LABELS",
+    "METRIC_TITLES",
+    "METRIC_UNITS",
+    "SCENARIOS",
+    "SimResult",
+    "simulate",
+]
 
 #: Named paper scenarios (SPEC Section 3).
 SCENARIOS: tuple[str, ...] = ("paper-line", "paper-curve")
@@ -29,6 +38,29 @@ METRIC_KEYS: tuple[str, ...] = (
     "isv_tau_r",
     "isv_tau_w",
 )
+
+#: Short labels of the metrics.
+METRIC_LABELS: dict[str, str] = {
+    "iae_xe": "IAE x_e",
+    "iae_ye": "IAE y_e",
+    "iae_ze": "IAE z_e",
+    "isv_tau_u": "ISV tau_u",
+    "isv_tau_r": "ISV tau_r",
+    "isv_tau_w": "ISV tau_w",
+}
+#: SI units of the metrics.
+METRIC_UNITS: dict[str, str] = {
+    "iae_xe": "m s",
+    "iae_ye": "m s",
+    "iae_ze": "m s",
+    "isv_tau_u": "N^2 s",
+    "isv_tau_r": "N^2 m^2 s",
+    "isv_tau_w": "N^2 s",
+}
+#: Table and axis titles of the metrics, e.g. ``"IAE x_e [m s]"``.
+METRIC_TITLES: dict[str, str] = {
+    k: f"{METRIC_LABELS[k]} [{METRIC_UNITS[k]}]" for k in METRIC_KEYS
+}
 
 F64 = NDArray[np.float64]
 

@@ -25,7 +25,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 import uuv_gym
 from uuv_gym import _core
-from uuv_gym.simulate import METRIC_KEYS, SCENARIOS
+from uuv_gym.simulate import METRIC_KEYS, METRIC_LABELS, SCENARIOS
 
 __all__ = [
     "CLAIM_MIN_REDUCTION",
@@ -51,14 +51,6 @@ CLAIM_MAX_REDUCTION = 69.0
 
 _IAE_KEYS: tuple[str, ...] = ("iae_xe", "iae_ye", "iae_ze")
 _ISV_KEYS: tuple[str, ...] = ("isv_tau_u", "isv_tau_r", "isv_tau_w")
-_SHORT: dict[str, str] = {
-    "iae_xe": "IAE x_e",
-    "iae_ye": "IAE y_e",
-    "iae_ze": "IAE z_e",
-    "isv_tau_u": "ISV tau_u",
-    "isv_tau_r": "ISV tau_r",
-    "isv_tau_w": "ISV tau_w",
-}
 
 
 def parse_list(text: str) -> list[float]:
@@ -276,7 +268,7 @@ def _pct(value: Optional[float]) -> str:
 
 
 def _isv_cost(change: Mapping[str, Optional[float]]) -> str:
-    return ", ".join(f"{_SHORT[k]} {_pct(change[k])} %" for k in _ISV_KEYS)
+    return ", ".join(f"{METRIC_LABELS[k]} {_pct(change[k])} %" for k in _ISV_KEYS)
 
 
 def _describe(ref: Optional[Mapping[str, Any]], keys: Sequence[str]) -> str:
@@ -284,7 +276,7 @@ def _describe(ref: Optional[Mapping[str, Any]], keys: Sequence[str]) -> str:
         return "n/a"
     ch = ref["change_pct"]
     return (f"w2/w1 = {ref['w2_over_w1']:g}, w3/w1 = {ref['w3_over_w1']:g}: "
-            + ", ".join(f"{_SHORT[k]} {_pct(ch[k])} %" for k in keys)
+            + ", ".join(f"{METRIC_LABELS[k]} {_pct(ch[k])} %" for k in keys)
             + f" (ISV cost: {_isv_cost(ch)})")
 
 
@@ -323,7 +315,7 @@ def format_markdown(result: Mapping[str, Any], summary: Mapping[str, Any]) -> st
             for ref in s[name]:
                 lines.append(f"  - meets ({key}): " + _describe(ref, _IAE_KEYS))
         for k in _IAE_KEYS:
-            lines.append(f"  - lowest {_SHORT[k]} change: " + _describe(s["best"][k], _IAE_KEYS))
+            lines.append(f"  - lowest {METRIC_LABELS[k]} change: " + _describe(s["best"][k], _IAE_KEYS))
         lines.append("  - best worst-of-three IAE: "
                      + _describe(s["best_all_three"], _IAE_KEYS))
     both = summary["both_cases"]
@@ -354,7 +346,7 @@ def format_markdown(result: Mapping[str, Any], summary: Mapping[str, Any]) -> st
                              ("diverged" if p["diverged"] else _pct(p["change_pct"]["iae_ye"])))
             lines.append(f"| {w2:g} | " + " | ".join(cells) + " |")
     header = ("| case | w2/w1 | w3/w1 | w1>w2>w3 | " + " | ".join(
-        f"{_SHORT[k]} [%]" for k in METRIC_KEYS) + " | diverged |")
+        f"{METRIC_LABELS[k]} [%]" for k in METRIC_KEYS) + " | diverged |")
     lines += ["", "## All grid points (change vs SMC+DO)", "", header,
               "|" + "---|" * (len(METRIC_KEYS) + 5)]
     for p in result["points"]:
