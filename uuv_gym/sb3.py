@@ -23,7 +23,6 @@ and so needs the ``rl`` extra (``pip install uuv-gym[rl]``).
 from __future__ import annotations
 
 import copy
-import operator
 from typing import Any, Iterable, Optional, Sequence
 
 import gymnasium
@@ -39,6 +38,7 @@ from uuv_gym.simulate import METRIC_KEYS
 from uuv_gym.vector import (
     STEP_INFO_KEYS,
     check_actions,
+    check_num_envs,
     reset_batch,
     reset_info_rows,
     seed_list,
@@ -154,14 +154,7 @@ class TrackVecEnv(CorePickle, VecEnv):
         render_mode: Optional[str] = None,
         **kwargs: Any,
     ) -> None:
-        try:
-            n = operator.index(num_envs)
-        except TypeError:
-            raise ValueError(
-                f"invalid n_envs: got {num_envs!r}; allowed: an integer >= 1"
-            ) from None
-        if n < 1:
-            raise ValueError(f"invalid n_envs: got {n}; allowed: an integer >= 1")
+        n = check_num_envs(num_envs, "n_envs")
         modes = TrackEnv.metadata["render_modes"]
         if render_mode is not None and render_mode not in modes:
             raise ValueError(

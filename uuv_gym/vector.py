@@ -59,6 +59,7 @@ __all__ = [
     "TrackResidualVectorEnv",
     "TrackVectorEnv",
     "check_actions",
+    "check_num_envs",
     "reset_batch",
     "reset_info_rows",
     "seed_list",
@@ -201,6 +202,19 @@ def reset_batch(
 check_actions = check_action
 
 
+def check_num_envs(value: Any, name: str) -> int:
+    """``value`` as an env count >= 1; ``ValueError`` naming ``name`` otherwise."""
+    try:
+        n = operator.index(value)
+    except TypeError:
+        raise ValueError(
+            f"invalid {name}: got {value!r}; allowed: an integer >= 1"
+        ) from None
+    if n < 1:
+        raise ValueError(f"invalid {name}: got {n}; allowed: an integer >= 1")
+    return n
+
+
 def reset_info_rows(
     core: _core.BatchCore,
     rows: Sequence[int],
@@ -307,14 +321,7 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
         render_mode: Optional[str] = None,
         **kwargs: Any,
     ) -> None:
-        try:
-            n = operator.index(num_envs)
-        except TypeError:
-            raise ValueError(
-                f"invalid num_envs: got {num_envs!r}; allowed: an integer >= 1"
-            ) from None
-        if n < 1:
-            raise ValueError(f"invalid num_envs: got {n}; allowed: an integer >= 1")
+        n = check_num_envs(num_envs, "num_envs")
         try:
             threads = operator.index(num_threads)
         except TypeError:
