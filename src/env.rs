@@ -1335,7 +1335,11 @@ impl Env {
             if out_of_bounds(&self.ev, p) {
                 break;
             }
-            let (tau, _) = self.cl.apply(&self.ev, input);
+            let Some((tau, _)) = self.cl.apply(&self.ev, input) else {
+                // A non-finite input ends the episode as diverged (SPEC revision 2).
+                self.diverged = true;
+                break;
+            };
             if let Some(l) = p.base.tau_limits {
                 if (0..3).any(|i| tau[i].abs() >= l[i]) {
                     self.saturated += 1;

@@ -178,6 +178,30 @@ impl Vehicle {
     }
 }
 
+/// Validity envelope of Eq. (2) (SPEC Section 2, revision 2): lowest surge speed u [m/s].
+/// The model is a forward-speed model (anti-damped in reverse, undamped at u = 0).
+pub const ENVELOPE_U_MIN: f64 = 0.0;
+/// Validity envelope: highest surge speed u [m/s].
+pub const ENVELOPE_U_MAX: f64 = 25.0;
+/// Validity envelope: largest |v| (sway speed) [m/s].
+pub const ENVELOPE_V_MAX: f64 = 10.0;
+/// Validity envelope: largest |w| (heave speed) [m/s].
+pub const ENVELOPE_W_MAX: f64 = 10.0;
+/// Validity envelope: largest |r| (yaw rate) [rad/s].
+pub const ENVELOPE_R_MAX: f64 = 5.0;
+
+/// Whether the plant state `s = (x, y, z, psi, u, v, w, r)` is inside the validity
+/// envelope (SPEC Section 2, revision 2): every entry finite, `0 <= u <= 25`,
+/// `|v| <= 10`, `|w| <= 10` [m/s] and `|r| <= 5` [rad/s].
+#[inline]
+pub fn in_envelope(s: &[f64; 8]) -> bool {
+    s.iter().all(|q| q.is_finite())
+        && (ENVELOPE_U_MIN..=ENVELOPE_U_MAX).contains(&s[U])
+        && s[V].abs() <= ENVELOPE_V_MAX
+        && s[W].abs() <= ENVELOPE_W_MAX
+        && s[R].abs() <= ENVELOPE_R_MAX
+}
+
 /// Smallest signed angle: wraps `a` to (-pi, pi] (Fossen's `ssa`, SPEC's `wrap`).
 /// Values already in range are returned unchanged, bit for bit.
 #[inline]

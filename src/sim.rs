@@ -15,7 +15,7 @@ use crate::disturbance::Disturbance;
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
-use crate::model::{sin_cos_near, ssa, Vehicle, PSI, U};
+use crate::model::{in_envelope, sin_cos_near, ssa, Vehicle, PSI};
 use crate::observer::{observer_derivative, ObserverGainMode, ObserverGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
@@ -223,6 +223,12 @@ impl Metrics {
             *acc += t * t * dt;
         }
     }
+
+    /// Whether every metric is finite.
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        self.iae.iter().chain(&self.isv).all(|m| m.is_finite())
+    }
 }
 
 /// How the applied input is formed at a sample.
@@ -428,24 +434,37 @@ impl ClosedLoop {
         self.limits
     }
 
-    /// Whether the state at the next sample is inside the validity envelope (all finite,
-    /// u >= 0; SPEC Section 2).
+    /// Whether the state at the next sample is valid (SPEC Section 2, revision 2): the
+    /// whole augmented state (plant, observer, filters) finite and the plant inside the
+    /// validity envelope of [`in_envelope`].
     #[inline]
     pub fn state_valid(&self) -> bool {
-        self.x.iter().all(|v| v.is_finite()) && self.x[U] >= 0.0
+        let plant: &[f64; 8] = self.x[..8].try_into().unwrap();
+        self.x[8..].iter().all(|v| v.is_finite()) && in_envelope(plant)
+    }
+
+    /// Checks the state at the current time against the validity envelope and marks the
+    /// loop diverged when it is outside; returns whether the loop is diverged. [`simulate`]
+    /// calls it at t_final = K dt, where no sample is run (SPEC Section 2, revision 2).
+    #[inline]
+    pub fn check_envelope(&mut self) -> bool {
+        if !self.state_valid() {
+            self.diverged = true;
+        }
+        self.diverged
     }
 
     /// Runs sample k and integrates to t_{k+1}. Returns `None` (and marks the loop
     /// diverged, leaving the state untouched) when the state at t_k is outside the
-    /// validity envelope.
+    /// validity envelope or the input computed at t_k is non-finite (see
+    /// [`ClosedLoop::apply`]).
     #[inline]
     pub fn step(&mut self, input: Input) -> Option<Sample> {
-        if self.diverged || !self.state_valid() {
-            self.diverged = true;
+        if self.check_envelope() {
             return None;
         }
         let ev = self.evaluate();
-        Some(self.advance(&ev, input))
+        self.advance(&ev, input)
     }
 
     /// Everything the controller computes at the current sample t_k (guidance,
@@ -521,19 +540,38 @@ impl ClosedLoop {
 
     /// Applies an evaluation of the current sample (from [`ClosedLoop::evaluate`], with
     /// the loop unchanged since) with `input`, records the metrics and integrates to
-    /// t_{k+1}. Returns the completed sample.
+    /// t_{k+1}. Returns the completed sample, or `None` as [`ClosedLoop::apply`] does.
     #[inline]
-    pub fn advance(&mut self, ev: &Evaluation, input: Input) -> Sample {
+    pub fn advance(&mut self, ev: &Evaluation, input: Input) -> Option<Sample> {
         let mut smp = ev.sample;
-        (smp.tau, smp.f) = self.apply(ev, input);
-        smp
+        (smp.tau, smp.f) = self.apply(ev, input)?;
+        Some(smp)
     }
 
     /// [`ClosedLoop::advance`] without building the sample: returns the applied input
     /// and the true disturbance at t_k (the rest is in `ev.sample`).
+    ///
+    /// Returns `None`, marks the loop diverged at t_k and leaves it otherwise unchanged
+    /// (SPEC Section 2, revision 2) when the nominal input `tau_nom` or the applied input
+    /// is non-finite, or when adding the sample would make a metric non-finite (the
+    /// project's reading of SPEC Section 11: nothing reported by a run that is not
+    /// flagged diverged is non-finite).
     #[inline]
-    pub fn apply(&mut self, ev: &Evaluation, input: Input) -> ([f64; 3], [f64; 4]) {
+    pub fn apply(&mut self, ev: &Evaluation, input: Input) -> Option<([f64; 3], [f64; 4])> {
         let smp = &ev.sample;
+        let o = ev.tau_opt;
+        let tau = match input {
+            Input::Residual(d) => saturate([o[0] + d[0], o[1] + d[1], o[2] + d[2]], self.limits),
+            Input::Direct(tau) => saturate(tau, self.limits),
+        };
+        let mut metrics = self.metrics;
+        metrics.add(&smp.guidance, &tau, self.dt);
+        let finite = |t: &[f64; 3]| t.iter().all(|x| x.is_finite());
+        if !(finite(&smp.smc.tau) && finite(&tau) && metrics.is_finite()) {
+            self.diverged = true;
+            return None;
+        }
+        self.metrics = metrics;
         if self.derivative == DerivativeMode::Filter && self.k == 0 {
             self.x[FIL] = smp.refs.psi;
             self.x[FIL + 1] = 0.0;
@@ -542,15 +580,9 @@ impl ClosedLoop {
         }
         self.diff = ev.diff_next;
         self.opsmc.commit(smp.tau_base);
-        let o = ev.tau_opt;
-        let tau = match input {
-            Input::Residual(d) => saturate([o[0] + d[0], o[1] + d[1], o[2] + d[2]], self.limits),
-            Input::Direct(tau) => saturate(tau, self.limits),
-        };
-        self.metrics.add(&smp.guidance, &tau, self.dt);
         let f = self.integrate(smp.t, &tau, ev.psi_cmd, smp.guidance.u_d);
         self.k += 1;
-        (tau, f)
+        Some((tau, f))
     }
 
     /// Integrates the augmented ODE over [t, t + dt] under zero-order hold; returns f(t).
@@ -683,12 +715,13 @@ pub struct Trajectory {
     pub fhat: Vec<f64>,
     /// Metrics over the recorded samples.
     pub metrics: Metrics,
-    /// Whether the run left the validity envelope.
+    /// Whether the run left the validity envelope (or met a non-finite input) at a
+    /// control sample, or ended outside the envelope at K dt (SPEC Section 2, rev. 2).
     pub diverged: bool,
-    /// The divergence time, or K dt (the end of the last control period).
+    /// The divergence sample's time t_k, or K dt (the end of the last control period,
+    /// also when only the state there is outside the envelope).
     pub t_end: f64,
-    /// The plant state at t_end (at divergence: that sample's state if finite, else the
-    /// last recorded sample's).
+    /// The plant state s(t_end) (non-finite only in a run flagged diverged).
     pub final_state: [f64; 8],
 }
 
@@ -768,11 +801,9 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
     let n = n_samples(t_final, cfg.dt)?;
     let mut cl = ClosedLoop::new(cfg)?;
     let mut tr = Trajectory::with_capacity(if record { n as usize } else { 0 });
-    let mut last_state = cl.state();
     while cl.k() < n {
         match cl.step(Input::Residual([0.0; 3])) {
             Some(s) => {
-                last_state = s.state;
                 if record {
                     tr.push(&s);
                 }
@@ -780,14 +811,10 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
             None => break,
         }
     }
+    // The state at t_final = K dt is checked too (SPEC Section 2, revision 2).
+    tr.diverged = cl.check_envelope();
     tr.metrics = cl.metrics();
-    tr.diverged = cl.diverged();
     tr.t_end = cl.t();
-    let s = cl.state();
-    tr.final_state = if s.iter().all(|v| v.is_finite()) {
-        s
-    } else {
-        last_state
-    };
+    tr.final_state = cl.state();
     Ok(tr)
 }

@@ -1839,7 +1839,12 @@ fn assert_diverged(info: &StepInfo, env: &Env, what: &str) {
     assert_eq!(info.terms[3], -100.0, "{what}");
     assert!(env.done());
     let cl = env.closed_loop();
-    assert!(!cl.state_valid(), "{what}: {:?}", cl.state());
+    // Outside the envelope, or stopped by a non-finite input (SPEC revision 2).
+    assert!(
+        cl.diverged() || !cl.state_valid(),
+        "{what}: {:?}",
+        cl.state()
+    );
 }
 
 #[test]

@@ -2,6 +2,11 @@
 //! at about t = 190 s on both paper paths; the record then holds exactly the samples
 //! before, the metrics cover those, and t_end is the divergence time. "smc_do" and
 //! "opsmc_do" stay inside for the full 3000 s, OPSMC+DO within a few per cent of SMC+DO.
+//!
+//! Revision 2 of the envelope: `0 <= u <= 25`, `|v| <= 10`, `|w| <= 10` [m/s],
+//! `|r| <= 5` [rad/s], the whole augmented state finite; a non-finite input (`tau_nom`
+//! or the applied tau) ends the run at its sample; the state at t_final = K dt is checked
+//! too.
 
 mod common;
 
@@ -195,11 +200,193 @@ fn a_state_that_becomes_invalid_ends_the_run() {
     );
     assert_eq!(m.isv[1], 0.0);
 
-    // ...and a non-finite input makes the state non-finite.
+    // ...and a non-finite input ends the run at its own sample (SPEC revision 2): the
+    // state, the sample index and the metrics stay those before it.
     let mut cl = ClosedLoop::new(&cfg).unwrap();
-    cl.step(Input::Direct([f64::INFINITY, 0.0, 0.0])).unwrap();
-    assert!(!cl.state_valid());
-    assert!(cl.step(Input::Residual([0.0; 3])).is_none());
+    let before = (cl.k(), cl.state(), cl.metrics());
+    assert!(cl.step(Input::Direct([f64::INFINITY, 0.0, 0.0])).is_none());
     assert!(cl.diverged());
-    assert_eq!(cl.k(), 1);
+    assert_eq!((cl.k(), cl.state(), cl.metrics()), before);
+}
+
+/// A loop in the paper's Case 1 with OPSMC+DO, started from `state`.
+fn from_state(state: [f64; 8]) -> LoopConfig {
+    LoopConfig {
+        initial_state: state,
+        ..LoopConfig::default()
+    }
+}
+
+#[test]
+fn envelope_bounds_are_inclusive_per_velocity() {
+    use uuv_gym::model::{
+        in_envelope, ENVELOPE_R_MAX, ENVELOPE_U_MAX, ENVELOPE_U_MIN, ENVELOPE_V_MAX, ENVELOPE_W_MAX,
+    };
+    assert_eq!(
+        (
+            ENVELOPE_U_MIN,
+            ENVELOPE_U_MAX,
+            ENVELOPE_V_MAX,
+            ENVELOPE_W_MAX,
+            ENVELOPE_R_MAX
+        ),
+        (0.0, 25.0, 10.0, 10.0, 5.0)
+    );
+    let s0 = uuv_gym::reference::PAPER_INITIAL_STATE;
+    assert!(in_envelope(&s0));
+    // (index, largest value inside, smallest value outside, same for the negative side)
+    for (i, bound) in [(5, 10.0), (6, 10.0), (7, 5.0)] {
+        for sign in [1.0, -1.0] {
+            let mut s = s0;
+            s[i] = sign * bound;
+            assert!(in_envelope(&s), "{i}: {} is inside", s[i]);
+            let cl = ClosedLoop::new(&from_state(s)).unwrap();
+            assert!(cl.state_valid());
+            s[i] = sign * bound * (1.0 + f64::EPSILON);
+            assert!(!in_envelope(&s), "{i}: {} is outside", s[i]);
+            let tr = simulate(&from_state(s), 10.0, true).unwrap();
+            assert!(tr.diverged && tr.is_empty() && tr.t_end == 0.0);
+            assert_eq!(tr.final_state, s);
+        }
+    }
+    let mut s = s0;
+    s[4] = 25.0;
+    assert!(in_envelope(&s));
+    s[4] = 25.0 * (1.0 + f64::EPSILON);
+    assert!(!in_envelope(&s));
+    let tr = simulate(&from_state(s), 10.0, true).unwrap();
+    assert!(tr.diverged && tr.is_empty());
+    // Position and heading are not bounded, only finite.
+    let mut s = s0;
+    s[0] = 1e12;
+    s[3] = -1e3;
+    assert!(in_envelope(&s));
+    s[2] = f64::NAN;
+    assert!(!in_envelope(&s));
+}
+
+/// Direct thrust that drives one velocity past its bound within one control period:
+/// the run ends at the next sample with the one sample recorded.
+#[test]
+fn a_run_away_past_each_bound_ends_the_run() {
+    // (input, state index, bound): tau_u drives u past 25 m/s, tau_r drives r past
+    // 5 rad/s, tau_w drives w past 10 m/s. (Sway is unactuated; its bound is exercised
+    // by `envelope_bounds_are_inclusive_per_velocity`.)
+    let cases: [([f64; 3], usize, f64); 3] = [
+        ([3e6, 0.0, 0.0], 4, 25.0),
+        ([0.0, 3e6, 0.0], 7, 5.0),
+        ([0.0, 0.0, 6e6], 6, 10.0),
+    ];
+    for (tau, i, bound) in cases {
+        let mut cl = ClosedLoop::new(&LoopConfig::default()).unwrap();
+        let mut n = 0;
+        while let Some(s) = cl.step(Input::Direct(tau)) {
+            assert_eq!(s.tau, tau);
+            assert!(s.state[i].abs() <= bound);
+            n += 1;
+            assert!(n < 100, "{tau:?}: state {:?} never left", cl.state());
+        }
+        assert!(cl.diverged());
+        assert!(cl.state()[i].abs() > bound, "{tau:?}: {:?}", cl.state());
+        assert!(cl.state().iter().all(|v| v.is_finite()));
+        // The metrics hold the n recorded samples: finite, and tau^2 dt each.
+        let m = cl.metrics();
+        assert!(m.is_finite());
+        for (isv, t) in m.isv.iter().zip(tau) {
+            common::assert_rel(*isv, n as f64 * t * t * 0.1, 1e-12, 1e-300, "ISV");
+        }
+    }
+}
+
+#[test]
+fn extreme_opsmc_weights_or_gains_give_a_non_finite_input_and_diverge() {
+    // Each of these makes tau_nom or the applied tau non-finite at the first sample.
+    let mut cases = vec![];
+    for w in [
+        [1e308, 1e308, 1e308],
+        [1e308, 1.0, 1.0],
+        [1.0, 1e308, 1e-300],
+    ] {
+        cases.push(LoopConfig {
+            opsmc_weights: w,
+            ..LoopConfig::default()
+        });
+    }
+    for name in ["k_u", "k_s1", "k_s2", "k_psi", "k_z"] {
+        let mut cfg = LoopConfig::default();
+        cfg.gains.set(name, 1e308).unwrap();
+        cfg.initial_state[2] = 1.0; // depth error, so the depth law has something to gain
+        cfg.initial_state[3] = 0.3; // heading error likewise
+        cases.push(cfg);
+    }
+    for cfg in cases {
+        for record in [true, false] {
+            let tr = simulate(&cfg, 100.0, record).unwrap();
+            let what = (cfg.opsmc_weights, cfg.gains);
+            assert!(tr.diverged, "{what:?}");
+            assert_eq!(tr.t_end, tr.len() as f64 * cfg.dt, "{what:?}");
+            assert!(tr.metrics.is_finite(), "{what:?}");
+            assert!(tr.tau.iter().chain(&tr.tau_nom).all(|v| v.is_finite()));
+            assert!(tr.final_state.iter().all(|v| v.is_finite()));
+        }
+    }
+}
+
+#[test]
+fn a_non_finite_input_mid_run_reports_the_samples_before_it() {
+    let cfg = LoopConfig::default();
+    let mut cl = ClosedLoop::new(&cfg).unwrap();
+    for _ in 0..5 {
+        cl.step(Input::Residual([0.0; 3])).unwrap();
+    }
+    let before = (cl.k(), cl.state(), cl.metrics(), *cl.augmented_state());
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        for input in [
+            Input::Direct([0.0, bad, 0.0]),
+            Input::Residual([0.0, 0.0, bad]),
+        ] {
+            let mut c = cl;
+            let ev = c.evaluate();
+            assert!(c.advance(&ev, input).is_none());
+            assert!(c.diverged());
+            assert_eq!(
+                (c.k(), c.state(), c.metrics(), *c.augmented_state()),
+                before
+            );
+            assert!(c.step(Input::Residual([0.0; 3])).is_none());
+        }
+    }
+    // A finite input whose square overflows the ISV ends the run the same way, so that the
+    // metrics of a run that is not flagged diverged are finite.
+    let mut c = cl;
+    assert!(c.step(Input::Direct([1e200, 0.0, 0.0])).is_none());
+    assert!(c.diverged());
+    assert_eq!(c.metrics(), before.2);
+}
+
+#[test]
+fn the_state_at_t_final_is_checked_too() {
+    // "smc" on the line: u < 0 at t = 190.0 s. With t_final = 189.9 s the last sample
+    // is k = 1898 (t = 189.8 s) and the state at K dt = 189.9 s is already outside.
+    let cfg = LoopConfig::paper(Scenario::PaperLine, ControllerKind::Smc);
+    let full = simulate(&cfg, 3000.0, true).unwrap();
+    let t_div = full.t_end;
+    let k_div = full.len();
+    let tr = simulate(&cfg, t_div, true).unwrap();
+    assert!(tr.diverged, "end state {:?}", tr.final_state);
+    assert_eq!(tr.len(), k_div, "all K samples are reported");
+    assert_eq!(tr.t_end, full.t_end);
+    assert_eq!(tr.final_state, full.final_state);
+    assert_eq!(tr.metrics, full.metrics);
+    assert!(tr.final_state[4] < 0.0);
+    // The case.
+    let tr = simulate(&cfg, 189.9, false).unwrap();
+    assert!(tr.diverged);
+    assert!(tr.final_state[4] < 0.0);
+    assert_eq!(tr.t_end.to_bits(), (1899.0f64 * 0.1).to_bits());
+    // One sample shorter, the end state is still inside.
+    let tr = simulate(&cfg, t_div - cfg.dt, true).unwrap();
+    assert!(!tr.diverged);
+    assert_eq!(tr.len(), k_div - 1);
+    assert!(tr.final_state[4] >= 0.0);
 }

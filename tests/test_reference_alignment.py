@@ -48,6 +48,34 @@ ARRAY_FIELDS = (
 PERTURBATION = {"Y_v": 0.2, "N_r": -0.1, "W": 0.05, "C_d0": 0.3}
 TAU_LIMITS = (2000.0, 3000.0, 5000.0)
 
+#: Runs that leave the revision-2 envelope mid-run, each through one bound:
+#: name -> simulate kwargs. u > 25 (no speed feedback, forward disturbance), |v| > 10
+#: (no heading feedback at a high sway speed and yaw rate), |w| > 10 (a depth gain too
+#: stiff for the 0.1-s hold), |r| > 5 (heading gains too stiff).
+RUN_AWAYS: dict[str, dict[str, Any]] = {
+    "u": dict(
+        scenario="paper-line",
+        controller="smc",
+        t_final=20.0,
+        gains={"k_u": 0.0},
+        initial_state=(50.0, 200.0, 0.0, 0.0, 24.9, 0.0, 0.0, 0.0),
+    ),
+    "v": dict(
+        scenario="paper-line",
+        controller="smc_do",
+        t_final=20.0,
+        gains={"k_s1": 0.0, "k_psi": 0.0},
+        initial_state=(50.0, 200.0, 0.0, 0.0, 20.0, 9.0, 0.0, -4.5),
+    ),
+    "w": dict(scenario="paper-line", controller="smc_do", t_final=20.0, gains={"k_s2": 30.0}),
+    "r": dict(
+        scenario="paper-line",
+        controller="smc_do",
+        t_final=20.0,
+        gains={"k_psi": 20.0, "k_s1": 2.0},
+    ),
+}
+
 CASES: list[tuple[str, dict[str, Any]]] = [
     # Default configuration: both scenarios x the three controllers. "smc" leaves the
     # envelope at about 190 s, so its default-matrix runs stop at 150 s.
@@ -257,6 +285,9 @@ CASES: list[tuple[str, dict[str, Any]]] = [
             initial_state=(50.0, 200.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0),
         ),
     ),
+    # Revision 2 envelope: a run-away past each velocity bound mid-run (the reason is
+    # asserted in test_run_aways_leave_through_each_bound).
+    *[(f"run-away-{name}", kw) for name, kw in RUN_AWAYS.items()],
     # Crosses the t = 1000 s corner of the line (segment switch, z_d step).
     (
         "line-corner",
@@ -327,3 +358,74 @@ def test_tau_limits_saturate() -> None:
     saturated = np.isclose(np.abs(ref["tau"]), lim, rtol=0.0, atol=0.0)
     assert saturated[:, 0].any() and saturated[:, 1].any() and saturated[:, 2].any()
     assert not np.array_equal(ref["tau"], ref["tau_nom"])
+
+
+def _outside(state: np.ndarray) -> list[str]:
+    """Which revision-2 envelope bounds a plant state violates."""
+    u, v, w, r = (float(q) for q in state[4:8])
+    checks = [("u", not 0.0 <= u <= 25.0), ("v", abs(v) > 10.0), ("w", abs(w) > 10.0)]
+    checks.append(("r", abs(r) > 5.0))
+    return [name for name, bad in checks if bad]
+
+
+@pytest.mark.parametrize("name", sorted(RUN_AWAYS))
+def test_run_aways_leave_through_each_bound(name: str) -> None:
+    """Each run-away stops mid-run at the first sample outside, through its own bound."""
+    kwargs = RUN_AWAYS[name]
+    ref = simulate_reference(**kwargs)
+    core = uuv_gym.simulate(**kwargs)
+    from_core: dict[str, Any] = {
+        "diverged": core.diverged,
+        "final_state": core.final_state,
+        "t": core.t,
+        "state": core.state,
+        "metrics": core.metrics,
+    }
+    for res in (ref, from_core):
+        assert res["diverged"]
+        assert _outside(np.asarray(res["final_state"])) == [name]
+        assert len(res["t"]) >= 1
+        assert all(not _outside(s) for s in np.asarray(res["state"]))
+        assert all(np.isfinite(v) for v in res["metrics"].values())
+
+
+def test_end_state_outside_the_envelope_is_diverged() -> None:
+    """``smc`` on the line, t_final = 189.9 s: all 1899 samples are valid, but u < 0 at
+    t = 189.9 s, so the run is flagged diverged at t_final (revision 2)."""
+    ref = simulate_reference("paper-line", "smc", t_final=189.9)
+    core = uuv_gym.simulate("paper-line", "smc", t_final=189.9)
+    for diverged, n, t_end, final in (
+        (ref["diverged"], len(ref["t"]), ref["t_end"], ref["final_state"]),
+        (core.diverged, len(core), core.t_end, core.final_state),
+    ):
+        assert diverged is True
+        assert n == 1899
+        assert t_end == pytest.approx(189.9, rel=1e-12)
+        assert final[4] < 0.0
+
+
+NON_FINITE_INPUTS: list[dict[str, Any]] = [
+    dict(opsmc_weights=(1e308, 1e308, 1e308)),
+    dict(opsmc_weights=(1e308, 1.0, 1.0)),
+    dict(gains={"k_u": 1e308}),
+    dict(gains={"k_s2": 1e308}, initial_state=(50.0, 200.0, 1.0, 0.0, 7.0, 0.0, 0.0, 0.0)),
+]
+
+
+@pytest.mark.parametrize("extra", NON_FINITE_INPUTS, ids=lambda e: str(e))
+def test_non_finite_input_ends_the_run_as_diverged(extra: dict[str, Any]) -> None:
+    """Extreme OPSMC weights or gains make the input non-finite at the first sample: the
+    run is flagged diverged there, with nothing non-finite reported (revision 2)."""
+    kwargs: dict[str, Any] = dict(scenario="paper-line", controller="opsmc_do", t_final=50.0)
+    kwargs.update(extra)
+    ref = simulate_reference(**kwargs)
+    assert ref["diverged"] and len(ref["t"]) == 0 and ref["t_end"] == 0.0
+    assert all(np.isfinite(v) for v in ref["metrics"].values())
+    try:
+        core = uuv_gym.simulate(**kwargs)
+    except ValueError:
+        return  # a configuration range that rejects the value up front is fine too
+    assert core.diverged and len(core) == 0 and core.t_end == 0.0
+    assert all(np.isfinite(v) for v in core.metrics.values())
+    assert np.all(np.isfinite(core.tau)) and np.all(np.isfinite(core.tau_nom))
+    np.testing.assert_array_equal(core.final_state, ref["final_state"])

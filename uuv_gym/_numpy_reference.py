@@ -16,13 +16,20 @@ Readings of points SPEC leaves open
 -----------------------------------
 * ``wrap`` maps to (-pi, pi] as ``a - 2 pi ceil((a - pi) / (2 pi))``; it returns ``a``
   unchanged (bit for bit) when ``a`` is already in (-pi, pi].
-* Validity envelope: only the 8 plant states are checked (non-finite or ``u < 0``), at
-  every control sample ``k = 0 .. K-1`` before anything else is computed for it. The
-  state reached at ``t = K dt`` after the last integration is not a control sample and
-  is not checked; it is reported as ``final_state``. When the run stops at sample ``k``,
-  ``t_end = k dt`` and ``final_state`` is the plant state at that sample. When it does
-  not stop, ``t_end = K dt`` (equal to ``t_final`` whenever ``t_final`` is a multiple of
-  ``dt``, as for every configuration the project uses).
+* Validity envelope (revision 2 of Sections 2 and 11): at every control sample
+  ``k = 0 .. K-1``, before anything else is computed for it, the whole augmented state
+  (plant, observer, filters) must be finite and the plant inside ``0 <= u <= 25``,
+  ``|v| <= 10``, ``|w| <= 10`` [m/s], ``|r| <= 5`` [rad/s]. Then ``tau_nom`` and the
+  applied ``tau`` of the sample must be finite, and so must every metric with the
+  sample added (the reading of "nothing reported is non-finite unless the run is
+  flagged as diverged": a finite ``tau`` above 1.3e154 would overflow ``tau^2``). When
+  any check fails at sample ``k`` the run stops there: samples ``0 .. k-1`` are
+  reported, ``t_end = k dt`` and ``final_state`` is the plant state at ``t_k``. The
+  state reached at ``t = K dt`` after the last integration is checked the same way
+  (state part only); when it is outside, the run is flagged diverged with all ``K``
+  samples reported. When the run does not stop, ``t_end = K dt`` (equal to ``t_final``
+  whenever ``t_final`` is a multiple of ``dt``, as for every configuration the project
+  uses).
 * ``K = round(t_final / dt)`` rounds halves away from zero (``t_final = 1.25``,
   ``dt = 0.5`` gives ``K = 3``), the usual mathematical convention, not Python's
   half-to-even ``round``.
@@ -115,6 +122,9 @@ W_F = 2.0
 ZETA_F = 1.0
 DEFAULT_OPSMC_WEIGHTS = (1.0, 0.2, 0.002)
 PAPER_INITIAL_STATE = (50.0, 200.0, 0.0, 0.0, 7.0, 0.0, 0.0, 0.0)
+#: Validity envelope of Section 2 (revision 2): u in [U_LOW, U_HIGH] [m/s], |v| <= V_MAX,
+#: |w| <= W_MAX [m/s], |r| <= R_MAX [rad/s].
+U_LOW, U_HIGH, V_MAX, W_MAX, R_MAX = 0.0, 25.0, 10.0, 10.0, 5.0
 SCENARIO_NAMES = ("paper-line", "paper-curve")
 CONTROLLER_NAMES = ("smc", "smc_do", "opsmc_do")
 
@@ -320,11 +330,20 @@ def _guidance(
     if law == "ppg":
         psi_d = theta - beta + math.asin(min(max(b / max(big_u, U_MIN), -1.0), 1.0))
         c = max(math.cos(psi + beta - theta), C_MIN)
-        u_d = min(math.sqrt(max((a / c) ** 2 - v * v, 0.0)), U_D_MAX)
+        q = a / c
+        u_d = min(math.sqrt(max(q * q - v * v, 0.0)), U_D_MAX)
     else:
         psi_d = theta - beta + math.atan2(b, a)
         u_d = min(math.sqrt(max(a * a + b * b - v * v, 0.0)), U_D_MAX)
     return xe, ye, ze, wrap(psi_d), u_d
+
+
+def _valid(y: F64) -> bool:
+    """Whether the augmented state ``y`` is finite and its plant inside the envelope."""
+    if not np.all(np.isfinite(y)):
+        return False
+    u, v, w, r = (float(q) for q in y[4:8])
+    return U_LOW <= u <= U_HIGH and abs(v) <= V_MAX and abs(w) <= W_MAX and abs(r) <= R_MAX
 
 
 def _rk4(f: Any, y: F64, t: float, h: float) -> F64:
@@ -473,7 +492,8 @@ def simulate_reference(
         tu, tr, tw = tau.tolist()
         f = _disturbance(disturbance, t)
         dy = np.empty(20)
-        cp, sp = math.cos(psi), math.sin(psi)
+        # math.cos raises on inf; a heading blown up inside a step gives nan like Rust.
+        cp, sp = (math.cos(psi), math.sin(psi)) if math.isfinite(psi) else (math.nan,) * 2
         dy[0] = u * cp - v * sp
         dy[1] = u * sp + v * cp
         dy[2] = w
@@ -521,94 +541,111 @@ def simulate_reference(
     psi_d_prev = u_d_prev = dpsi_prev = psi_unwrapped = 0.0
     diverged = False
     t_end = n_samples * dt
+    # Running sums of the metrics, only to stop before one of them overflows.
+    iae_run = np.zeros(3)
+    isv_run = np.zeros(3)
 
-    for k in range(n_samples):
-        t = k * dt
-        s = y[:8]
-        if not (np.all(np.isfinite(s)) and s[4] >= 0.0):
-            diverged = True
-            t_end = t
-            break
-        p, dp, ddp = _reference(scenario, t)
-        xe, ye, ze, psi_d, u_d = _guidance(guidance, g, s, p, dp, ddp)
+    # Overflow to inf/nan is detected by the checks below, not warned about.
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(n_samples):
+            t = k * dt
+            s = y[:8]
+            if not _valid(y):
+                diverged = True
+                t_end = t
+                break
+            p, dp, ddp = _reference(scenario, t)
+            xe, ye, ze, psi_d, u_d = _guidance(guidance, g, s, p, dp, ddp)
 
-        # Reference derivatives (Section 5).
-        if use_filter:
-            if k == 0:
-                y[16:20] = (psi_d, 0.0, u_d, 0.0)
-            pf, dpf, uf, duf = y[16:20].tolist()
-            q_cmd = pf + wrap(psi_d - pf)
-            psi_ref, r_ref = pf, dpf
-            rdot_ref = wf2 * (q_cmd - pf) - two_zw * dpf
-            u_ref, udot_ref = uf, duf
-        else:
-            if k == 0:
-                psi_unwrapped, dpsi, ddpsi, dud = psi_d, 0.0, 0.0, 0.0
+            # Reference derivatives (Section 5).
+            if use_filter:
+                if k == 0:
+                    y[16:20] = (psi_d, 0.0, u_d, 0.0)
+                pf, dpf, uf, duf = y[16:20].tolist()
+                q_cmd = pf + wrap(psi_d - pf)
+                psi_ref, r_ref = pf, dpf
+                rdot_ref = wf2 * (q_cmd - pf) - two_zw * dpf
+                u_ref, udot_ref = uf, duf
             else:
-                inc = wrap(psi_d - psi_d_prev)
-                psi_unwrapped = psi_unwrapped + inc
-                dpsi = inc / dt
-                ddpsi = (dpsi - dpsi_prev) / dt
-                dud = (u_d - u_d_prev) / dt
-            psi_d_prev, u_d_prev, dpsi_prev = psi_d, u_d, dpsi
-            q_cmd = psi_unwrapped
-            psi_ref, r_ref, rdot_ref = psi_unwrapped, dpsi, ddpsi
-            u_ref, udot_ref = u_d, dud
+                if k == 0:
+                    psi_unwrapped, dpsi, ddpsi, dud = psi_d, 0.0, 0.0, 0.0
+                else:
+                    inc = wrap(psi_d - psi_d_prev)
+                    psi_unwrapped = psi_unwrapped + inc
+                    dpsi = inc / dt
+                    ddpsi = (dpsi - dpsi_prev) / dt
+                    dud = (u_d - u_d_prev) / dt
+                psi_d_prev, u_d_prev, dpsi_prev = psi_d, u_d, dpsi
+                q_cmd = psi_unwrapped
+                psi_ref, r_ref, rdot_ref = psi_unwrapped, dpsi, ddpsi
+                u_ref, udot_ref = u_d, dud
 
-        # Controller (Section 6), nominal model at the measured state.
-        _, _, _, psi, u, v, w, r = s.tolist()
-        fhat = y[12:16].copy()
-        fh = fhat if controller != "smc" else np.zeros(4)
-        u_e = u - u_ref
-        tau_u = nom.m11 * (-g["k_u"] * u_e + udot_ref) - nom.f_u(u, v, w, r) - fh[0]
-        psi_e = wrap(psi - psi_ref)
-        dpsi_e = r - r_ref
-        s_psi = g["k_psi"] * psi_e + dpsi_e
-        tau_r = (
-            nom.i11 * (-g["k_s1"] * s_psi + rdot_ref - g["k_psi"] * dpsi_e)
-            - nom.f_r(u, v, w, r)
-            - fh[3]
-        )
-        dze = w - dp[2]
-        s_z = g["k_z"] * ze + dze
-        tau_w = (
-            nom.m33 * (-g["k_s2"] * s_z + ddp[2] - g["k_z"] * dze)
-            - nom.f_w(u, v, w, r)
-            - fh[2]
-        )
-        tau_nom = np.array([tau_u, tau_r, tau_w])
-        if controller == "opsmc_do":
-            if k == 0:
-                tau_prev = tau_nom.copy()
-            tau = (w1 * tau_nom + w2 * tau_prev) / (w1 + w2 + w3)
-        else:
-            tau = tau_nom.copy()
-        if lim is not None:
-            tau = np.clip(tau, -lim, lim)
-        tau_prev = tau
+            # Controller (Section 6), nominal model at the measured state.
+            _, _, _, psi, u, v, w, r = s.tolist()
+            fhat = y[12:16].copy()
+            fh = fhat if controller != "smc" else np.zeros(4)
+            u_e = u - u_ref
+            tau_u = nom.m11 * (-g["k_u"] * u_e + udot_ref) - nom.f_u(u, v, w, r) - fh[0]
+            psi_e = wrap(psi - psi_ref)
+            dpsi_e = r - r_ref
+            s_psi = g["k_psi"] * psi_e + dpsi_e
+            tau_r = (
+                nom.i11 * (-g["k_s1"] * s_psi + rdot_ref - g["k_psi"] * dpsi_e)
+                - nom.f_r(u, v, w, r)
+                - fh[3]
+            )
+            dze = w - dp[2]
+            s_z = g["k_z"] * ze + dze
+            tau_w = (
+                nom.m33 * (-g["k_s2"] * s_z + ddp[2] - g["k_z"] * dze)
+                - nom.f_w(u, v, w, r)
+                - fh[2]
+            )
+            tau_nom = np.array([tau_u, tau_r, tau_w])
+            if controller == "opsmc_do":
+                if k == 0:
+                    tau_prev = tau_nom.copy()
+                tau = (w1 * tau_nom + w2 * tau_prev) / (w1 + w2 + w3)
+            else:
+                tau = tau_nom.copy()
+            if lim is not None:
+                tau = np.clip(tau, -lim, lim)
+            iae_next = iae_run + np.abs(np.array([xe, ye, ze])) * dt
+            isv_next = isv_run + tau**2 * dt
+            finite = np.all(np.isfinite(tau_nom)) and np.all(np.isfinite(tau))
+            if not (finite and np.all(np.isfinite(iae_next)) and np.all(np.isfinite(isv_next))):
+                diverged = True
+                t_end = t
+                break
+            iae_run, isv_run = iae_next, isv_next
+            tau_prev = tau
 
-        rec["t"].append(t)
-        rec["state"].append(s.copy())
-        rec["xe"].append(xe)
-        rec["ye"].append(ye)
-        rec["ze"].append(ze)
-        rec["psi_d"].append(psi_d)
-        rec["u_d"].append(u_d)
-        rec["psi_ref"].append(psi_ref)
-        rec["r_ref"].append(r_ref)
-        rec["rdot_ref"].append(rdot_ref)
-        rec["u_ref"].append(u_ref)
-        rec["udot_ref"].append(udot_ref)
-        rec["p_d"].append(p)
-        rec["tau_nom"].append(tau_nom)
-        rec["tau"].append(tau)
-        rec["f"].append(_disturbance(disturbance, t))
-        rec["fhat"].append(fhat)
+            rec["t"].append(t)
+            rec["state"].append(s.copy())
+            rec["xe"].append(xe)
+            rec["ye"].append(ye)
+            rec["ze"].append(ze)
+            rec["psi_d"].append(psi_d)
+            rec["u_d"].append(u_d)
+            rec["psi_ref"].append(psi_ref)
+            rec["r_ref"].append(r_ref)
+            rec["rdot_ref"].append(rdot_ref)
+            rec["u_ref"].append(u_ref)
+            rec["udot_ref"].append(udot_ref)
+            rec["p_d"].append(p)
+            rec["tau_nom"].append(tau_nom)
+            rec["tau"].append(tau)
+            rec["f"].append(_disturbance(disturbance, t))
+            rec["fhat"].append(fhat)
 
-        # ZOH integration over [t_k, t_k + dt] (Section 8).
-        cmd = (q_cmd, u_d)
-        for j in range(n_sub):
-            y = _rk4(lambda tt, yy: rhs(tt, yy, tau, cmd), y, t + j * h, h)
+            # ZOH integration over [t_k, t_k + dt] (Section 8).
+            cmd = (q_cmd, u_d)
+            for j in range(n_sub):
+                y = _rk4(lambda tt, yy: rhs(tt, yy, tau, cmd), y, t + j * h, h)
+
+    if not diverged and not _valid(y):
+        # The state at t_final = K dt is checked too (Sections 2 and 11, revision 2).
+        diverged = True
 
     n = len(rec["t"])
     out: dict[str, Any] = {}
