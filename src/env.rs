@@ -1467,7 +1467,7 @@ fn out_of_bounds(ev: &Evaluation, p: &EnvParams) -> bool {
 fn draw_perturbation(p: f64, rng: &mut Xoshiro256PlusPlus) -> Perturbation {
     let mut out = Perturbation::none();
     if p > 0.0 {
-        for d in out.deltas.iter_mut() {
+        for d in out.values_mut() {
             *d = rng.random_range(-p..=p);
         }
     }

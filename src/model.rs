@@ -80,13 +80,12 @@ impl Vehicle {
     /// Builds a vehicle from a coefficient set (nominal or perturbed).
     pub fn new(c: &Coefficients) -> Self {
         let [r2, r3, r4, r5] = scale_factors();
-        let v = &c.values;
-        let m = v[23] / GRAVITY;
+        let m = c.w / GRAVITY;
         let (m11, m22, m33, i11) = (
-            m - r3 * v[0],
-            m - r3 * v[6],
-            m - r3 * v[11],
-            v[24] - r5 * v[17],
+            m - r3 * c.x_udot,
+            m - r3 * c.y_vdot,
+            m - r3 * c.z_wdot,
+            c.i_z - r5 * c.n_rdot,
         );
         Vehicle {
             m,
@@ -95,24 +94,24 @@ impl Vehicle {
             m33,
             i11,
             inv: [1.0 / m11, 1.0 / m22, 1.0 / m33, 1.0 / i11],
-            xrr: r4 * v[1],
-            xvr: r3 * v[2],
-            xvv: r2 * v[3],
-            xww: r2 * v[4],
-            cd: r2 * v[5],
-            yr: r3 * v[7],
-            ywr: r3 * v[8],
-            yv: r2 * v[9],
-            yvw: r2 * v[10],
-            zrr: r4 * v[12],
-            zvr: r3 * v[13],
-            zw_wn: r2 * v[14] + r2 * v[16],
-            zvv: r2 * v[15],
-            nr: r4 * v[18],
-            nwr: r4 * v[19],
-            nv: r3 * v[20],
-            nvw: r3 * v[21],
-            nprop: r3 * v[22],
+            xrr: r4 * c.x_rr,
+            xvr: r3 * c.x_vr,
+            xvv: r2 * c.x_vv,
+            xww: r2 * c.x_ww,
+            cd: r2 * c.c_d0,
+            yr: r3 * c.y_r,
+            ywr: r3 * c.y_wr,
+            yv: r2 * c.y_v,
+            yvw: r2 * c.y_vw,
+            zrr: r4 * c.z_rr,
+            zvr: r3 * c.z_vr,
+            zw_wn: r2 * c.z_w + r2 * c.z_wn,
+            zvv: r2 * c.z_vv,
+            nr: r4 * c.n_r,
+            nwr: r4 * c.n_wr,
+            nv: r3 * c.n_v,
+            nvw: r3 * c.n_vw,
+            nprop: r3 * c.n_prop,
         }
     }
 

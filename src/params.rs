@@ -13,20 +13,117 @@ pub const LENGTH: f64 = 5.3;
 /// Gravity g [m/s^2].
 pub const GRAVITY: f64 = 9.81;
 
-/// Names of the perturbable coefficients, in the order of [`Coefficients::as_array`]
-/// (SPEC Section 1 spelling; `W` is weight = buoyancy, `I_z` the yaw inertia).
-pub const COEFFICIENT_NAMES: [&str; 25] = [
-    "X_udot", "X_rr", "X_vr", "X_vv", "X_ww", "C_d0", "Y_vdot", "Y_r", "Y_wr", "Y_v", "Y_vw",
-    "Z_wdot", "Z_rr", "Z_vr", "Z_w", "Z_vv", "Z_wn", "N_rdot", "N_r", "N_wr", "N_v", "N_vw",
-    "N_prop", "W", "I_z",
-];
+/// Declares the coefficient set once: the [`Coefficients`] and [`Perturbation`] structs
+/// (one named field per coefficient, serialised under its SPEC spelling), their
+/// name-based access and [`COEFFICIENT_NAMES`], all in the order of SPEC Section 1.
+macro_rules! coefficient_set {
+    ($($field:ident $name:literal = $nominal:expr, $doc:literal;)*) => {
+        /// Names of the perturbable coefficients in SPEC Section 1 spelling (the keys of
+        /// a perturbation; `W` is weight = buoyancy, `I_z` the yaw inertia).
+        pub const COEFFICIENT_NAMES: [&str; 25] = [$($name),*];
 
-/// The NPS AUV II coefficient set of SPEC Section 1 (nondimensional derivatives, weight
-/// W [N] and yaw inertia I_z [kg m^2]).
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
-pub struct Coefficients {
-    /// Coefficients in the order of [`COEFFICIENT_NAMES`].
-    pub values: [f64; 25],
+        /// The NPS AUV II coefficient set of SPEC Section 1: nondimensional hydrodynamic
+        /// derivatives, weight W [N] and yaw inertia I_z [kg m^2]. Serialised under the
+        /// SPEC spellings (`X_udot`, ..., `W`, `I_z`).
+        #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+        #[serde(deny_unknown_fields)]
+        pub struct Coefficients {
+            $(#[doc = $doc] #[serde(rename = $name)] pub $field: f64,)*
+        }
+
+        /// Relative deltas `delta_c` applied to the plant's coefficients only (SPEC
+        /// Section 2): the plant uses `c (1 + delta_c)`; guidance, controller and observer
+        /// keep the nominal values. One named field per coefficient of [`Coefficients`],
+        /// serialised under the SPEC spellings; 0 (the default) leaves it nominal.
+        #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+        #[serde(deny_unknown_fields)]
+        pub struct Perturbation {
+            $(#[doc = concat!("Relative delta of ", $name, " (nondimensional).")]
+              #[serde(rename = $name, default)] pub $field: f64,)*
+        }
+
+        impl Coefficients {
+            /// The nominal NPS AUV II values (Healey and Lienard 1993).
+            pub const fn nps_auv_ii() -> Self {
+                Coefficients { $($field: $nominal),* }
+            }
+
+            /// A coefficient by its SPEC name.
+            pub fn get(&self, name: &str) -> Option<f64> {
+                match name {
+                    $($name => Some(self.$field),)*
+                    _ => None,
+                }
+            }
+
+            /// Applies relative deltas `c (1 + delta_c)` (SPEC Section 2, model-parameter
+            /// perturbation).
+            pub fn perturbed(&self, p: &Perturbation) -> Self {
+                Coefficients { $($field: self.$field * (1.0 + p.$field)),* }
+            }
+        }
+
+        impl Perturbation {
+            /// No perturbation (the default).
+            pub const fn none() -> Self {
+                Perturbation { $($field: 0.0),* }
+            }
+
+            /// A delta by its coefficient's SPEC name.
+            pub fn get(&self, name: &str) -> Option<f64> {
+                match name {
+                    $($name => Some(self.$field),)*
+                    _ => None,
+                }
+            }
+
+            fn get_mut(&mut self, name: &str) -> Option<&mut f64> {
+                match name {
+                    $($name => Some(&mut self.$field),)*
+                    _ => None,
+                }
+            }
+
+            /// The deltas with their names, in the order of [`COEFFICIENT_NAMES`].
+            pub fn iter(&self) -> impl Iterator<Item = (&'static str, f64)> {
+                [$(($name, self.$field)),*].into_iter()
+            }
+
+            /// The deltas, mutable, in the order of [`COEFFICIENT_NAMES`] (e.g. to draw
+            /// them at random in a fixed order).
+            pub fn values_mut(&mut self) -> impl Iterator<Item = &mut f64> {
+                [$(&mut self.$field),*].into_iter()
+            }
+        }
+    };
+}
+
+coefficient_set! {
+    x_udot "X_udot" = -7.6e-3, "Surge added-mass derivative X_udot (SPEC -7.6e-3).";
+    x_rr "X_rr" = 4.0e-3, "Surge derivative X_rr (r^2 term; SPEC 4.0e-3).";
+    x_vr "X_vr" = 2.0e-2, "Surge derivative X_vr (v r term; SPEC 2.0e-2).";
+    x_vv "X_vv" = 5.3e-2, "Surge derivative X_vv (v^2 term; SPEC 5.3e-2).";
+    x_ww "X_ww" = 1.7e-1, "Surge derivative X_ww (w^2 term; SPEC 1.7e-1).";
+    c_d0 "C_d0" = 3.85e-3, "Hull drag coefficient C_d0 (-r2 C_d0 u|u|; SPEC 3.85e-3).";
+    y_vdot "Y_vdot" = -5.5e-2, "Sway added-mass derivative Y_vdot (SPEC -5.5e-2).";
+    y_r "Y_r" = 3.0e-2, "Sway derivative Y_r (u r term; SPEC 3.0e-2).";
+    y_wr "Y_wr" = -1.9e-2, "Sway derivative Y_wr (w r term; SPEC -1.9e-2).";
+    y_v "Y_v" = -1.0e-1, "Sway derivative Y_v (u v term; SPEC -1.0e-1).";
+    y_vw "Y_vw" = 6.8e-2, "Sway derivative Y_vw (v w term; SPEC 6.8e-2).";
+    z_wdot "Z_wdot" = -2.4e-1, "Heave added-mass derivative Z_wdot (SPEC -2.4e-1).";
+    z_rr "Z_rr" = -7.4e-3, "Heave derivative Z_rr (r^2 term; SPEC -7.4e-3).";
+    z_vr "Z_vr" = 4.5e-2, "Heave derivative Z_vr (v r term; SPEC 4.5e-2).";
+    z_w "Z_w" = -3.0e-1, "Heave derivative Z_w (u w term; SPEC -3.0e-1).";
+    z_vv "Z_vv" = -6.8e-2, "Heave derivative Z_vv (v^2 term; SPEC -6.8e-2).";
+    z_wn "Z_wn" = -5.1e-3, "Heave derivative Z_wn (u w term; SPEC -5.1e-3).";
+    n_rdot "N_rdot" = -3.4e-3, "Yaw added-inertia derivative N_rdot (SPEC -3.4e-3).";
+    n_r "N_r" = -1.6e-2, "Yaw derivative N_r (u r term; SPEC -1.6e-2).";
+    n_wr "N_wr" = 7.4e-3, "Yaw derivative N_wr (w r term; SPEC 7.4e-3).";
+    n_v "N_v" = -7.4e-3, "Yaw derivative N_v (u v term; SPEC -7.4e-3).";
+    n_vw "N_vw" = -2.7e-2, "Yaw derivative N_vw (v w term; SPEC -2.7e-2).";
+    n_prop "N_prop" = 0.0, "Yaw propeller derivative N_prop (u^2 term; SPEC 0).";
+    w "W" = 53400.0, "Weight W = buoyancy B [N] (m = W / g; SPEC 53400).";
+    i_z "I_z" = 13587.0, "Yaw moment of inertia I_z [kg m^2] (SPEC 13587).";
 }
 
 impl Default for Coefficients {
@@ -35,74 +132,11 @@ impl Default for Coefficients {
     }
 }
 
-impl Coefficients {
-    /// The nominal NPS AUV II values (Healey and Lienard 1993).
-    pub const fn nps_auv_ii() -> Self {
-        Coefficients {
-            values: [
-                -7.6e-3, // X_udot
-                4.0e-3,  // X_rr
-                2.0e-2,  // X_vr
-                5.3e-2,  // X_vv
-                1.7e-1,  // X_ww
-                3.85e-3, // C_d0
-                -5.5e-2, // Y_vdot
-                3.0e-2,  // Y_r
-                -1.9e-2, // Y_wr
-                -1.0e-1, // Y_v
-                6.8e-2,  // Y_vw
-                -2.4e-1, // Z_wdot
-                -7.4e-3, // Z_rr
-                4.5e-2,  // Z_vr
-                -3.0e-1, // Z_w
-                -6.8e-2, // Z_vv
-                -5.1e-3, // Z_wn
-                -3.4e-3, // N_rdot
-                -1.6e-2, // N_r
-                7.4e-3,  // N_wr
-                -7.4e-3, // N_v
-                -2.7e-2, // N_vw
-                0.0,     // N_prop
-                53400.0, // W
-                13587.0, // I_z
-            ],
-        }
-    }
-
-    /// Index of a coefficient by its SPEC name.
-    pub fn index_of(name: &str) -> Option<usize> {
-        COEFFICIENT_NAMES.iter().position(|n| *n == name)
-    }
-
-    /// Applies relative deltas `c (1 + delta_c)` (SPEC Section 2, model-parameter
-    /// perturbation).
-    pub fn perturbed(&self, p: &Perturbation) -> Self {
-        let mut out = *self;
-        for (v, d) in out.values.iter_mut().zip(p.deltas.iter()) {
-            *v *= 1.0 + d;
-        }
-        out
-    }
-}
-
-/// Relative deltas applied to the plant's coefficients only (SPEC Section 2). Guidance,
-/// controller and observer keep the nominal values.
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
-pub struct Perturbation {
-    /// Relative delta per coefficient, in the order of [`COEFFICIENT_NAMES`].
-    pub deltas: [f64; 25],
-}
-
 impl Perturbation {
-    /// No perturbation (the default).
-    pub const fn none() -> Self {
-        Perturbation { deltas: [0.0; 25] }
-    }
-
     /// Sets one delta by name, validating the name and value (finite, > -1 so that no
     /// coefficient changes sign or vanishes).
     pub fn set(&mut self, name: &str, delta: f64) -> Result<()> {
-        let i = Coefficients::index_of(name).ok_or_else(|| {
+        let slot = self.get_mut(name).ok_or_else(|| {
             CoreError::invalid(
                 "perturbation",
                 format!("{name:?}"),
@@ -116,13 +150,13 @@ impl Perturbation {
                 "a finite relative delta greater than -1",
             ));
         }
-        self.deltas[i] = delta;
+        *slot = delta;
         Ok(())
     }
 
     /// Whether every delta is zero.
     pub fn is_none(&self) -> bool {
-        self.deltas.iter().all(|d| *d == 0.0)
+        self.iter().all(|(_, d)| d == 0.0)
     }
 }
 

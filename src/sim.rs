@@ -171,10 +171,7 @@ impl LoopConfig {
                 "8 finite numbers x, y, z, psi, u, v, w, r",
             ));
         }
-        for (name, d) in crate::params::COEFFICIENT_NAMES
-            .iter()
-            .zip(self.perturbation.deltas)
-        {
+        for (name, d) in self.perturbation.iter() {
             if !(d.is_finite() && d > -1.0) {
                 return Err(CoreError::invalid(
                     format!("perturbation[{name:?}]"),

@@ -161,11 +161,11 @@ fn perturbation_is_validated_by_name() {
 
 #[test]
 fn config_with_a_bad_perturbation_delta_is_rejected() {
-    // `Perturbation::deltas` is a public field, so a config can carry a delta <= -1 that
+    // `Perturbation`'s deltas are public fields, so a config can carry a delta <= -1 that
     // `Perturbation::set` would refuse; SPEC Section 2's perturbation c (1 + delta) then
     // flips or zeroes a coefficient (here W, hence the mass).
     let mut cfg = LoopConfig::default();
-    cfg.perturbation.deltas[23] = -1.0;
+    cfg.perturbation.w = -1.0;
     assert_config_invalid(&cfg, "perturbation[\"W\"]");
 }
 

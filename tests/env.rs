@@ -16,7 +16,7 @@ use uuv_gym::env::{
     RewardWeights, ScenarioKind, StepInfo, DISTURBANCE_FAMILIES, ENV_ARGS, OBS_BASE, OBS_BOUND,
     PATH_FAMILIES, RESET_OPTIONS,
 };
-use uuv_gym::params::{Gains, COEFFICIENT_NAMES};
+use uuv_gym::params::Gains;
 use uuv_gym::reference::{Path, PAPER_INITIAL_STATE};
 use uuv_gym::vec_env::{Autoreset, Batch, EnvOut};
 use uuv_gym::{simulate, CoreError, Input, LoopConfig, Scenario, Trajectory};
@@ -1285,12 +1285,8 @@ fn reset_options_disturbances_perturbation_initial_state() {
     let o = options(&[("perturbation", dict(&[("X_udot", f(0.1)), ("W", int(0))]))]);
     match o.perturbation {
         Some(PerturbationChoice::Fixed(pp)) => {
-            let i = COEFFICIENT_NAMES
-                .iter()
-                .position(|n| *n == "X_udot")
-                .unwrap();
-            assert_eq!(pp.deltas[i], 0.1);
-            assert_eq!(pp.deltas.iter().filter(|d| **d != 0.0).count(), 1);
+            assert_eq!(pp.x_udot, 0.1);
+            assert_eq!(pp.iter().filter(|(_, d)| *d != 0.0).count(), 1);
         }
         other => panic!("{other:?}"),
     }
@@ -1597,7 +1593,7 @@ fn batch_reset_error_changes_nothing() {
         ..ResetOptions::default()
     };
     let mut pert = uuv_gym::params::Perturbation::none();
-    pert.deltas[3] = -2.0;
+    pert.x_vv = -2.0;
     let bad_pert = ResetOptions {
         perturbation: Some(PerturbationChoice::Fixed(pert)),
         ..ResetOptions::default()

@@ -262,3 +262,44 @@ fn ssa_large_multiples() {
     assert!((ssa(-1.5 * PI) - 0.5 * PI).abs() < 1e-15);
     assert!((ssa(1.5 * PI) + 0.5 * PI).abs() < 1e-15);
 }
+
+#[test]
+fn coefficients_are_named_by_their_spec_spelling() {
+    // Each SPEC name reads the field of that name, with the SPEC Section 1 value (the
+    // independent table in `common` scaled by 2 at that name only changes that field).
+    let c = Coefficients::nps_auv_ii();
+    let spec = SpecCoeffs::nominal();
+    let fields = |s: &SpecCoeffs| {
+        [
+            s.x_udot, s.x_rr, s.x_vr, s.x_vv, s.x_ww, s.c_d0, s.y_vdot, s.y_r, s.y_wr, s.y_v,
+            s.y_vw, s.z_wdot, s.z_rr, s.z_vr, s.z_w, s.z_vv, s.z_wn, s.n_rdot, s.n_r, s.n_wr,
+            s.n_v, s.n_vw, s.n_prop, s.w, s.i_z,
+        ]
+    };
+    for name in COEFFICIENT_NAMES {
+        let value = c.get(name).unwrap();
+        // Scaling `name` in the independent table changes exactly the field holding
+        // the value the core reads under that name (N_prop = 0: scale by adding instead).
+        let (a, b) = (fields(&spec), fields(&spec.scaled(name, 2.0)));
+        let changed: Vec<usize> = (0..25).filter(|i| a[*i] != b[*i]).collect();
+        if name == "N_prop" {
+            assert_eq!(value, spec.n_prop);
+        } else {
+            assert_eq!(changed.len(), 1, "{name}");
+            assert_eq!(a[changed[0]], value, "{name}");
+        }
+        // Perturbation::set and get use the same name.
+        let mut p = Perturbation::none();
+        p.set(name, 0.5).unwrap();
+        assert_eq!(p.get(name), Some(0.5));
+        assert_eq!(p.iter().filter(|(_, d)| *d != 0.0).count(), 1);
+        assert_eq!(
+            Coefficients::nps_auv_ii().perturbed(&p).get(name),
+            Some(value * 1.5)
+        );
+    }
+    assert_eq!(c.get("x_udot"), None);
+    assert!(Perturbation::none().set("nope", 0.1).is_err());
+    let names: Vec<&str> = Perturbation::none().iter().map(|(n, _)| n).collect();
+    assert_eq!(names, COEFFICIENT_NAMES);
+}
