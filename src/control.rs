@@ -4,7 +4,7 @@
 
 use crate::error::{CoreError, Result};
 use crate::filter::References;
-use crate::model::{ssa, Vehicle, PSI, R, U, V, W, Z};
+use crate::model::{ssa, Tau, Vehicle, PSI, R, U, V, W, Z};
 use crate::params::Gains;
 use crate::reference::RefPoint;
 
@@ -56,8 +56,8 @@ impl ControllerKind {
 /// Errors and sliding variables of one SMC evaluation, with the resulting nominal input.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct SmcOutput {
-    /// tau_nom = (tau_u, tau_r, tau_w).
-    pub tau: [f64; 3],
+    /// tau_nom.
+    pub tau: Tau,
     /// Surge error u_e = u - u_d [m/s].
     pub u_e: f64,
     /// Heading error psi_e = wrap(psi - psi_d) [rad].
@@ -98,7 +98,7 @@ pub fn smc(
     let tau_w =
         veh.m33 * (-g.k_s2 * s_z + rp.ddp[2] - g.k_z * z_e_dot) - veh.f_w(u, v, w, r) - fhat[2];
     SmcOutput {
-        tau: [tau_u, tau_r, tau_w],
+        tau: Tau::new(tau_u, tau_r, tau_w),
         u_e,
         psi_e,
         s_psi,
@@ -113,7 +113,7 @@ pub struct Opsmc {
     w1: f64,
     w2: f64,
     sum: f64,
-    prev: Option<[f64; 3]>,
+    prev: Option<Tau>,
 }
 
 impl Opsmc {
@@ -129,31 +129,26 @@ impl Opsmc {
 
     /// The optimised input for nominal input `tau_nom` (does not advance the memory).
     #[inline]
-    pub fn apply(&self, tau_nom: &[f64; 3]) -> [f64; 3] {
+    pub fn apply(&self, tau_nom: &Tau) -> Tau {
         let prev = self.prev.unwrap_or(*tau_nom);
-        let mut out = [0.0; 3];
-        for i in 0..3 {
-            out[i] = (self.w1 * tau_nom[i] + self.w2 * prev[i]) / self.sum;
-        }
-        out
+        tau_nom.zip_with(prev, |nom, prev| {
+            (self.w1 * nom + self.w2 * prev) / self.sum
+        })
     }
 
     /// Stores tau(k) as the previous input for the next sample.
     #[inline]
-    pub fn commit(&mut self, tau: [f64; 3]) {
+    pub fn commit(&mut self, tau: Tau) {
         self.prev = Some(tau);
     }
 }
 
-/// Saturates each channel to [-limit, limit].
+/// Saturates each channel to [-limit, limit] (`limits` holds tau_u_max [N], tau_r_max
+/// [N m], tau_w_max [N]).
 #[inline]
-pub fn saturate(tau: [f64; 3], limits: Option<[f64; 3]>) -> [f64; 3] {
+pub fn saturate(tau: Tau, limits: Option<Tau>) -> Tau {
     match limits {
         None => tau,
-        Some(l) => [
-            tau[0].clamp(-l[0], l[0]),
-            tau[1].clamp(-l[1], l[1]),
-            tau[2].clamp(-l[2], l[2]),
-        ],
+        Some(l) => tau.zip_with(l, |t, l| t.clamp(-l, l)),
     }
 }

@@ -20,7 +20,7 @@ use crate::config::{check_keys, ConfigMap, ConfigValue};
 use crate::control::ControllerKind;
 use crate::disturbance::Disturbance;
 use crate::error::{CoreError, Result};
-use crate::model::ssa;
+use crate::model::{ssa, Tau};
 use crate::observer::ObserverGainMode;
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Gains, Perturbation, COEFFICIENT_NAMES, GAIN_NAMES,
@@ -1297,16 +1297,16 @@ impl Env {
         }
         let mut reevaluate = false;
         let input = match p.mode {
-            ActionMode::Residual => Input::Residual([
+            ActionMode::Residual => Input::Residual(Tau::from_array([
                 a[0] * p.residual_scale[0],
                 a[1] * p.residual_scale[1],
                 a[2] * p.residual_scale[2],
-            ]),
-            ActionMode::Direct => Input::Direct([
+            ])),
+            ActionMode::Direct => Input::Direct(Tau::from_array([
                 a[0] * p.tau_max[0],
                 a[1] * p.tau_max[1],
                 a[2] * p.tau_max[2],
-            ]),
+            ])),
             ActionMode::Gains => {
                 let paper = p.base.gains.as_array();
                 let mut g = paper;
@@ -1315,7 +1315,7 @@ impl Env {
                 }
                 self.cl.set_control_gains(&Gains::from_array(g));
                 reevaluate = true;
-                Input::Residual([0.0; 3])
+                Input::Residual(Tau::ZERO)
             }
         };
         let w = &p.reward;
@@ -1340,6 +1340,7 @@ impl Env {
                 self.diverged = true;
                 break;
             };
+            let tau = tau.to_array();
             if let Some(l) = p.base.tau_limits {
                 if (0..3).any(|i| tau[i].abs() >= l[i]) {
                     self.saturated += 1;
@@ -1445,7 +1446,7 @@ impl Env {
         let mut i = OBS_BASE;
         if p.mode != ActionMode::Direct {
             for c in 0..3 {
-                put(i, s.tau_base[c] / TAU_SCALE[c], b);
+                put(i, s.tau_base.to_array()[c] / TAU_SCALE[c], b);
                 i += 1;
             }
         }

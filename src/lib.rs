@@ -39,4 +39,5 @@ pub mod vec_env;
 mod python;
 
 pub use error::{CoreError, Result};
+pub use model::Tau;
 pub use sim::{simulate, ClosedLoop, Input, LoopConfig, Metrics, Sample, Scenario, Trajectory};

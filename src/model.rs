@@ -1,12 +1,79 @@
 //! The simplified 4-DOF NPS AUV II plant of the paper's Eq. (2) (SPEC Section 2).
 //!
 //! State `eta = (x, y, z, psi)` (north, east, depth positive down, heading) and
-//! `nu = (u, v, w, r)` (surge, sway, heave, yaw rate); input `tau = (tau_u, tau_r, tau_w)`;
-//! disturbance `f = (f_u, f_v, f_w, f_r)`. The hydrodynamic terms `F_u, F_v, F_w, F_r` are
-//! shared with the controller (Eqs. 12, 16, 20) and the observer (Eq. 25), which evaluate
-//! them on the nominal [`Vehicle`].
+//! `nu = (u, v, w, r)` (surge, sway, heave, yaw rate); input [`Tau`] (tau_u, tau_r, tau_w,
+//! by name); disturbance `f = (f_u, f_v, f_w, f_r)`. The hydrodynamic terms
+//! `F_u, F_v, F_w, F_r` are shared with the controller (Eqs. 12, 16, 20) and the observer
+//! (Eq. 25), which evaluate them on the nominal [`Vehicle`]. Also the validity envelope of
+//! SPEC Section 2 (revision 2), [`in_envelope`].
 
 use crate::params::{Coefficients, GRAVITY, LENGTH, RHO};
+
+/// The control input tau of Eq. (2), by channel. The underactuated vehicle has no sway
+/// input. Outputs that store it as three numbers (the `tau`, `tau_nom` columns, the
+/// ISV metrics) use the order of [`Tau::to_array`]: tau_u, tau_r, tau_w.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub struct Tau {
+    /// Surge force tau_u [N].
+    pub u: f64,
+    /// Yaw moment tau_r [N m].
+    pub r: f64,
+    /// Heave force tau_w [N].
+    pub w: f64,
+}
+
+impl Tau {
+    /// No input.
+    pub const ZERO: Tau = Tau::new(0.0, 0.0, 0.0);
+
+    /// An input from surge force `u` [N], yaw moment `r` [N m] and heave force `w` [N].
+    #[inline]
+    pub const fn new(u: f64, r: f64, w: f64) -> Self {
+        Tau { u, r, w }
+    }
+
+    /// From `[tau_u, tau_r, tau_w]` (the output column order).
+    #[inline]
+    pub const fn from_array([u, r, w]: [f64; 3]) -> Self {
+        Tau { u, r, w }
+    }
+
+    /// As `[tau_u, tau_r, tau_w]` (the output column order).
+    #[inline]
+    pub const fn to_array(self) -> [f64; 3] {
+        [self.u, self.r, self.w]
+    }
+
+    /// Each channel mapped by `f`.
+    #[inline]
+    pub fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        Tau::new(f(self.u), f(self.r), f(self.w))
+    }
+
+    /// Channel by channel `f(self, other)`.
+    #[inline]
+    pub fn zip_with(self, other: Tau, f: impl Fn(f64, f64) -> f64) -> Self {
+        Tau::new(f(self.u, other.u), f(self.r, other.r), f(self.w, other.w))
+    }
+
+    /// Whether every channel is finite.
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        self.u.is_finite() && self.r.is_finite() && self.w.is_finite()
+    }
+}
+
+impl From<[f64; 3]> for Tau {
+    fn from(a: [f64; 3]) -> Self {
+        Tau::from_array(a)
+    }
+}
+
+impl From<Tau> for [f64; 3] {
+    fn from(t: Tau) -> Self {
+        t.to_array()
+    }
+}
 
 /// Index of x in the 8-element plant state.
 pub const X: usize = 0;
@@ -40,8 +107,14 @@ pub struct Vehicle {
     pub m33: f64,
     /// Yaw inertia I11 = I_z - r5 N_rdot [kg m^2].
     pub i11: f64,
-    /// Reciprocals 1/m11, 1/m22, 1/m33, 1/I11 (divisions folded into multiplications).
-    pub inv: [f64; 4],
+    /// 1/m11 [1/kg] (divisions folded into multiplications).
+    pub inv_m11: f64,
+    /// 1/m22 [1/kg].
+    pub inv_m22: f64,
+    /// 1/m33 [1/kg].
+    pub inv_m33: f64,
+    /// 1/I11 [1/(kg m^2)].
+    pub inv_i11: f64,
     // Folded products (r_n * coefficient).
     xrr: f64,
     xvr: f64,
@@ -93,7 +166,10 @@ impl Vehicle {
             m22,
             m33,
             i11,
-            inv: [1.0 / m11, 1.0 / m22, 1.0 / m33, 1.0 / i11],
+            inv_m11: 1.0 / m11,
+            inv_m22: 1.0 / m22,
+            inv_m33: 1.0 / m33,
+            inv_i11: 1.0 / i11,
             xrr: r4 * c.x_rr,
             xvr: r3 * c.x_vr,
             xvv: r2 * c.x_vv,
@@ -147,9 +223,9 @@ impl Vehicle {
     }
 
     /// Plant derivative of Eq. (2): writes `ds/dt` for state `s`, input
-    /// `tau = (tau_u, tau_r, tau_w)` and disturbance `f = (f_u, f_v, f_w, f_r)`.
+    /// `tau` and disturbance `f = (f_u, f_v, f_w, f_r)`.
     #[inline(always)]
-    pub fn derivative(&self, s: &[f64; 8], tau: &[f64; 3], f: &[f64; 4], ds: &mut [f64; 8]) {
+    pub fn derivative(&self, s: &[f64; 8], tau: &Tau, f: &[f64; 4], ds: &mut [f64; 8]) {
         let (sp, cp) = s[PSI].sin_cos();
         self.derivative_sc(s, sp, cp, tau, f, ds);
     }
@@ -161,19 +237,20 @@ impl Vehicle {
         s: &[f64; 8],
         sp: f64,
         cp: f64,
-        tau: &[f64; 3],
+        tau: &Tau,
         f: &[f64; 4],
         ds: &mut [f64; 8],
     ) {
         let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
+        let [f_u, f_v, f_w, f_r] = *f;
         ds[X] = u * cp - v * sp;
         ds[Y] = u * sp + v * cp;
         ds[Z] = w;
         ds[PSI] = r;
-        ds[U] = (self.f_u(u, v, w, r) + tau[0] + f[0]) * self.inv[0];
-        ds[V] = (self.f_v(u, v, w, r) + f[1]) * self.inv[1];
-        ds[W] = (self.f_w(u, v, w, r) + tau[2] + f[2]) * self.inv[2];
-        ds[R] = (self.f_r(u, v, w, r) + tau[1] + f[3]) * self.inv[3];
+        ds[U] = (self.f_u(u, v, w, r) + tau.u + f_u) * self.inv_m11;
+        ds[V] = (self.f_v(u, v, w, r) + f_v) * self.inv_m22;
+        ds[W] = (self.f_w(u, v, w, r) + tau.w + f_w) * self.inv_m33;
+        ds[R] = (self.f_r(u, v, w, r) + tau.r + f_r) * self.inv_i11;
     }
 }
 

@@ -6,7 +6,7 @@
 //! inertia by default (SPEC choice), 1 in the literal reading ("literal-gains").
 
 use crate::error::{CoreError, Result};
-use crate::model::Vehicle;
+use crate::model::{Tau, Vehicle};
 use crate::params::Gains;
 
 /// How the observer's disturbance gains are scaled.
@@ -63,25 +63,30 @@ impl ObserverGains {
 }
 
 /// Observer derivative (Eq. 25): `o = (uhat, vhat, what, rhat, fhat_u, fhat_v, fhat_w,
-/// fhat_r)`, measured `nu = (u, v, w, r)`, applied `tau = (tau_u, tau_r, tau_w)`.
-/// `F_u(uhat, v, w, r)` substitutes the estimate for its own channel only.
+/// fhat_r)`, measured `nu = (u, v, w, r)`, applied `tau`; writes `d = o'` in the same
+/// order. `F_u(uhat, v, w, r)` substitutes the estimate for its own channel only.
 #[inline(always)]
 pub fn observer_derivative(
     veh: &Vehicle,
     og: &ObserverGains,
     o: &[f64; 8],
     nu: &[f64; 4],
-    tau: &[f64; 3],
+    tau: &Tau,
     d: &mut [f64; 8],
 ) {
     let [u, v, w, r] = *nu;
-    let e = [o[0] - u, o[1] - v, o[2] - w, o[3] - r];
-    d[0] = (veh.f_u(o[0], v, w, r) + tau[0] + o[4]) * veh.inv[0] - og.l[0] * e[0];
-    d[1] = (veh.f_v(u, o[1], w, r) + o[5]) * veh.inv[1] - og.l[1] * e[1];
-    d[2] = (veh.f_w(u, v, o[2], r) + tau[2] + o[6]) * veh.inv[2] - og.l[2] * e[2];
-    d[3] = (veh.f_r(u, v, w, o[3]) + tau[1] + o[7]) * veh.inv[3] - og.l[3] * e[3];
-    d[4] = -og.lk[0] * e[0];
-    d[5] = -og.lk[1] * e[1];
-    d[6] = -og.lk[2] * e[2];
-    d[7] = -og.lk[3] * e[3];
+    let [u_hat, v_hat, w_hat, r_hat, fu_hat, fv_hat, fw_hat, fr_hat] = *o;
+    let [l_u, l_v, l_w, l_r] = og.l;
+    let [lk_u, lk_v, lk_w, lk_r] = og.lk;
+    let (e_u, e_v, e_w, e_r) = (u_hat - u, v_hat - v, w_hat - w, r_hat - r);
+    *d = [
+        (veh.f_u(u_hat, v, w, r) + tau.u + fu_hat) * veh.inv_m11 - l_u * e_u,
+        (veh.f_v(u, v_hat, w, r) + fv_hat) * veh.inv_m22 - l_v * e_v,
+        (veh.f_w(u, v, w_hat, r) + tau.w + fw_hat) * veh.inv_m33 - l_w * e_w,
+        (veh.f_r(u, v, w, r_hat) + tau.r + fr_hat) * veh.inv_i11 - l_r * e_r,
+        -lk_u * e_u,
+        -lk_v * e_v,
+        -lk_w * e_w,
+        -lk_r * e_r,
+    ];
 }

@@ -575,7 +575,10 @@ impl BatchCore {
         d.set_item("xe", s.guidance.xe)?;
         d.set_item("ye", s.guidance.ye)?;
         d.set_item("ze", s.guidance.ze)?;
-        d.set_item("tau_base", PyArray1::from_vec(py, s.tau_base.to_vec()))?;
+        d.set_item(
+            "tau_base",
+            PyArray1::from_vec(py, s.tau_base.to_array().to_vec()),
+        )?;
         d.set_item("fhat", PyArray1::from_vec(py, s.fhat.to_vec()))?;
         d.set_item("metrics", metrics_dict(py, &cl.metrics())?)?;
         Ok(d)

@@ -15,7 +15,7 @@ use crate::disturbance::Disturbance;
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
-use crate::model::{in_envelope, sin_cos_near, ssa, Vehicle, PSI};
+use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, PSI};
 use crate::observer::{observer_derivative, ObserverGainMode, ObserverGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
@@ -114,7 +114,8 @@ pub struct LoopConfig {
     pub gains: Gains,
     /// OPSMC weights (w1, w2, w3).
     pub opsmc_weights: [f64; 3],
-    /// Actuator limits (tau_u_max, tau_r_max, tau_w_max), none by default.
+    /// Actuator limits [tau_u_max [N], tau_r_max [N m], tau_w_max [N]] (the order of
+    /// [`Tau::to_array`]), none by default.
     pub tau_limits: Option<[f64; 3]>,
     /// Plant-only coefficient perturbation (none).
     pub perturbation: Perturbation,
@@ -212,11 +213,11 @@ pub struct Metrics {
 impl Metrics {
     /// Adds one sample.
     #[inline]
-    pub fn add(&mut self, g: &GuidanceOutput, tau: &[f64; 3], dt: f64) {
-        self.iae[0] += g.xe.abs() * dt;
-        self.iae[1] += g.ye.abs() * dt;
-        self.iae[2] += g.ze.abs() * dt;
-        for (acc, t) in self.isv.iter_mut().zip(tau) {
+    pub fn add(&mut self, g: &GuidanceOutput, tau: &Tau, dt: f64) {
+        for (acc, e) in self.iae.iter_mut().zip([g.xe, g.ye, g.ze]) {
+            *acc += e.abs() * dt;
+        }
+        for (acc, t) in self.isv.iter_mut().zip(tau.to_array()) {
             *acc += t * t * dt;
         }
     }
@@ -231,11 +232,11 @@ impl Metrics {
 /// How the applied input is formed at a sample.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub enum Input {
-    /// The baseline controller's output plus this residual (N, N m, N), then saturation.
-    Residual([f64; 3]),
+    /// The baseline controller's output plus this residual, then saturation.
+    Residual(Tau),
     /// This input directly (then saturation); the baseline is still evaluated for
     /// reporting and its OPSMC memory advances.
-    Direct([f64; 3]),
+    Direct(Tau),
 }
 
 /// What one control sample saw and did (SPEC Section 11).
@@ -255,9 +256,9 @@ pub struct Sample {
     pub smc: SmcOutput,
     /// The baseline's output after OPSMC and saturation (equal to the applied input for a
     /// zero residual).
-    pub tau_base: [f64; 3],
+    pub tau_base: Tau,
     /// Applied input.
-    pub tau: [f64; 3],
+    pub tau: Tau,
     /// True disturbance f(t_k).
     pub f: [f64; 4],
     /// Observer estimate fhat at t_k.
@@ -271,7 +272,7 @@ pub struct Evaluation {
     /// The sample as far as it is known before integration (`tau` = `tau_base`, `f` = 0).
     pub sample: Sample,
     /// The baseline's output after OPSMC, before saturation.
-    pub tau_opt: [f64; 3],
+    pub tau_opt: Tau,
     psi_cmd: f64,
     diff_next: DifferenceState,
 }
@@ -287,7 +288,7 @@ pub struct ClosedLoop {
     guidance: GuidanceLaw,
     derivative: DerivativeMode,
     opsmc: Opsmc,
-    limits: Option<[f64; 3]>,
+    limits: Option<Tau>,
     path: Path,
     dist: Disturbance,
     dt: f64,
@@ -322,7 +323,7 @@ impl ClosedLoop {
             guidance: cfg.guidance,
             derivative: cfg.derivative,
             opsmc: Opsmc::new(cfg.opsmc_weights),
-            limits: cfg.tau_limits,
+            limits: cfg.tau_limits.map(Tau::from_array),
             path: cfg.path,
             dist,
             dt: cfg.dt,
@@ -428,7 +429,7 @@ impl ClosedLoop {
 
     /// Actuator limits, if any.
     pub fn tau_limits(&self) -> Option<[f64; 3]> {
-        self.limits
+        self.limits.map(Tau::to_array)
     }
 
     /// Whether the state at the next sample is valid (SPEC Section 2, revision 2): the
@@ -554,17 +555,15 @@ impl ClosedLoop {
     /// project's reading of SPEC Section 11: nothing reported by a run that is not
     /// flagged diverged is non-finite).
     #[inline]
-    pub fn apply(&mut self, ev: &Evaluation, input: Input) -> Option<([f64; 3], [f64; 4])> {
+    pub fn apply(&mut self, ev: &Evaluation, input: Input) -> Option<(Tau, [f64; 4])> {
         let smp = &ev.sample;
-        let o = ev.tau_opt;
         let tau = match input {
-            Input::Residual(d) => saturate([o[0] + d[0], o[1] + d[1], o[2] + d[2]], self.limits),
+            Input::Residual(d) => saturate(ev.tau_opt.zip_with(d, |o, d| o + d), self.limits),
             Input::Direct(tau) => saturate(tau, self.limits),
         };
         let mut metrics = self.metrics;
         metrics.add(&smp.guidance, &tau, self.dt);
-        let finite = |t: &[f64; 3]| t.iter().all(|x| x.is_finite());
-        if !(finite(&smp.smc.tau) && finite(&tau) && metrics.is_finite()) {
+        if !(smp.smc.tau.is_finite() && tau.is_finite() && metrics.is_finite()) {
             self.diverged = true;
             return None;
         }
@@ -584,7 +583,7 @@ impl ClosedLoop {
 
     /// Integrates the augmented ODE over [t, t + dt] under zero-order hold; returns f(t).
     #[inline]
-    fn integrate(&mut self, t: f64, tau: &[f64; 3], psi_cmd: f64, u_cmd: f64) -> [f64; 4] {
+    fn integrate(&mut self, t: f64, tau: &Tau, psi_cmd: f64, u_cmd: f64) -> [f64; 4] {
         let h = self.h;
         let mut cur = self.dist.cursor(t);
         let f0 = cur.value(&self.dist);
@@ -641,7 +640,7 @@ impl ClosedLoop {
         &self,
         x: &[f64; N_AUG],
         (sp, cp): (f64, f64),
-        tau: &[f64; 3],
+        tau: &Tau,
         psi_cmd: f64,
         u_cmd: f64,
         f: &[f64; 4],
@@ -761,8 +760,8 @@ impl Trajectory {
         self.u_ref.push(s.refs.u);
         self.udot_ref.push(s.refs.u_dot);
         self.p_d.extend_from_slice(&s.reference.p);
-        self.tau_nom.extend_from_slice(&s.smc.tau);
-        self.tau.extend_from_slice(&s.tau);
+        self.tau_nom.extend_from_slice(&s.smc.tau.to_array());
+        self.tau.extend_from_slice(&s.tau.to_array());
         self.f.extend_from_slice(&s.f);
         self.fhat.extend_from_slice(&s.fhat);
     }
@@ -799,7 +798,7 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
     let mut cl = ClosedLoop::new(cfg)?;
     let mut tr = Trajectory::with_capacity(if record { n as usize } else { 0 });
     while cl.k() < n {
-        match cl.step(Input::Residual([0.0; 3])) {
+        match cl.step(Input::Residual(Tau::ZERO)) {
             Some(s) => {
                 if record {
                     tr.push(&s);

@@ -33,6 +33,7 @@ mod common;
 use common::{SpecCoeffs, CONTROLLERS};
 use uuv_gym::control::ControllerKind;
 use uuv_gym::disturbance::Disturbance;
+use uuv_gym::Tau;
 use uuv_gym::{ClosedLoop, Input, LoopConfig, Sample, Scenario};
 
 const SURGE: usize = 0;
@@ -42,7 +43,7 @@ const DEPTH: usize = 2;
 fn samples(cfg: &LoopConfig, n: usize) -> Vec<Sample> {
     let mut cl = ClosedLoop::new(cfg).unwrap();
     (0..n)
-        .map(|_| cl.step(Input::Residual([0.0; 3])).expect("valid"))
+        .map(|_| cl.step(Input::Residual(Tau::ZERO)).expect("valid"))
         .collect()
 }
 
@@ -74,7 +75,7 @@ fn period(
     let c = SpecCoeffs::nominal();
     let g = &cfg.gains;
     let dt = cfg.dt;
-    let ds = c.derivative(&a.state, &a.tau, &a.f);
+    let ds = c.derivative(&a.state, &a.tau.to_array(), &a.f);
     let nu = [a.state[4], a.state[5], a.state[6], a.state[7]];
     let fdot_model = c.f_dot(nu, [ds[4], ds[5], ds[6], ds[7]]);
     let h = 1e-3;
@@ -85,12 +86,13 @@ fn period(
     } else {
         a.fhat
     };
-    // (sigma, tau index, f index, inertia, k_p, y'', reference remainder)
-    let (s0, s1, ti, fi, m, kp, ydd, rem) = match channel {
+    // (sigma, applied - nominal input of the channel, f index, inertia, k_p, y'',
+    // reference remainder)
+    let (s0, s1, dtau, fi, m, kp, ydd, rem) = match channel {
         SURGE => (
             a.smc.u_e,
             b.smc.u_e,
-            0,
+            a.tau.u - a.smc.tau.u,
             0,
             c.m11(),
             0.0,
@@ -100,7 +102,7 @@ fn period(
         HEADING => (
             a.smc.s_psi,
             b.smc.s_psi,
-            1,
+            a.tau.r - a.smc.tau.r,
             3,
             c.i11(),
             g.k_psi,
@@ -111,7 +113,7 @@ fn period(
         _ => (
             a.smc.s_z,
             b.smc.s_z,
-            2,
+            a.tau.w - a.smc.tau.w,
             2,
             c.m33(),
             g.k_z,
@@ -120,7 +122,7 @@ fn period(
                 + (b.reference.dp[2] - a.reference.dp[2] - dt * a.reference.ddp[2]),
         ),
     };
-    let e = (a.tau[ti] - a.smc.tau[ti] + a.f[fi] - fhat_used[fi]) / m;
+    let e = (dtau + a.f[fi] - fhat_used[fi]) / m;
     Period {
         sigma0: s0,
         sigma1: s1,

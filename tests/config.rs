@@ -9,6 +9,7 @@ use uuv_gym::model::Vehicle;
 use uuv_gym::observer::ObserverGainMode;
 use uuv_gym::params::{Coefficients, Gains, Perturbation, GAIN_NAMES};
 use uuv_gym::sim::{n_samples, parse_derivative, parse_guidance};
+use uuv_gym::Tau;
 use uuv_gym::{simulate, ClosedLoop, CoreError, Input, LoopConfig, Scenario};
 
 /// Asserts that `r` is an `InvalidParameter` error named `name`, whose message names it.
@@ -109,11 +110,16 @@ fn tau_limits_saturate_the_applied_input() {
     let mut cl = ClosedLoop::new(&cfg).unwrap();
     let mut saturated = 0;
     for _ in 0..100 {
-        let s = cl.step(Input::Residual([0.0; 3])).unwrap();
+        let s = cl.step(Input::Residual(Tau::ZERO)).unwrap();
+        let (tau, base, nom) = (
+            s.tau.to_array(),
+            s.tau_base.to_array(),
+            s.smc.tau.to_array(),
+        );
         for (i, l) in lim.iter().enumerate() {
-            assert!(s.tau[i].abs() <= *l);
-            assert_eq!(s.tau[i], s.tau_base[i]);
-            if s.smc.tau[i].abs() > *l {
+            assert!(tau[i].abs() <= *l);
+            assert_eq!(tau[i], base[i]);
+            if nom[i].abs() > *l {
                 saturated += 1;
             }
         }
@@ -226,7 +232,7 @@ fn perturbation_leaves_the_nominal_vehicle_alone() {
     assert_ne!(plant, Vehicle::default());
     // The controller evaluates its laws on the nominal vehicle at every sample.
     for _ in 0..50 {
-        let s = cl.step(Input::Residual([0.0; 3])).unwrap();
+        let s = cl.step(Input::Residual(Tau::ZERO)).unwrap();
         let g = cl.gains();
         let nominal = smc(
             &Vehicle::default(),
@@ -258,8 +264,8 @@ fn perturbation_changes_the_results_through_the_plant() {
     // Sample 0 sees the same state, so guidance, controller and observer (all nominal)
     // produce exactly the same outputs.
     let (sa, sb) = (
-        a.step(Input::Residual([0.0; 3])).unwrap(),
-        b.step(Input::Residual([0.0; 3])).unwrap(),
+        a.step(Input::Residual(Tau::ZERO)).unwrap(),
+        b.step(Input::Residual(Tau::ZERO)).unwrap(),
     );
     assert_eq!(sa, sb);
     // Then the plants part.
@@ -267,8 +273,8 @@ fn perturbation_changes_the_results_through_the_plant() {
     let mut max_fhat_a: f64 = 0.0;
     let mut max_fhat_b: f64 = 0.0;
     for _ in 0..300 {
-        let sa = a.step(Input::Residual([0.0; 3])).unwrap();
-        let sb = b.step(Input::Residual([0.0; 3])).unwrap();
+        let sa = a.step(Input::Residual(Tau::ZERO)).unwrap();
+        let sb = b.step(Input::Residual(Tau::ZERO)).unwrap();
         max_fhat_a = sa.fhat.iter().fold(max_fhat_a, |m, f| m.max(f.abs()));
         max_fhat_b = sb.fhat.iter().fold(max_fhat_b, |m, f| m.max(f.abs()));
     }

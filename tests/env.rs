@@ -19,6 +19,7 @@ use uuv_gym::env::{
 use uuv_gym::params::Gains;
 use uuv_gym::reference::{Path, PAPER_INITIAL_STATE};
 use uuv_gym::vec_env::{Autoreset, Batch, EnvOut};
+use uuv_gym::Tau;
 use uuv_gym::{simulate, CoreError, Input, LoopConfig, Scenario, Trajectory};
 
 const MODES: [ActionMode; 3] = [ActionMode::Residual, ActionMode::Gains, ActionMode::Direct];
@@ -527,7 +528,7 @@ fn check_zero_action(mode: ActionMode, sc: &str, controller: ControllerKind, dp:
             );
             let ev = env.evaluation();
             assert_eq!(
-                bits64(&ev.sample.tau_base),
+                bits64(&ev.sample.tau_base.to_array()),
                 bits64(&tr.tau[3 * k..3 * k + 3]),
                 "{what}: tau_base after decision {j}"
             );
@@ -1998,23 +1999,23 @@ fn check_action(p: &EnvParams, env: &mut Env, cl: &mut uuv_gym::ClosedLoop, acti
         .map(|x| (*x as f64).clamp(-1.0, 1.0))
         .collect();
     let input = match p.mode {
-        ActionMode::Residual => Input::Residual([
+        ActionMode::Residual => Input::Residual(Tau::from_array([
             a[0] * p.residual_scale[0],
             a[1] * p.residual_scale[1],
             a[2] * p.residual_scale[2],
-        ]),
-        ActionMode::Direct => Input::Direct([
+        ])),
+        ActionMode::Direct => Input::Direct(Tau::from_array([
             a[0] * p.tau_max[0],
             a[1] * p.tau_max[1],
             a[2] * p.tau_max[2],
-        ]),
+        ])),
         ActionMode::Gains => {
             let mut g = p.base.gains.as_array();
             for j in 0..9 {
                 g[j] *= p.gain_range.powf(a[j]);
             }
             cl.set_control_gains(&Gains::from_array(g));
-            Input::Residual([0.0; 3])
+            Input::Residual(Tau::ZERO)
         }
     };
     for _ in 0..p.hold {

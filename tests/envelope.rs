@@ -12,6 +12,7 @@ mod common;
 
 use uuv_gym::control::ControllerKind;
 use uuv_gym::sim::Trajectory;
+use uuv_gym::Tau;
 use uuv_gym::{simulate, ClosedLoop, CoreError, Input, LoopConfig, Metrics, Scenario};
 
 const PATHS: [Scenario; 2] = [Scenario::PaperLine, Scenario::PaperCurve];
@@ -88,7 +89,7 @@ fn closed_loop_stops_at_the_divergence_sample() {
     let tr = simulate(&cfg, 3000.0, true).unwrap();
     let mut cl = ClosedLoop::new(&cfg).unwrap();
     let mut n = 0;
-    while cl.step(Input::Residual([0.0; 3])).is_some() {
+    while cl.step(Input::Residual(Tau::ZERO)).is_some() {
         n += 1;
     }
     assert_eq!(n, tr.len());
@@ -97,7 +98,7 @@ fn closed_loop_stops_at_the_divergence_sample() {
     assert!(cl.state()[4] < 0.0);
     let (k, state, metrics) = (cl.k(), cl.state(), cl.metrics());
     // Further steps do nothing.
-    assert!(cl.step(Input::Residual([0.0; 3])).is_none());
+    assert!(cl.step(Input::Residual(Tau::ZERO)).is_none());
     assert_eq!((cl.k(), cl.state(), cl.metrics()), (k, state, metrics));
     assert_eq!(metrics, tr.metrics);
 }
@@ -174,7 +175,7 @@ fn reverse_initial_speed_ends_the_run_at_once() {
     cfg.initial_state[4] = 0.0;
     let mut cl = ClosedLoop::new(&cfg).unwrap();
     assert!(cl.state_valid());
-    assert!(cl.step(Input::Residual([0.0; 3])).is_some());
+    assert!(cl.step(Input::Residual(Tau::ZERO)).is_some());
 }
 
 #[test]
@@ -182,11 +183,11 @@ fn a_state_that_becomes_invalid_ends_the_run() {
     // A direct reverse thrust drives u below zero within one period...
     let cfg = LoopConfig::default();
     let mut cl = ClosedLoop::new(&cfg).unwrap();
-    let s0 = cl.step(Input::Direct([-6e5, 0.0, 0.0])).unwrap();
-    assert_eq!(s0.tau, [-6e5, 0.0, 0.0]);
+    let s0 = cl.step(Input::Direct(Tau::new(-6e5, 0.0, 0.0))).unwrap();
+    assert_eq!(s0.tau, Tau::new(-6e5, 0.0, 0.0));
     assert!(cl.state()[4] < 0.0);
     let after = (cl.k(), cl.state(), cl.metrics());
-    assert!(cl.step(Input::Residual([0.0; 3])).is_none());
+    assert!(cl.step(Input::Residual(Tau::ZERO)).is_none());
     assert!(cl.diverged());
     assert_eq!((cl.k(), cl.state(), cl.metrics()), after);
     // The metrics hold the one valid sample.
@@ -204,7 +205,9 @@ fn a_state_that_becomes_invalid_ends_the_run() {
     // state, the sample index and the metrics stay those before it.
     let mut cl = ClosedLoop::new(&cfg).unwrap();
     let before = (cl.k(), cl.state(), cl.metrics());
-    assert!(cl.step(Input::Direct([f64::INFINITY, 0.0, 0.0])).is_none());
+    assert!(cl
+        .step(Input::Direct(Tau::new(f64::INFINITY, 0.0, 0.0)))
+        .is_none());
     assert!(cl.diverged());
     assert_eq!((cl.k(), cl.state(), cl.metrics()), before);
 }
@@ -272,10 +275,10 @@ fn a_run_away_past_each_bound_ends_the_run() {
     // (input, state index, bound): tau_u drives u past 25 m/s, tau_r drives r past
     // 5 rad/s, tau_w drives w past 10 m/s. (Sway is unactuated; its bound is exercised
     // by `envelope_bounds_are_inclusive_per_velocity`.)
-    let cases: [([f64; 3], usize, f64); 3] = [
-        ([3e6, 0.0, 0.0], 4, 25.0),
-        ([0.0, 3e6, 0.0], 7, 5.0),
-        ([0.0, 0.0, 6e6], 6, 10.0),
+    let cases: [(Tau, usize, f64); 3] = [
+        (Tau::new(3e6, 0.0, 0.0), 4, 25.0),
+        (Tau::new(0.0, 3e6, 0.0), 7, 5.0),
+        (Tau::new(0.0, 0.0, 6e6), 6, 10.0),
     ];
     for (tau, i, bound) in cases {
         let mut cl = ClosedLoop::new(&LoopConfig::default()).unwrap();
@@ -292,7 +295,7 @@ fn a_run_away_past_each_bound_ends_the_run() {
         // The metrics hold the n recorded samples: finite, and tau^2 dt each.
         let m = cl.metrics();
         assert!(m.is_finite());
-        for (isv, t) in m.isv.iter().zip(tau) {
+        for (isv, t) in m.isv.iter().zip(tau.to_array()) {
             common::assert_rel(*isv, n as f64 * t * t * 0.1, 1e-12, 1e-300, "ISV");
         }
     }
@@ -337,13 +340,13 @@ fn a_non_finite_input_mid_run_reports_the_samples_before_it() {
     let cfg = LoopConfig::default();
     let mut cl = ClosedLoop::new(&cfg).unwrap();
     for _ in 0..5 {
-        cl.step(Input::Residual([0.0; 3])).unwrap();
+        cl.step(Input::Residual(Tau::ZERO)).unwrap();
     }
     let before = (cl.k(), cl.state(), cl.metrics(), *cl.augmented_state());
     for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         for input in [
-            Input::Direct([0.0, bad, 0.0]),
-            Input::Residual([0.0, 0.0, bad]),
+            Input::Direct(Tau::new(0.0, bad, 0.0)),
+            Input::Residual(Tau::new(0.0, 0.0, bad)),
         ] {
             let mut c = cl;
             let ev = c.evaluate();
@@ -353,13 +356,13 @@ fn a_non_finite_input_mid_run_reports_the_samples_before_it() {
                 (c.k(), c.state(), c.metrics(), *c.augmented_state()),
                 before
             );
-            assert!(c.step(Input::Residual([0.0; 3])).is_none());
+            assert!(c.step(Input::Residual(Tau::ZERO)).is_none());
         }
     }
     // A finite input whose square overflows the ISV ends the run the same way, so that the
     // metrics of a run that is not flagged diverged are finite.
     let mut c = cl;
-    assert!(c.step(Input::Direct([1e200, 0.0, 0.0])).is_none());
+    assert!(c.step(Input::Direct(Tau::new(1e200, 0.0, 0.0))).is_none());
     assert!(c.diverged());
     assert_eq!(c.metrics(), before.2);
 }

@@ -6,6 +6,7 @@ use common::{assert_rel, SpecCoeffs};
 use std::f64::consts::{PI, TAU};
 use uuv_gym::model::{scale_factors, ssa, Vehicle};
 use uuv_gym::params::{Coefficients, Perturbation, COEFFICIENT_NAMES};
+use uuv_gym::Tau;
 
 /// A state away from every symmetry: all velocities nonzero, heading not a multiple of
 /// pi/2, so that every term of F_u .. F_r contributes.
@@ -32,7 +33,7 @@ fn scales(c: &SpecCoeffs, s: &[f64; 8], tau: &[f64; 3], f: &[f64; 4]) -> [f64; 8
 
 fn check_derivative(veh: &Vehicle, c: &SpecCoeffs, s: &[f64; 8], what: &str) {
     let mut ds = [0.0; 8];
-    veh.derivative(s, &TAU_IN, &F_IN, &mut ds);
+    veh.derivative(s, &Tau::from_array(TAU_IN), &F_IN, &mut ds);
     let expected = c.derivative(s, &TAU_IN, &F_IN);
     let sc = scales(c, s, &TAU_IN, &F_IN);
     for i in 0..8 {
@@ -113,7 +114,7 @@ fn derivative_uses_u_abs_u_drag_and_input_channels() {
     let mut ds = [0.0; 8];
     veh.derivative(
         &[0.0, 0.0, 0.0, 0.0, -2.0, 0.0, 0.0, 0.0],
-        &[0.0; 3],
+        &Tau::ZERO,
         &[0.0; 4],
         &mut ds,
     );
@@ -121,16 +122,40 @@ fn derivative_uses_u_abs_u_drag_and_input_channels() {
     assert_rel(ds[4], drag, 1e-13, 1.0, "pure reverse-surge drag");
     assert!(ds[4] > 0.0);
 
-    // Input order: tau = (tau_u, tau_r, tau_w) drives (u', r', w'); f = (f_u, f_v, f_w, f_r).
+    // Input by name: tau.u, tau.r, tau.w drive u', r', w'; f = (f_u, f_v, f_w, f_r).
     let zero = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     for (tau, f, idx, inertia) in [
-        ([1.0, 0.0, 0.0], [0.0; 4], 4, c.m11()),
-        ([0.0, 1.0, 0.0], [0.0; 4], 7, c.i11()),
-        ([0.0, 0.0, 1.0], [0.0; 4], 6, c.m33()),
-        ([0.0; 3], [1.0, 0.0, 0.0, 0.0], 4, c.m11()),
-        ([0.0; 3], [0.0, 1.0, 0.0, 0.0], 5, c.m22()),
-        ([0.0; 3], [0.0, 0.0, 1.0, 0.0], 6, c.m33()),
-        ([0.0; 3], [0.0, 0.0, 0.0, 1.0], 7, c.i11()),
+        (
+            Tau {
+                u: 1.0,
+                ..Tau::ZERO
+            },
+            [0.0; 4],
+            4,
+            c.m11(),
+        ),
+        (
+            Tau {
+                r: 1.0,
+                ..Tau::ZERO
+            },
+            [0.0; 4],
+            7,
+            c.i11(),
+        ),
+        (
+            Tau {
+                w: 1.0,
+                ..Tau::ZERO
+            },
+            [0.0; 4],
+            6,
+            c.m33(),
+        ),
+        (Tau::ZERO, [1.0, 0.0, 0.0, 0.0], 4, c.m11()),
+        (Tau::ZERO, [0.0, 1.0, 0.0, 0.0], 5, c.m22()),
+        (Tau::ZERO, [0.0, 0.0, 1.0, 0.0], 6, c.m33()),
+        (Tau::ZERO, [0.0, 0.0, 0.0, 1.0], 7, c.i11()),
     ] {
         let mut ds = [0.0; 8];
         veh.derivative(&zero, &tau, &f, &mut ds);
@@ -151,7 +176,7 @@ fn perturbed_vehicle_recomputes_inertias_and_terms() {
     // mapping), and (but for N_prop = 0) a different derivative from the nominal one.
     let nominal = SpecCoeffs::nominal();
     let mut ds0 = [0.0; 8];
-    Vehicle::default().derivative(&S, &TAU_IN, &F_IN, &mut ds0);
+    Vehicle::default().derivative(&S, &Tau::from_array(TAU_IN), &F_IN, &mut ds0);
     for name in COEFFICIENT_NAMES {
         let mut p = Perturbation::none();
         p.set(name, 0.25).unwrap();
@@ -163,7 +188,7 @@ fn perturbed_vehicle_recomputes_inertias_and_terms() {
         assert_rel(veh.m33, c.m33(), 1e-14, 1.0, "perturbed m33");
         assert_rel(veh.i11, c.i11(), 1e-14, 1.0, "perturbed I11");
         let mut ds = [0.0; 8];
-        veh.derivative(&S, &TAU_IN, &F_IN, &mut ds);
+        veh.derivative(&S, &Tau::from_array(TAU_IN), &F_IN, &mut ds);
         if name == "N_prop" {
             assert_eq!(ds, ds0, "N_prop is 0: a relative delta cannot change it");
         } else {

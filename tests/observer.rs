@@ -9,6 +9,7 @@ use uuv_gym::control::ControllerKind;
 use uuv_gym::disturbance::Disturbance;
 use uuv_gym::observer::{ObserverGainMode, ObserverGains};
 use uuv_gym::params::Gains;
+use uuv_gym::Tau;
 use uuv_gym::{ClosedLoop, Input, LoopConfig, Sample, Scenario};
 
 /// A constant disturbance in all four channels (N, N, N, N m).
@@ -24,7 +25,7 @@ fn run(c: ControllerKind, mode: ObserverGainMode, n: usize) -> Vec<Sample> {
     };
     let mut cl = ClosedLoop::new(&cfg).unwrap();
     (0..n)
-        .map(|_| cl.step(Input::Residual([0.0; 3])).unwrap())
+        .map(|_| cl.step(Input::Residual(Tau::ZERO)).unwrap())
         .collect()
 }
 

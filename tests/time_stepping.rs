@@ -9,13 +9,14 @@ use uuv_gym::control::ControllerKind;
 use uuv_gym::disturbance::Disturbance;
 use uuv_gym::filter::DerivativeMode;
 use uuv_gym::sim::{n_samples, N_AUG};
+use uuv_gym::Tau;
 use uuv_gym::{simulate, ClosedLoop, Input, LoopConfig, Scenario};
 
 /// Runs `n` samples and returns the augmented state at t_n (plant, observer, filters).
 fn run(cfg: &LoopConfig, n: u64) -> [f64; N_AUG] {
     let mut cl = ClosedLoop::new(cfg).unwrap();
     for _ in 0..n {
-        cl.step(Input::Residual([0.0; 3])).expect("stays valid");
+        cl.step(Input::Residual(Tau::ZERO)).expect("stays valid");
     }
     *cl.augmented_state()
 }
@@ -89,7 +90,7 @@ fn sample_times_are_k_times_dt() {
     for k in 0..5000u64 {
         assert_eq!(cl.k(), k);
         assert_eq!(cl.t().to_bits(), (k as f64 * 0.1).to_bits());
-        let s = cl.step(Input::Residual([0.0; 3])).unwrap();
+        let s = cl.step(Input::Residual(Tau::ZERO)).unwrap();
         assert_eq!(
             s.t.to_bits(),
             (k as f64 * 0.1).to_bits(),
