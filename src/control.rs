@@ -5,7 +5,7 @@
 use crate::error::{CoreError, Result};
 use crate::filter::References;
 use crate::model::{ssa, Tau, Vehicle, PSI, R, U, V, W, Z};
-use crate::params::Gains;
+use crate::params::ControllerGains;
 use crate::reference::RefPoint;
 
 /// Which controller produces tau.
@@ -74,7 +74,7 @@ pub struct SmcOutput {
 #[inline]
 pub fn smc(
     veh: &Vehicle,
-    g: &Gains,
+    g: &ControllerGains,
     s: &[f64; 8],
     refs: &References,
     rp: &RefPoint,

@@ -3,7 +3,7 @@
 //! laws (Eq. 7), in the paper's form "ppg" (default) and the singularity-free "ppg-atan2".
 
 use crate::model::{ssa, PSI, U, V, X, Y, Z};
-use crate::params::Gains;
+use crate::params::GuidanceGains;
 use crate::reference::RefPoint;
 
 /// Minimum speed used to normalise B in the "ppg" heading law [m/s].
@@ -44,7 +44,7 @@ pub struct GuidanceOutput {
 
 /// Evaluates PPG at plant state `s` against reference sample `rp`.
 #[inline]
-pub fn ppg(law: GuidanceLaw, g: &Gains, s: &[f64; 8], rp: &RefPoint) -> GuidanceOutput {
+pub fn ppg(law: GuidanceLaw, g: &GuidanceGains, s: &[f64; 8], rp: &RefPoint) -> GuidanceOutput {
     let [xd_dot, yd_dot, _] = rp.dp;
     let [xd_ddot, yd_ddot, _] = rp.ddp;
     let theta = yd_dot.atan2(xd_dot);

@@ -7,7 +7,7 @@
 
 use crate::error::{CoreError, Result};
 use crate::model::{Tau, Vehicle};
-use crate::params::Gains;
+use crate::params::ObserverGains;
 
 /// How the observer's disturbance gains are scaled.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -36,21 +36,21 @@ impl ObserverGainMode {
 
 /// Observer gains with kappa folded in: `l` (velocity) and `lk = l_f kappa` (disturbance).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
-pub struct ObserverGains {
+pub struct ScaledGains {
     /// l_u, l_v, l_w, l_r [1/s].
     pub l: [f64; 4],
     /// l_fi kappa_i, in u, v, w, r order.
     pub lk: [f64; 4],
 }
 
-impl ObserverGains {
-    /// Gains from the controller gain set and the nominal vehicle.
-    pub fn new(g: &Gains, veh: &Vehicle, mode: ObserverGainMode) -> Self {
+impl ScaledGains {
+    /// The observer gains `g` scaled for the nominal vehicle `veh`.
+    pub fn new(g: &ObserverGains, veh: &Vehicle, mode: ObserverGainMode) -> Self {
         let kappa = match mode {
             ObserverGainMode::Default => veh.inertias(),
             ObserverGainMode::LiteralGains => [1.0; 4],
         };
-        ObserverGains {
+        ScaledGains {
             l: [g.l_u, g.l_v, g.l_w, g.l_r],
             lk: [
                 g.l_fu * kappa[0],
@@ -68,7 +68,7 @@ impl ObserverGains {
 #[inline(always)]
 pub fn observer_derivative(
     veh: &Vehicle,
-    og: &ObserverGains,
+    og: &ScaledGains,
     o: &[f64; 8],
     nu: &[f64; 4],
     tau: &Tau,

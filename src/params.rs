@@ -160,15 +160,17 @@ impl Perturbation {
     }
 }
 
-/// Names of the gains, in the order of [`Gains::as_array`].
+/// Names of the gains: guidance, then controller, then observer (the order of
+/// [`Gains::iter`] and [`Gains::as_array`]).
 pub const GAIN_NAMES: [&str; 17] = [
     "k_x1", "k_x2", "k_y1", "k_y2", "k_u", "k_psi", "k_s1", "k_z", "k_s2", "l_u", "l_v", "l_w",
     "l_r", "l_fu", "l_fv", "l_fw", "l_fr",
 ];
 
-/// Guidance (Eq. 7), controller (Eqs. 11, 15, 19) and observer (Eq. 25) gains.
+/// Gains of the PPG virtual laws (Eq. 7, SPEC Section 4).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
-pub struct Gains {
+#[serde(deny_unknown_fields)]
+pub struct GuidanceGains {
     /// Along-track virtual law amplitude k_x1 [m/s] (paper 1.2).
     pub k_x1: f64,
     /// Along-track virtual law slope k_x2 [1/m] (paper 0.005).
@@ -177,6 +179,12 @@ pub struct Gains {
     pub k_y1: f64,
     /// Cross-track virtual law slope k_y2 [1/m] (paper 0.05).
     pub k_y2: f64,
+}
+
+/// Gains of the SMC speed, heading and depth laws (Eqs. 11, 15, 19; SPEC Section 6).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerGains {
     /// Surge error rate k_u [1/s] (paper 0.15).
     pub k_u: f64,
     /// Heading sliding-surface slope k_psi [1/s] (paper 0.2).
@@ -187,22 +195,42 @@ pub struct Gains {
     pub k_z: f64,
     /// Depth reaching rate k_s2 [1/s] (paper 0.3).
     pub k_s2: f64,
-    /// Observer velocity gains l_u, l_v, l_w, l_r [1/s] (paper 1.0).
+}
+
+/// Gains of the disturbance observer (Eq. 25, SPEC Section 7).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObserverGains {
+    /// Surge velocity-error gain l_u [1/s] (paper 1.0).
     pub l_u: f64,
-    /// See `l_u`.
+    /// Sway velocity-error gain l_v [1/s] (paper 1.0).
     pub l_v: f64,
-    /// See `l_u`.
+    /// Heave velocity-error gain l_w [1/s] (paper 1.0).
     pub l_w: f64,
-    /// See `l_u`.
+    /// Yaw-rate error gain l_r [1/s] (paper 1.0).
     pub l_r: f64,
-    /// Observer disturbance gains l_fu, l_fv, l_fw, l_fr [1/s^2 with kappa] (paper 1.8).
+    /// Surge disturbance gain l_fu [1/s^2, times kappa_u] (paper 1.8).
     pub l_fu: f64,
-    /// See `l_fu`.
+    /// Sway disturbance gain l_fv (paper 1.8).
     pub l_fv: f64,
-    /// See `l_fu`.
+    /// Heave disturbance gain l_fw (paper 1.8).
     pub l_fw: f64,
-    /// See `l_fu`.
+    /// Yaw disturbance gain l_fr (paper 1.8).
     pub l_fr: f64,
+}
+
+/// All gains, by group: guidance (Eq. 7), controller (Eqs. 11, 15, 19) and observer
+/// (Eq. 25). The RL env's gain scheduling replaces the first two groups only
+/// ([`crate::ClosedLoop::set_control_gains`]).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    /// PPG guidance gains.
+    pub guidance: GuidanceGains,
+    /// SMC gains.
+    pub controller: ControllerGains,
+    /// Disturbance-observer gains.
+    pub observer: ObserverGains,
 }
 
 impl Default for Gains {
@@ -215,61 +243,85 @@ impl Gains {
     /// The paper's gains (SPEC Sections 4, 6, 7).
     pub const fn paper() -> Self {
         Gains {
-            k_x1: 1.2,
-            k_x2: 0.005,
-            k_y1: 0.62,
-            k_y2: 0.05,
-            k_u: 0.15,
-            k_psi: 0.2,
-            k_s1: std::f64::consts::FRAC_PI_4,
-            k_z: 0.2,
-            k_s2: 0.3,
-            l_u: 1.0,
-            l_v: 1.0,
-            l_w: 1.0,
-            l_r: 1.0,
-            l_fu: 1.8,
-            l_fv: 1.8,
-            l_fw: 1.8,
-            l_fr: 1.8,
+            guidance: GuidanceGains {
+                k_x1: 1.2,
+                k_x2: 0.005,
+                k_y1: 0.62,
+                k_y2: 0.05,
+            },
+            controller: ControllerGains {
+                k_u: 0.15,
+                k_psi: 0.2,
+                k_s1: std::f64::consts::FRAC_PI_4,
+                k_z: 0.2,
+                k_s2: 0.3,
+            },
+            observer: ObserverGains {
+                l_u: 1.0,
+                l_v: 1.0,
+                l_w: 1.0,
+                l_r: 1.0,
+                l_fu: 1.8,
+                l_fv: 1.8,
+                l_fw: 1.8,
+                l_fr: 1.8,
+            },
         }
     }
 
-    /// Gains in the order of [`GAIN_NAMES`].
+    fn slot(&mut self, name: &str) -> Option<&mut f64> {
+        let (g, c, o) = (&mut self.guidance, &mut self.controller, &mut self.observer);
+        Some(match name {
+            "k_x1" => &mut g.k_x1,
+            "k_x2" => &mut g.k_x2,
+            "k_y1" => &mut g.k_y1,
+            "k_y2" => &mut g.k_y2,
+            "k_u" => &mut c.k_u,
+            "k_psi" => &mut c.k_psi,
+            "k_s1" => &mut c.k_s1,
+            "k_z" => &mut c.k_z,
+            "k_s2" => &mut c.k_s2,
+            "l_u" => &mut o.l_u,
+            "l_v" => &mut o.l_v,
+            "l_w" => &mut o.l_w,
+            "l_r" => &mut o.l_r,
+            "l_fu" => &mut o.l_fu,
+            "l_fv" => &mut o.l_fv,
+            "l_fw" => &mut o.l_fw,
+            "l_fr" => &mut o.l_fr,
+            _ => return None,
+        })
+    }
+
+    /// One gain by name (see [`GAIN_NAMES`]).
+    pub fn get(&self, name: &str) -> Option<f64> {
+        let mut g = *self;
+        g.slot(name).map(|v| *v)
+    }
+
+    /// The gains with their names, in the order of [`GAIN_NAMES`].
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, f64)> + '_ {
+        GAIN_NAMES.into_iter().map(|n| (n, self.get(n).unwrap()))
+    }
+
+    /// Gains in the order of [`GAIN_NAMES`] (for code that scales them as a vector).
     pub fn as_array(&self) -> [f64; 17] {
-        [
-            self.k_x1, self.k_x2, self.k_y1, self.k_y2, self.k_u, self.k_psi, self.k_s1, self.k_z,
-            self.k_s2, self.l_u, self.l_v, self.l_w, self.l_r, self.l_fu, self.l_fv, self.l_fw,
-            self.l_fr,
-        ]
+        GAIN_NAMES.map(|n| self.get(n).unwrap())
     }
 
-    /// Builds gains from an array in the order of [`GAIN_NAMES`].
+    /// Builds gains from values in the order of [`GAIN_NAMES`] (unchecked; see
+    /// [`crate::LoopConfig::validate`]).
     pub fn from_array(a: [f64; 17]) -> Self {
-        Gains {
-            k_x1: a[0],
-            k_x2: a[1],
-            k_y1: a[2],
-            k_y2: a[3],
-            k_u: a[4],
-            k_psi: a[5],
-            k_s1: a[6],
-            k_z: a[7],
-            k_s2: a[8],
-            l_u: a[9],
-            l_v: a[10],
-            l_w: a[11],
-            l_r: a[12],
-            l_fu: a[13],
-            l_fv: a[14],
-            l_fw: a[15],
-            l_fr: a[16],
+        let mut g = Gains::paper();
+        for (n, v) in GAIN_NAMES.into_iter().zip(a) {
+            *g.slot(n).unwrap() = v;
         }
+        g
     }
 
     /// Overrides one gain by name; gains must be finite and >= 0.
     pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
-        let i = GAIN_NAMES.iter().position(|n| *n == name).ok_or_else(|| {
+        let slot = self.slot(name).ok_or_else(|| {
             CoreError::invalid(
                 "gains",
                 format!("{name:?}"),
@@ -283,9 +335,7 @@ impl Gains {
                 "a finite number >= 0",
             ));
         }
-        let mut a = self.as_array();
-        a[i] = value;
-        *self = Gains::from_array(a);
+        *slot = value;
         Ok(())
     }
 }

@@ -16,7 +16,7 @@ use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
 use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, PSI};
-use crate::observer::{observer_derivative, ObserverGainMode, ObserverGains};
+use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
 };
@@ -188,7 +188,7 @@ impl LoopConfig {
                 "4 finite numbers",
             ));
         }
-        for (name, v) in crate::params::GAIN_NAMES.iter().zip(self.gains.as_array()) {
+        for (name, v) in self.gains.iter() {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(CoreError::invalid(
                     format!("gains[{name:?}]"),
@@ -283,7 +283,7 @@ pub struct ClosedLoop {
     plant: Vehicle,
     nominal: Vehicle,
     gains: Gains,
-    og: ObserverGains,
+    og: ScaledGains,
     controller: ControllerKind,
     guidance: GuidanceLaw,
     derivative: DerivativeMode,
@@ -318,7 +318,7 @@ impl ClosedLoop {
             plant,
             nominal,
             gains: cfg.gains,
-            og: ObserverGains::new(&cfg.gains, &nominal, cfg.observer_gains),
+            og: ScaledGains::new(&cfg.gains.observer, &nominal, cfg.observer_gains),
             controller: cfg.controller,
             guidance: cfg.guidance,
             derivative: cfg.derivative,
@@ -384,27 +384,8 @@ impl ClosedLoop {
 
     /// Replaces the guidance and controller gains (the observer's keep their values).
     pub fn set_control_gains(&mut self, g: &Gains) {
-        let obs = (
-            self.gains.l_u,
-            self.gains.l_v,
-            self.gains.l_w,
-            self.gains.l_r,
-            self.gains.l_fu,
-            self.gains.l_fv,
-            self.gains.l_fw,
-            self.gains.l_fr,
-        );
-        self.gains = *g;
-        (
-            self.gains.l_u,
-            self.gains.l_v,
-            self.gains.l_w,
-            self.gains.l_r,
-            self.gains.l_fu,
-            self.gains.l_fv,
-            self.gains.l_fw,
-            self.gains.l_fr,
-        ) = obs;
+        self.gains.guidance = g.guidance;
+        self.gains.controller = g.controller;
     }
 
     /// The reference path.
@@ -473,7 +454,7 @@ impl ClosedLoop {
         let t = self.t();
         let s = self.state();
         let rp = self.path.eval(t);
-        let g = ppg(self.guidance, &self.gains, &s, &rp);
+        let g = ppg(self.guidance, &self.gains.guidance, &s, &rp);
         let mut diff_next = self.diff;
         let (refs, psi_cmd) = match self.derivative {
             DerivativeMode::Filter => {
@@ -511,7 +492,7 @@ impl ClosedLoop {
         } else {
             [0.0; 4]
         };
-        let out = smc(&self.nominal, &self.gains, &s, &refs, &rp, &used);
+        let out = smc(&self.nominal, &self.gains.controller, &s, &refs, &rp, &used);
         let tau_opt = match self.controller {
             ControllerKind::OpsmcDo => self.opsmc.apply(&out.tau),
             _ => out.tau,

@@ -105,9 +105,9 @@ fn period(
             a.tau.r - a.smc.tau.r,
             3,
             c.i11(),
-            g.k_psi,
+            g.controller.k_psi,
             ds[7],
-            g.k_psi * (b.refs.psi - a.refs.psi - dt * a.refs.r)
+            g.controller.k_psi * (b.refs.psi - a.refs.psi - dt * a.refs.r)
                 + (b.refs.r - a.refs.r - dt * a.refs.r_dot),
         ),
         _ => (
@@ -116,9 +116,9 @@ fn period(
             a.tau.w - a.smc.tau.w,
             2,
             c.m33(),
-            g.k_z,
+            g.controller.k_z,
             ds[6],
-            g.k_z * (b.reference.p[2] - a.reference.p[2] - dt * a.reference.dp[2])
+            g.controller.k_z * (b.reference.p[2] - a.reference.p[2] - dt * a.reference.dp[2])
                 + (b.reference.dp[2] - a.reference.dp[2] - dt * a.reference.ddp[2]),
         ),
     };
@@ -176,9 +176,9 @@ fn worst(cfg: &LoopConfig, ss: &[Sample], channel: usize, chk: Check) -> f64 {
 
 fn rate(cfg: &LoopConfig, channel: usize) -> f64 {
     match channel {
-        SURGE => cfg.gains.k_u,
-        HEADING => cfg.gains.k_s1,
-        _ => cfg.gains.k_s2,
+        SURGE => cfg.gains.controller.k_u,
+        HEADING => cfg.gains.controller.k_s1,
+        _ => cfg.gains.controller.k_s2,
     }
 }
 

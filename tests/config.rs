@@ -136,7 +136,7 @@ fn gains_are_validated_by_name() {
     assert_invalid(g.set("l_fr", f64::NAN), "gains[\"l_fr\"]");
     assert_eq!(g, Gains::paper(), "a rejected value must not be stored");
     g.set("k_u", 0.3).unwrap();
-    assert_eq!(g.k_u, 0.3);
+    assert_eq!(g.controller.k_u, 0.3);
     g.set("k_u", 0.0).unwrap();
     // Every gain field of a config is validated under its own name.
     for (i, name) in GAIN_NAMES.iter().enumerate() {
@@ -233,7 +233,7 @@ fn perturbation_leaves_the_nominal_vehicle_alone() {
     // The controller evaluates its laws on the nominal vehicle at every sample.
     for _ in 0..50 {
         let s = cl.step(Input::Residual(Tau::ZERO)).unwrap();
-        let g = cl.gains();
+        let g = &cl.gains().controller;
         let nominal = smc(
             &Vehicle::default(),
             g,

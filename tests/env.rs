@@ -263,9 +263,9 @@ fn from_map_applies_every_argument() {
     assert_eq!(p.decision_period(), 0.5);
     assert_eq!(p.max_episode_steps, 77);
     assert_eq!(p.base.n_sub, 3);
-    assert_eq!(p.base.gains.k_u, 0.3);
-    assert_eq!(p.base.gains.l_fu, 2.0);
-    assert_eq!(p.base.gains.k_x1, Gains::paper().k_x1);
+    assert_eq!(p.base.gains.controller.k_u, 0.3);
+    assert_eq!(p.base.gains.observer.l_fu, 2.0);
+    assert_eq!(p.base.gains.guidance.k_x1, Gains::paper().guidance.k_x1);
     assert_eq!(p.base.opsmc_weights, [1.0, 0.5, 0.01]);
     assert_eq!(p.base.tau_limits, Some([1e4, 8e3, 6e3]));
     assert_eq!(p.residual_scale, [100.0, 200.0, 300.0]);
@@ -2079,9 +2079,12 @@ fn actions_apply_as_documented() {
     let mut obs = vec![0.0f32; 34];
     env.step(&p, &[1.0; 9], &mut obs);
     let g = env.closed_loop().gains();
-    assert_eq!((g.l_fu, g.l_v, g.l_u), (2.5, 0.7, 1.0));
-    assert_eq!(g.k_u, 0.15 * 4.0);
-    assert_eq!(g.k_x1, 1.2 * 4.0);
+    assert_eq!(
+        (g.observer.l_fu, g.observer.l_v, g.observer.l_u),
+        (2.5, 0.7, 1.0)
+    );
+    assert_eq!(g.controller.k_u, 0.15 * 4.0);
+    assert_eq!(g.guidance.k_x1, 1.2 * 4.0);
 }
 
 // -- known problems ---------------------------------------------------------------------------

@@ -8,7 +8,7 @@ use common::assert_rel;
 use std::f64::consts::{FRAC_PI_2, PI};
 use uuv_gym::guidance::{ppg, GuidanceLaw, C_MIN, U_D_MAX, U_MIN};
 use uuv_gym::model::ssa;
-use uuv_gym::params::Gains;
+use uuv_gym::params::{Gains, GuidanceGains};
 use uuv_gym::reference::{Path, RefPoint};
 
 /// A straight reference along +x at speed `speed`, passing the origin at this instant.
@@ -21,12 +21,12 @@ fn straight(speed: f64) -> RefPoint {
 }
 
 /// B of Eq. (7) on a straight path along +x (theta = theta' = 0, xi_y = 0).
-fn b_straight(g: &Gains, ye: f64) -> f64 {
+fn b_straight(g: &GuidanceGains, ye: f64) -> f64 {
     -g.k_y1 * (g.k_y2 * ye).tanh()
 }
 
 /// A of Eq. (7) on a straight path along +x at speed `speed` (xi_x = -speed).
-fn a_straight(g: &Gains, xe: f64, speed: f64) -> f64 {
+fn a_straight(g: &GuidanceGains, xe: f64, speed: f64) -> f64 {
     -g.k_x1 * (g.k_x2 * xe).tanh() + speed
 }
 
@@ -40,7 +40,7 @@ fn guard_constants_match_spec() {
 #[test]
 fn errors_in_path_frame() {
     // Paper-curve at t = 400 s: theta and theta' nonzero.
-    let g = Gains::paper();
+    let g = Gains::paper().guidance;
     let t = 400.0;
     let rp = Path::PaperCurve.eval(t);
     let s = [
@@ -71,7 +71,7 @@ fn errors_in_path_frame() {
 fn heading_law_normalises_by_u_min_below_it() {
     // U = 0.05 < U_min: B / max(U, U_min) = B / 0.1 (|B| < 0.1 so no clamp), whereas the
     // unguarded B / U would saturate the asin.
-    let g = Gains::paper();
+    let g = Gains::paper().guidance;
     let ye = 3.0;
     let b = b_straight(&g, ye);
     assert!(b.abs() < U_MIN && (b / 0.05).abs() > 1.0, "B = {b}");
@@ -90,7 +90,7 @@ fn heading_law_normalises_by_u_min_below_it() {
 #[test]
 fn heading_law_clamps_the_asin_argument() {
     // U = 0.3 > U_min and |B| ~ 0.62 > U: asin(clamp(B/U)) = -pi/2 (or +pi/2).
-    let g = Gains::paper();
+    let g = Gains::paper().guidance;
     for (ye, sign) in [(100.0, -1.0), (-100.0, 1.0)] {
         let b = b_straight(&g, ye);
         assert!((b / 0.3).abs() > 2.0);
@@ -116,7 +116,7 @@ fn heading_law_clamps_the_asin_argument() {
 fn speed_law_uses_c_min() {
     // Slow path (0.5 m/s), x_e = 0: A = 0.5. Heading psi = pi/2 across the path gives
     // cos(psi + beta - theta) < 0 < c_min, so c = c_min and u_d = sqrt((A/0.1)^2 - v^2).
-    let g = Gains::paper();
+    let g = Gains::paper().guidance;
     let (u, v) = (2.0, 0.3);
     let s = [0.0, 0.0, 0.0, FRAC_PI_2, u, v, 0.0, 0.0];
     let out = ppg(GuidanceLaw::Ppg, &g, &s, &straight(0.5));
@@ -137,7 +137,7 @@ fn speed_law_uses_c_min() {
 
 #[test]
 fn speed_law_floors_at_zero_and_caps_at_u_d_max() {
-    let g = Gains::paper();
+    let g = Gains::paper().guidance;
     // Paper line, far behind and heading off: (A/c) ~ 23 m/s > u_d_max.
     let rp = Path::PaperLine.eval(100.0);
     let s = [rp.p[0] - 500.0, 0.0, 20.0, 1.3, 5.0, 0.1, 0.0, 0.0];
@@ -162,7 +162,7 @@ fn speed_law_floors_at_zero_and_caps_at_u_d_max() {
 fn psi_d_is_wrapped() {
     // Path heading west (theta close to pi) and a positive asin term: the unwrapped value
     // exceeds pi.
-    let g = Gains::paper();
+    let g = Gains::paper().guidance;
     let rp = RefPoint {
         p: [0.0; 3],
         dp: [-3.0, 0.01, 0.0],
@@ -190,7 +190,13 @@ fn psi_d_is_wrapped() {
 
 /// Builds a state at path-frame errors (xe, ye) from `rp` that sits at the inner-loop
 /// equilibrium of Eq. (7): U^2 = A^2 + B^2 and psi + beta - theta = atan2(B, A).
-fn equilibrium_state(g: &Gains, rp: &RefPoint, xe: f64, ye: f64, v: f64) -> ([f64; 8], f64, f64) {
+fn equilibrium_state(
+    g: &GuidanceGains,
+    rp: &RefPoint,
+    xe: f64,
+    ye: f64,
+    v: f64,
+) -> ([f64; 8], f64, f64) {
     let [xd, yd] = [rp.dp[0], rp.dp[1]];
     let [xdd, ydd] = [rp.ddp[0], rp.ddp[1]];
     let theta = yd.atan2(xd);
@@ -211,7 +217,7 @@ fn equilibrium_state(g: &Gains, rp: &RefPoint, xe: f64, ye: f64, v: f64) -> ([f6
 
 #[test]
 fn ppg_and_atan2_agree_at_equilibrium() {
-    let g = Gains::paper();
+    let g = Gains::paper().guidance;
     let mut checked = 0;
     for (path, t) in [
         (Path::PaperCurve, 0.0),

@@ -7,7 +7,7 @@ mod common;
 use common::{SpecCoeffs, CONTROLLERS};
 use uuv_gym::control::ControllerKind;
 use uuv_gym::disturbance::Disturbance;
-use uuv_gym::observer::{ObserverGainMode, ObserverGains};
+use uuv_gym::observer::{ObserverGainMode, ScaledGains};
 use uuv_gym::params::Gains;
 use uuv_gym::Tau;
 use uuv_gym::{ClosedLoop, Input, LoopConfig, Sample, Scenario};
@@ -37,8 +37,8 @@ fn rel_err(s: &Sample, i: usize) -> f64 {
 fn observer_gains_fold_kappa() {
     let veh = uuv_gym::model::Vehicle::default();
     let g = Gains::paper();
-    let d = ObserverGains::new(&g, &veh, ObserverGainMode::Default);
-    let l = ObserverGains::new(&g, &veh, ObserverGainMode::LiteralGains);
+    let d = ScaledGains::new(&g.observer, &veh, ObserverGainMode::Default);
+    let l = ScaledGains::new(&g.observer, &veh, ObserverGainMode::LiteralGains);
     assert_eq!(d.l, [1.0; 4]);
     assert_eq!(l.l, [1.0; 4]);
     let c = SpecCoeffs::nominal();
@@ -168,4 +168,54 @@ fn literal_gains_converge_far_more_slowly() {
     );
     assert!((ue(&ss) - ue(&smc)).abs() < 0.05 * steady);
     assert!(ue(&fast).abs() < 0.01 * steady);
+}
+
+#[test]
+fn gains_by_group_and_name() {
+    use uuv_gym::params::GAIN_NAMES;
+    let paper = Gains::paper();
+    // get/set by name reach the field of that name in its group.
+    for (i, name) in GAIN_NAMES.iter().enumerate() {
+        let mut g = paper;
+        let v = 10.0 + i as f64;
+        g.set(name, v).unwrap();
+        assert_eq!(g.get(name), Some(v));
+        let changed: Vec<&str> = g
+            .iter()
+            .zip(paper.iter())
+            .filter(|(a, b)| a.1 != b.1)
+            .map(|(a, _)| a.0)
+            .collect();
+        assert_eq!(changed, [*name]);
+        let group = match &name[..2] {
+            "l_" => "observer",
+            _ if ["k_x1", "k_x2", "k_y1", "k_y2"].contains(name) => "guidance",
+            _ => "controller",
+        };
+        let same = (
+            g.guidance == paper.guidance,
+            g.controller == paper.controller,
+            g.observer == paper.observer,
+        );
+        let want = match group {
+            "guidance" => (false, true, true),
+            "controller" => (true, false, true),
+            _ => (true, true, false),
+        };
+        assert_eq!(same, want, "{name} is a {group} gain");
+        assert_eq!(Gains::from_array(g.as_array()), g);
+    }
+    assert_eq!(paper.get("k_q"), None);
+    assert_eq!(paper.controller.k_s1, std::f64::consts::FRAC_PI_4);
+
+    // set_control_gains replaces guidance and controller, never the observer.
+    let mut cl = ClosedLoop::new(&LoopConfig::default()).unwrap();
+    let mut other = paper;
+    for name in GAIN_NAMES {
+        other.set(name, 2.0 * paper.get(name).unwrap()).unwrap();
+    }
+    cl.set_control_gains(&other);
+    assert_eq!(cl.gains().guidance, other.guidance);
+    assert_eq!(cl.gains().controller, other.controller);
+    assert_eq!(cl.gains().observer, paper.observer);
 }
