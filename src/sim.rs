@@ -15,12 +15,13 @@ use crate::disturbance::Disturbance;
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
-use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, PSI};
+use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, PSI, U};
 use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
 };
 use crate::reference::{Path, RefPoint, PAPER_INITIAL_STATE};
+use nalgebra::SVector;
 
 /// Length of the augmented state: plant (8), observer (8), command filters (4).
 pub const N_AUG: usize = 20;
@@ -28,6 +29,11 @@ pub const N_AUG: usize = 20;
 pub const OBS: usize = 8;
 /// Offset of the filter states (psi_f, psi_f', u_f, u_f').
 pub const FIL: usize = 16;
+
+/// The augmented state integrated as one ODE (SPEC Section 8): plant
+/// (x, y, z, psi, u, v, w, r), observer (uhat, vhat, what, rhat, fhat_u, fhat_v, fhat_w,
+/// fhat_r) from [`OBS`], command filters (psi_f, psi_f', u_f, u_f') from [`FIL`].
+pub type AugmentedState = SVector<f64, N_AUG>;
 
 /// A named paper scenario (SPEC Section 3).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
@@ -294,7 +300,7 @@ pub struct ClosedLoop {
     dt: f64,
     h: f64,
     n_sub: u32,
-    x: [f64; N_AUG],
+    x: AugmentedState,
     k: u64,
     diff: DifferenceState,
     metrics: Metrics,
@@ -310,10 +316,11 @@ impl ClosedLoop {
         let h = cfg.dt / cfg.n_sub as f64;
         let mut dist = cfg.disturbance;
         dist.prepare(h);
-        let mut x = [0.0; N_AUG];
-        x[..8].copy_from_slice(&cfg.initial_state);
+        let mut x = AugmentedState::zeros();
+        x.fixed_rows_mut::<8>(0).copy_from_slice(&cfg.initial_state);
         // Observer starts at the measured velocities with fhat = 0 (SPEC Section 7).
-        x[OBS..OBS + 4].copy_from_slice(&cfg.initial_state[4..8]);
+        x.fixed_rows_mut::<4>(OBS)
+            .copy_from_slice(&cfg.initial_state[U..]);
         Ok(ClosedLoop {
             plant,
             nominal,
@@ -357,14 +364,12 @@ impl ClosedLoop {
     /// Plant state x, y, z, psi, u, v, w, r at the next sample.
     #[inline]
     pub fn state(&self) -> [f64; 8] {
-        let mut s = [0.0; 8];
-        s.copy_from_slice(&self.x[..8]);
-        s
+        block(&self.x, 0)
     }
 
     /// The whole augmented state (plant, observer, filters).
     pub fn augmented_state(&self) -> &[f64; N_AUG] {
-        &self.x
+        self.x.as_slice().try_into().unwrap()
     }
 
     /// Metrics accumulated over the samples stepped so far.
@@ -418,8 +423,7 @@ impl ClosedLoop {
     /// validity envelope of [`in_envelope`].
     #[inline]
     pub fn state_valid(&self) -> bool {
-        let plant: &[f64; 8] = self.x[..8].try_into().unwrap();
-        self.x[8..].iter().all(|v| v.is_finite()) && in_envelope(plant)
+        self.x.iter().skip(OBS).all(|v| v.is_finite()) && in_envelope(&self.state())
     }
 
     /// Checks the state at the current time against the validity envelope and marks the
@@ -459,15 +463,10 @@ impl ClosedLoop {
         let (refs, psi_cmd) = match self.derivative {
             DerivativeMode::Filter => {
                 // The filters start at the first sample's raw guidance, with zero rates.
-                let (psi_f, psi_f_dot, u_f, u_f_dot) = if self.k == 0 {
-                    (g.psi_d, 0.0, g.u_d, 0.0)
+                let [psi_f, psi_f_dot, u_f, u_f_dot] = if self.k == 0 {
+                    [g.psi_d, 0.0, g.u_d, 0.0]
                 } else {
-                    (
-                        self.x[FIL],
-                        self.x[FIL + 1],
-                        self.x[FIL + 2],
-                        self.x[FIL + 3],
-                    )
+                    block(&self.x, FIL)
                 };
                 let psi_cmd = psi_f + ssa(g.psi_d - psi_f);
                 let refs = References {
@@ -485,8 +484,7 @@ impl ClosedLoop {
                 (refs, 0.0)
             }
         };
-        let mut fhat = [0.0; 4];
-        fhat.copy_from_slice(&self.x[OBS + 4..OBS + 8]);
+        let fhat: [f64; 4] = block(&self.x, OBS + 4);
         let used = if self.controller.uses_observer() {
             fhat
         } else {
@@ -550,10 +548,9 @@ impl ClosedLoop {
         }
         self.metrics = metrics;
         if self.derivative == DerivativeMode::Filter && self.k == 0 {
-            self.x[FIL] = smp.refs.psi;
-            self.x[FIL + 1] = 0.0;
-            self.x[FIL + 2] = smp.refs.u;
-            self.x[FIL + 3] = 0.0;
+            self.x
+                .fixed_rows_mut::<4>(FIL)
+                .copy_from_slice(&[smp.refs.psi, 0.0, smp.refs.u, 0.0]);
         }
         self.diff = ev.diff_next;
         self.opsmc.commit(smp.tau_base);
@@ -562,7 +559,8 @@ impl ClosedLoop {
         Some((tau, f))
     }
 
-    /// Integrates the augmented ODE over [t, t + dt] under zero-order hold; returns f(t).
+    /// Integrates the augmented ODE over [t, t + dt] under zero-order hold with n_sub
+    /// classical RK4 steps (SPEC Section 8); returns f(t).
     #[inline]
     fn integrate(&mut self, t: f64, tau: &Tau, psi_cmd: f64, u_cmd: f64) -> [f64; 4] {
         let h = self.h;
@@ -570,14 +568,10 @@ impl ClosedLoop {
         let f0 = cur.value(&self.dist);
         let mut f_start = f0;
         let mut x = self.x;
-        let mut k1 = [0.0; N_AUG];
-        let mut k2 = [0.0; N_AUG];
-        let mut k3 = [0.0; N_AUG];
-        let mut k4 = [0.0; N_AUG];
-        let mut xs = [0.0; N_AUG];
         let psi_k = x[PSI];
         let (s_k, c_k) = psi_k.sin_cos();
         for _ in 0..self.n_sub {
+            // The disturbance at the stage times t_j + {0, h/2, h/2, h}.
             cur.advance(&self.dist);
             let f_mid = cur.value(&self.dist);
             cur.advance(&self.dist);
@@ -589,67 +583,59 @@ impl ClosedLoop {
             } else {
                 sin_cos_near(psi0, psi_k, s_k, c_k)
             };
-            self.deriv(&x, (s0, c0), tau, psi_cmd, u_cmd, &f_start, &mut k1);
-            for i in 0..N_AUG {
-                xs[i] = x[i] + 0.5 * h * k1[i];
-            }
-            let sc = sin_cos_near(xs[PSI], psi0, s0, c0);
-            self.deriv(&xs, sc, tau, psi_cmd, u_cmd, &f_mid, &mut k2);
-            for i in 0..N_AUG {
-                xs[i] = x[i] + 0.5 * h * k2[i];
-            }
-            let sc = sin_cos_near(xs[PSI], psi0, s0, c0);
-            self.deriv(&xs, sc, tau, psi_cmd, u_cmd, &f_mid, &mut k3);
-            for i in 0..N_AUG {
-                xs[i] = x[i] + h * k3[i];
-            }
-            let sc = sin_cos_near(xs[PSI], psi0, s0, c0);
-            self.deriv(&xs, sc, tau, psi_cmd, u_cmd, &f_end, &mut k4);
-            for i in 0..N_AUG {
-                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            }
+            let sc = |xs: &AugmentedState| sin_cos_near(xs[PSI], psi0, s0, c0);
+            let k1 = self.deriv(&x, (s0, c0), tau, psi_cmd, u_cmd, &f_start);
+            let x2 = x + k1 * (0.5 * h);
+            let k2 = self.deriv(&x2, sc(&x2), tau, psi_cmd, u_cmd, &f_mid);
+            let x3 = x + k2 * (0.5 * h);
+            let k3 = self.deriv(&x3, sc(&x3), tau, psi_cmd, u_cmd, &f_mid);
+            let x4 = x + k3 * h;
+            let k4 = self.deriv(&x4, sc(&x4), tau, psi_cmd, u_cmd, &f_end);
+            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
             f_start = f_end;
         }
         self.x = x;
         f0
     }
 
-    /// Derivative of the augmented state.
+    /// Derivative of the augmented state: plant (Eq. 2), observer (Eq. 25) and command
+    /// filters (SPEC Section 5), with sin/cos of the state's heading given.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn deriv(
         &self,
-        x: &[f64; N_AUG],
+        x: &AugmentedState,
         (sp, cp): (f64, f64),
         tau: &Tau,
         psi_cmd: f64,
         u_cmd: f64,
         f: &[f64; 4],
-        dx: &mut [f64; N_AUG],
-    ) {
-        let (plant, rest) = dx.split_at_mut(8);
-        let (obs, fil) = rest.split_at_mut(8);
-        let s: &[f64; 8] = x[..8].try_into().unwrap();
+    ) -> AugmentedState {
+        let mut dx = AugmentedState::zeros();
+        let (plant, rest) = dx.as_mut_slice().split_at_mut(OBS);
+        let (obs, fil) = rest.split_at_mut(FIL - OBS);
+        let s: [f64; 8] = block(x, 0);
         self.plant
-            .derivative_sc(s, sp, cp, tau, f, plant.try_into().unwrap());
-        let o: &[f64; 8] = x[OBS..OBS + 8].try_into().unwrap();
-        let nu = [x[4], x[5], x[6], x[7]];
+            .derivative_sc(&s, sp, cp, tau, f, plant.try_into().unwrap());
+        let nu: [f64; 4] = block(x, U);
         observer_derivative(
             &self.nominal,
             &self.og,
-            o,
+            &block(x, OBS),
             &nu,
             tau,
             obs.try_into().unwrap(),
         );
-        match self.derivative {
-            DerivativeMode::Filter => {
-                let q: &[f64; 4] = x[FIL..].try_into().unwrap();
-                filter_derivative(q, psi_cmd, u_cmd, fil.try_into().unwrap());
-            }
-            DerivativeMode::Difference => fil.fill(0.0),
+        if self.derivative == DerivativeMode::Filter {
+            filter_derivative(&block(x, FIL), psi_cmd, u_cmd, fil.try_into().unwrap());
         }
+        dx
     }
+}
+
+/// `N` consecutive entries of the augmented state, from index `at`.
+#[inline(always)]
+fn block<const N: usize>(x: &AugmentedState, at: usize) -> [f64; N] {
+    std::array::from_fn(|i| x[at + i])
 }
 
 /// A recorded run: arrays over the control samples k = 0 .. K'-1 (SPEC Section 11), each
