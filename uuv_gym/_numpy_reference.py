@@ -340,10 +340,15 @@ def _guidance(
 
 def _valid(y: F64) -> bool:
     """Whether the augmented state ``y`` is finite and its plant inside the envelope."""
-    if not np.all(np.isfinite(y)):
-        return False
-    u, v, w, r = (float(q) for q in y[4:8])
-    return U_LOW <= u <= U_HIGH and abs(v) <= V_MAX and abs(w) <= W_MAX and abs(r) <= R_MAX
+    vals = y.tolist()
+    u, v, w, r = vals[4:8]
+    return (
+        all(map(math.isfinite, vals))
+        and U_LOW <= u <= U_HIGH
+        and abs(v) <= V_MAX
+        and abs(w) <= W_MAX
+        and abs(r) <= R_MAX
+    )
 
 
 def _rk4(f: Any, y: F64, t: float, h: float) -> F64:
@@ -542,8 +547,8 @@ def simulate_reference(
     diverged = False
     t_end = n_samples * dt
     # Running sums of the metrics, only to stop before one of them overflows.
-    iae_run = np.zeros(3)
-    isv_run = np.zeros(3)
+    iae_run = (0.0, 0.0, 0.0)
+    isv_run = (0.0, 0.0, 0.0)
 
     # Overflow to inf/nan is detected by the checks below, not warned about.
     with np.errstate(over="ignore", invalid="ignore"):
@@ -610,10 +615,10 @@ def simulate_reference(
                 tau = tau_nom.copy()
             if lim is not None:
                 tau = np.clip(tau, -lim, lim)
-            iae_next = iae_run + np.abs(np.array([xe, ye, ze])) * dt
-            isv_next = isv_run + tau**2 * dt
-            finite = np.all(np.isfinite(tau_nom)) and np.all(np.isfinite(tau))
-            if not (finite and np.all(np.isfinite(iae_next)) and np.all(np.isfinite(isv_next))):
+            iae_next = tuple(a + abs(e) * dt for a, e in zip(iae_run, (xe, ye, ze)))
+            isv_next = tuple(a + q * q * dt for a, q in zip(isv_run, tau.tolist()))
+            checked = (*tau_nom.tolist(), *tau.tolist(), *iae_next, *isv_next)
+            if not all(map(math.isfinite, checked)):
                 diverged = True
                 t_end = t
                 break
