@@ -547,8 +547,8 @@ def simulate_reference(
     diverged = False
     t_end = n_samples * dt
     # Running sums of the metrics, only to stop before one of them overflows.
-    iae_run = (0.0, 0.0, 0.0)
-    isv_run = (0.0, 0.0, 0.0)
+    iae_run: tuple[float, ...] = (0.0, 0.0, 0.0)
+    isv_run: tuple[float, ...] = (0.0, 0.0, 0.0)
 
     # Overflow to inf/nan is detected by the checks below, not warned about.
     with np.errstate(over="ignore", invalid="ignore"):
