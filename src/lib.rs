@@ -8,14 +8,14 @@
 //! | module | paper | SPEC |
 //! |---|---|---|
 //! | [`params`] | Sect. 5 gains, Eq. 23 weights | 1, 4, 6, 7 |
-//! | [`model`] | Eq. 2 | 1, 2 |
+//! | [`model`] | Eq. 2; validity envelope | 1, 2 |
 //! | [`reference`] | Sect. 5, Cases 1-2 | 3 |
 //! | [`guidance`] | Eqs. 3-7 | 4 |
 //! | [`filter`] | (reference derivatives) | 5 |
 //! | [`control`] | Eqs. 10-24 | 6 |
 //! | [`observer`] | Eqs. 25-26 | 7 |
 //! | [`disturbance`] | Eq. 27 | 9 |
-//! | [`sim`] | Eq. 28; ZOH + RK4 | 8, 10, 11 |
+//! | [`sim`] | Eq. 28; ZOH + RK4; run end | 2, 8, 10, 11 |
 //! | [`env`] | RL episode on top of the above | 2 (envelope) |
 //! | [`vec_env`] | many episodes, threads, autoreset | |
 //!

@@ -3,7 +3,8 @@
 //! States (uhat, vhat, what, rhat, fhat_u, fhat_v, fhat_w, fhat_r), driven by the measured
 //! nu = (u, v, w, r) and the applied tau; integrated as part of the one augmented ODE of
 //! SPEC Section 8. The disturbance gain acts through kappa_i: the channel's nominal
-//! inertia by default (SPEC choice), 1 in the literal reading ("literal-gains").
+//! inertia by default (SPEC choice), 1 in the literal reading ("literal-gains"); the
+//! observer gain group [`ObserverGains`] is folded with kappa into [`ScaledGains`].
 
 use crate::error::{CoreError, Result};
 use crate::model::{Tau, Vehicle};

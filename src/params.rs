@@ -1,6 +1,8 @@
-//! NPS AUV II constants and hydrodynamic derivatives (SPEC Section 1), controller and
-//! observer gains (SPEC Sections 4, 6, 7; the paper's Section 5), OPSMC weights
-//! (Eq. 23, SPEC Section 6) and the plant-only model perturbation (SPEC Section 2).
+//! NPS AUV II constants and hydrodynamic derivatives of the paper's Eq. (2) (SPEC
+//! Section 1) as named [`Coefficients`]; the gains of the guidance (Eq. 7), the SMC laws
+//! (Eqs. 11, 15, 19) and the observer (Eq. 25) in three groups (SPEC Sections 4, 6, 7;
+//! the paper's Section 5); OPSMC weights (Eq. 23, SPEC Section 6) and the plant-only
+//! model perturbation (SPEC Section 2).
 //!
 //! Units are SI throughout: N, N m, kg, kg m^2, m, s, rad.
 

@@ -4,7 +4,13 @@
 //! the input optimisation (Eq. 23) and optional saturation; then it integrates plant
 //! (Eq. 2), observer (Eq. 25) and command filters as one ODE over [t_k, t_k + dt] with
 //! n_sub classical RK4 steps under zero-order hold, the disturbance (Eq. 27) evaluated at
-//! each stage's own time. Metrics follow Eq. (28) as SPEC Section 10 fixes it.
+//! each stage's own time. Metrics follow Eq. (28) as SPEC Section 10 fixes it. A run
+//! ends, flagged diverged, at the first sample outside the validity envelope of SPEC
+//! Section 2 (revision 2, [`crate::model::in_envelope`]) or with a non-finite input, and
+//! the state at t_final is checked too (SPEC Sections 2, 11).
+//!
+//! The augmented state is a fixed-size nalgebra vector ([`AugmentedState`]), so the RK4
+//! stages read as the method's vector formulas.
 //!
 //! [`ClosedLoop`] is a `Copy` value that steps one control period without allocating, so
 //! the RL environments and the batch step many of them with the same code as

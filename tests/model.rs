@@ -1,4 +1,5 @@
-//! Plant model (SPEC Sections 1-2) and the angle wrap `ssa` (SPEC Section 4, "wrap").
+//! Plant model (SPEC Sections 1-2), its coefficients by SPEC name, and the angle wrap
+//! `ssa` (SPEC Section 4, "wrap").
 
 mod common;
 

@@ -1,6 +1,7 @@
 //! Disturbance observer (SPEC Section 7) on a constant disturbance: convergence with the
 //! default kappa_i = m_ii, the predicted surge decay rate, and the much slower
-//! "literal-gains" reading (kappa_i = 1).
+//! "literal-gains" reading (kappa_i = 1); the guidance / controller / observer gain groups
+//! by name, and `set_control_gains` leaving the observer group alone.
 
 mod common;
 
