@@ -393,3 +393,74 @@ fn the_state_at_t_final_is_checked_too() {
     assert_eq!(tr.len(), k_div - 1);
     assert!(tr.final_state[4] >= 0.0);
 }
+
+/// Every number a sample reports.
+fn sample_values(s: &uuv_gym::Sample) -> Vec<f64> {
+    let g = &s.guidance;
+    let r = &s.refs;
+    let mut v = vec![s.t, g.xe, g.ye, g.ze, g.theta, g.theta_dot, g.psi_d, g.u_d];
+    v.extend([r.psi, r.r, r.r_dot, r.u, r.u_dot]);
+    v.extend([s.smc.u_e, s.smc.psi_e, s.smc.s_psi, s.smc.s_z]);
+    v.extend(s.state);
+    v.extend(
+        s.reference
+            .p
+            .iter()
+            .chain(&s.reference.dp)
+            .chain(&s.reference.ddp),
+    );
+    for tau in [s.smc.tau, s.tau_base, s.tau] {
+        v.extend(tau.to_array());
+    }
+    v.extend(s.f.iter().chain(&s.fhat));
+    v
+}
+
+#[test]
+fn random_perturbed_runs_report_nothing_non_finite() {
+    // Property check in the spirit of the issue's +-40 % perturbation episodes: random
+    // plant perturbations up to 40 % and random residual inputs of every magnitude up to
+    // 1e300. Runs that stay valid report only finite values inside the envelope; runs that
+    // leave it stop, with finite metrics.
+    use rand::{Rng, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+    use uuv_gym::model::in_envelope;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(20261215);
+    let controllers = [
+        ControllerKind::Smc,
+        ControllerKind::SmcDo,
+        ControllerKind::OpsmcDo,
+    ];
+    let scales = [0.0, 1e3, 1e4, 1e5, 1e6, 1e150, 1e300];
+    let (mut diverged, mut survived) = (0, 0);
+    for case in 0..84 {
+        let mut cfg = LoopConfig::paper(PATHS[case % 2], controllers[case % 3]);
+        for d in cfg.perturbation.values_mut() {
+            *d = rng.random_range(-0.4..=0.4);
+        }
+        let scale = scales[case % scales.len()];
+        let mut cl = ClosedLoop::new(&cfg).unwrap();
+        for _ in 0..1500 {
+            let mut draw = || rng.random_range(-1.0..=1.0) * scale;
+            let residual = Tau::new(draw(), draw(), draw());
+            let Some(s) = cl.step(Input::Residual(residual)) else {
+                break;
+            };
+            assert!(in_envelope(&s.state), "case {case}: {:?}", s.state);
+            let v = sample_values(&s);
+            assert!(v.iter().all(|x| x.is_finite()), "case {case}: {s:?}");
+            assert!(cl.metrics().is_finite(), "case {case}");
+        }
+        assert!(cl.metrics().is_finite(), "case {case}");
+        if cl.diverged() {
+            diverged += 1;
+        } else {
+            survived += 1;
+        }
+    }
+    // Both outcomes occur, so neither branch of the property is vacuous.
+    assert!(
+        diverged > 10 && survived > 10,
+        "{diverged} diverged, {survived} survived"
+    );
+}
