@@ -81,22 +81,24 @@ pub fn smc(
     fhat: &[f64; 4],
 ) -> SmcOutput {
     let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
+    let [fhat_u, _, fhat_w, fhat_r] = *fhat;
+    let ([_, _, z_d], [_, _, z_d_dot], [_, _, z_d_ddot]) = (rp.p, rp.dp, rp.ddp);
     // Speed.
     let u_e = u - refs.u;
-    let tau_u = veh.m11 * (-g.k_u * u_e + refs.u_dot) - veh.f_u(u, v, w, r) - fhat[0];
+    let tau_u = veh.m11 * (-g.k_u * u_e + refs.u_dot) - veh.f_u(u, v, w, r) - fhat_u;
     // Heading.
     let psi_e = ssa(s[PSI] - refs.psi);
     let psi_e_dot = r - refs.r;
     let s_psi = g.k_psi * psi_e + psi_e_dot;
     let tau_r = veh.i11 * (-g.k_s1 * s_psi + refs.r_dot - g.k_psi * psi_e_dot)
         - veh.f_r(u, v, w, r)
-        - fhat[3];
+        - fhat_r;
     // Depth.
-    let z_e = s[Z] - rp.p[2];
-    let z_e_dot = w - rp.dp[2];
+    let z_e = s[Z] - z_d;
+    let z_e_dot = w - z_d_dot;
     let s_z = g.k_z * z_e + z_e_dot;
     let tau_w =
-        veh.m33 * (-g.k_s2 * s_z + rp.ddp[2] - g.k_z * z_e_dot) - veh.f_w(u, v, w, r) - fhat[2];
+        veh.m33 * (-g.k_s2 * s_z + z_d_ddot - g.k_z * z_e_dot) - veh.f_w(u, v, w, r) - fhat_w;
     SmcOutput {
         tau: Tau::new(tau_u, tau_r, tau_w),
         u_e,
@@ -118,11 +120,11 @@ pub struct Opsmc {
 
 impl Opsmc {
     /// A fresh optimiser for weights (w1, w2, w3).
-    pub fn new(w: [f64; 3]) -> Self {
+    pub fn new([w1, w2, w3]: [f64; 3]) -> Self {
         Opsmc {
-            w1: w[0],
-            w2: w[1],
-            sum: w[0] + w[1] + w[2],
+            w1,
+            w2,
+            sum: w1 + w2 + w3,
             prev: None,
         }
     }

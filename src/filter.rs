@@ -41,10 +41,13 @@ pub struct References {
 /// this is their derivative for held commands `psi_cmd`, `u_cmd`.
 #[inline(always)]
 pub fn filter_derivative(q: &[f64; 4], psi_cmd: f64, u_cmd: f64, dq: &mut [f64; 4]) {
-    dq[0] = q[1];
-    dq[1] = filter_accel(q[0], q[1], psi_cmd);
-    dq[2] = q[3];
-    dq[3] = filter_accel(q[2], q[3], u_cmd);
+    let [psi_f, psi_f_dot, u_f, u_f_dot] = *q;
+    *dq = [
+        psi_f_dot,
+        filter_accel(psi_f, psi_f_dot, psi_cmd),
+        u_f_dot,
+        filter_accel(u_f, u_f_dot, u_cmd),
+    ];
 }
 
 /// q_f'' = w_f^2 (q_cmd - q_f) - 2 zeta_f w_f q_f'.

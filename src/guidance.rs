@@ -50,11 +50,12 @@ pub fn ppg(law: GuidanceLaw, g: &GuidanceGains, s: &[f64; 8], rp: &RefPoint) -> 
     let theta = yd_dot.atan2(xd_dot);
     let theta_dot = (xd_dot * yd_ddot - yd_dot * xd_ddot) / (xd_dot * xd_dot + yd_dot * yd_dot);
     let (st, ct) = theta.sin_cos();
-    let dx = s[X] - rp.p[0];
-    let dy = s[Y] - rp.p[1];
+    let [x_d, y_d, z_d] = rp.p;
+    let dx = s[X] - x_d;
+    let dy = s[Y] - y_d;
     let xe = dx * ct + dy * st;
     let ye = -dx * st + dy * ct;
-    let ze = s[Z] - rp.p[2];
+    let ze = s[Z] - z_d;
     let (u, v) = (s[U], s[V]);
     let speed = (u * u + v * v).sqrt();
     let beta = v.atan2(u);

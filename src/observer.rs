@@ -47,17 +47,17 @@ pub struct ScaledGains {
 impl ScaledGains {
     /// The observer gains `g` scaled for the nominal vehicle `veh`.
     pub fn new(g: &ObserverGains, veh: &Vehicle, mode: ObserverGainMode) -> Self {
-        let kappa = match mode {
+        let [kappa_u, kappa_v, kappa_w, kappa_r] = match mode {
             ObserverGainMode::Default => veh.inertias(),
             ObserverGainMode::LiteralGains => [1.0; 4],
         };
         ScaledGains {
             l: [g.l_u, g.l_v, g.l_w, g.l_r],
             lk: [
-                g.l_fu * kappa[0],
-                g.l_fv * kappa[1],
-                g.l_fw * kappa[2],
-                g.l_fr * kappa[3],
+                g.l_fu * kappa_u,
+                g.l_fv * kappa_v,
+                g.l_fw * kappa_w,
+                g.l_fr * kappa_r,
             ],
         }
     }

@@ -348,11 +348,12 @@ pub const DEFAULT_OPSMC_WEIGHTS: [f64; 3] = [1.0, 0.2, 0.002];
 
 /// Validates OPSMC weights: each finite and > 0.
 pub fn check_opsmc_weights(w: [f64; 3]) -> Result<[f64; 3]> {
+    let [w1, w2, w3] = w;
     for (i, wi) in w.iter().enumerate() {
         if !(wi.is_finite() && *wi > 0.0) {
             return Err(CoreError::invalid(
                 "opsmc_weights",
-                format!("({}, {}, {})", w[0], w[1], w[2]),
+                format!("({w1}, {w2}, {w3})"),
                 format!("three finite weights > 0 (w{} = {wi} is not)", i + 1),
             ));
         }
@@ -363,11 +364,12 @@ pub fn check_opsmc_weights(w: [f64; 3]) -> Result<[f64; 3]> {
 /// Validates actuator limits (tau_u_max [N], tau_r_max [N m], tau_w_max [N]): each finite
 /// and > 0.
 pub fn check_tau_limits(l: [f64; 3]) -> Result<[f64; 3]> {
+    let [u_max, r_max, w_max] = l;
     for li in l.iter() {
         if !(li.is_finite() && *li > 0.0) {
             return Err(CoreError::invalid(
                 "tau_limits",
-                format!("({}, {}, {})", l[0], l[1], l[2]),
+                format!("({u_max}, {r_max}, {w_max})"),
                 "three finite limits > 0 (tau_u_max, tau_r_max, tau_w_max)",
             ));
         }
