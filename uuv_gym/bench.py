@@ -154,10 +154,8 @@ controller whose episodes end early (``smc``) costs as much as one whose do not.
 from __future__ import annotations
 
 import argparse
-import csv
 import hashlib
 import io
-import json
 import math
 import os
 import platform
@@ -173,6 +171,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uuv_gym import _core
+from uuv_gym.commands.report import OutputDir, UserError, csv_text, json_text, one_line
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, METRIC_TITLES
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -225,6 +224,8 @@ CONFIDENCE = 0.95
 PAPER_DURATION = 3000.0
 #: Default group duration [s].
 DEFAULT_DURATION = 3000.0
+#: Largest ``--threads``.
+MAX_THREADS = 256
 #: Format tag of results.json.
 FORMAT = "uuv-gym-bench/1"
 
@@ -1423,43 +1424,43 @@ CSV_COLUMNS: tuple[str, ...] = (
 )
 
 
-def _write_csv(report: Mapping[str, Any], path: Path) -> None:
+def format_csv(report: Mapping[str, Any]) -> str:
+    """results.csv: one row per group x controller x metric (:data:`CSV_COLUMNS`)."""
     def cell(v: Any) -> Any:
         return "" if v is None else v
 
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(CSV_COLUMNS)
-        for g in report["groups"]:
-            for r in g["runs"]:
-                sm = r["summary"]
-                nd = sm["not_diverged"]
-                for k in METRIC_KEYS:
-                    m = sm["metrics"][k]
-                    q = nd["metrics"][k] if nd["metrics"] is not None else None
-                    w.writerow(
-                        [
-                            g["name"],
-                            r["controller"],
-                            k,
-                            sm["episodes"],
-                            cell(m["mean"]),
-                            cell(m["median"]),
-                            cell(m["ci95"][0]),
-                            cell(m["ci95"][1]),
-                            m["non_finite"],
-                            cell(m["change_vs_opsmc_do_pct"]),
-                            sm["success_rate"],
-                            sm["divergence_rate"],
-                            sm["out_of_bounds_rate"],
-                            cell(sm["saturation_rate"]),
-                            nd["episodes"],
-                            "" if q is None else cell(q["mean"]),
-                            "" if q is None else cell(q["median"]),
-                            "" if q is None else cell(q["ci95"][0]),
-                            "" if q is None else cell(q["ci95"][1]),
-                        ]
-                    )
+    rows: list[list[Any]] = []
+    for g in report["groups"]:
+        for r in g["runs"]:
+            sm = r["summary"]
+            nd = sm["not_diverged"]
+            for k in METRIC_KEYS:
+                m = sm["metrics"][k]
+                q = nd["metrics"][k] if nd["metrics"] is not None else None
+                rows.append(
+                    [
+                        g["name"],
+                        r["controller"],
+                        k,
+                        sm["episodes"],
+                        cell(m["mean"]),
+                        cell(m["median"]),
+                        cell(m["ci95"][0]),
+                        cell(m["ci95"][1]),
+                        m["non_finite"],
+                        cell(m["change_vs_opsmc_do_pct"]),
+                        sm["success_rate"],
+                        sm["divergence_rate"],
+                        sm["out_of_bounds_rate"],
+                        cell(sm["saturation_rate"]),
+                        nd["episodes"],
+                        "" if q is None else cell(q["mean"]),
+                        "" if q is None else cell(q["median"]),
+                        "" if q is None else cell(q["ci95"][0]),
+                        "" if q is None else cell(q["ci95"][1]),
+                    ]
+                )
+    return csv_text(CSV_COLUMNS, rows, lineterminator="\n")
 
 
 def _safe(name: str) -> str:
@@ -1471,7 +1472,7 @@ def _safe(name: str) -> str:
 _PLOT_CLIP = 1e3
 
 
-def _box_plots(report: Mapping[str, Any], out_dir: Path, dpi: int = 110) -> list[Path]:
+def _box_plots(report: Mapping[str, Any], out: OutputDir, dpi: int = 110) -> list[Path]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import NullLocator
@@ -1509,31 +1510,38 @@ def _box_plots(report: Mapping[str, Any], out_dir: Path, dpi: int = 110) -> list
             f"{report['suite']['name']} / {g['name']}: {g['episodes']} episodes x "
             f"{g['duration']:g} s (triangle: mean)"
         )
-        p = out_dir / f"box_{_safe(g['name'])}.png"
-        fig.savefig(p, dpi=dpi)
-        paths.append(p)
+        name = f"box_{_safe(g['name'])}.png"
+        fig.savefig(out.path(name), dpi=dpi)
+        paths.append(out.dest / name)
     return paths
 
 
 def write_outputs(report: Mapping[str, Any], out_dir: Path, plots: bool = True) -> list[Path]:
-    """Writes results.json, results.csv, results.md and (with ``plots``) the box plots.
+    """Writes results.json, results.csv, results.md and (with ``plots``) the box plots,
+    all or none (see :class:`uuv_gym.commands.report.OutputDir`).
 
     Returns
     -------
     list of Path
         The files written.
+
+    Raises
+    ------
+    UserError
+        If ``out_dir`` or a file in it cannot be written (then none is).
     """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    js = out_dir / "results.json"
-    js.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    cs = out_dir / "results.csv"
-    _write_csv(report, cs)
-    md = out_dir / "results.md"
-    md.write_text(format_markdown(report), encoding="utf-8")
-    paths = [js, cs, md]
+    with OutputDir(out_dir) as out:
+        _stage_outputs(report, out, plots)
+        return out.commit()
+
+
+def _stage_outputs(report: Mapping[str, Any], out: OutputDir, plots: bool) -> None:
+    """Stage results.json, results.csv, results.md and the box plots in ``out``."""
+    out.write_text("results.json", json_text(report))
+    out.write_text("results.csv", format_csv(report))
+    out.write_text("results.md", format_markdown(report))
     if plots:
-        paths += _box_plots(report, out_dir)
-    return paths
+        _box_plots(report, out)
 
 
 # -- command line ------------------------------------------------------------------------
@@ -1599,13 +1607,41 @@ def _parse_controllers(text: str) -> list[str]:
     return names
 
 
+def _load_policy(path: str) -> "Policy":
+    """:func:`uuv_gym.policy.load_policy`, every failure to read the files as one
+    :class:`UserError` naming the path."""
+    try:
+        from uuv_gym.policy import load_policy
+    except ImportError as exc:
+        raise UserError(
+            f"--policy {path}: cannot load policies ({exc}); install the 'rl' extra"
+        ) from None
+    try:
+        return load_policy(path)
+    except (FileNotFoundError, ValueError) as exc:
+        raise UserError(f"--policy {path}: {one_line(exc)}") from None
+    except ImportError as exc:
+        raise UserError(
+            f"--policy {path}: cannot load policies ({exc}); install the 'rl' extra"
+        ) from None
+    except Exception as exc:  # noqa: BLE001 - a corrupt or truncated model file
+        # SB3 and torch raise many types for a damaged zip (BadZipFile, EOFError,
+        # KeyError, pickle and runtime errors); all mean the file cannot be used.
+        raise UserError(
+            f"--policy {path}: not a loadable policy ({type(exc).__name__}: "
+            f"{one_line(exc, 200)})"
+        ) from None
+
+
 def build_specs(controllers: Sequence[str], policies: Sequence[str]) -> list[ControllerSpec]:
     """Rows for the command's ``--controllers`` and ``--policy`` values.
 
     Raises
     ------
-    ValueError, FileNotFoundError
-        For unknown controllers or policies that cannot be loaded.
+    ValueError
+        For unknown controllers or when nothing is to be run.
+    UserError
+        For policies that cannot be loaded.
     """
     specs = [classical_spec(c) for c in controllers]
     labels = {s.label for s in specs}
@@ -1613,10 +1649,7 @@ def build_specs(controllers: Sequence[str], policies: Sequence[str]) -> list[Con
         if p == "zero":
             spec = zero_spec()
         else:
-            from uuv_gym.policy import load_policy
-
-            pol = load_policy(p)
-            spec = policy_spec(pol, given=p)
+            spec = policy_spec(_load_policy(p), given=p)
         label, k = spec.label, 2
         while label in labels:
             label, k = f"{spec.label}-{k}", k + 1
@@ -1628,44 +1661,39 @@ def build_specs(controllers: Sequence[str], policies: Sequence[str]) -> list[Con
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``uuv-gym bench``; returns the exit status (2 for usage errors)."""
+    """Run ``uuv-gym bench``.
+
+    Returns
+    -------
+    int
+        The exit status (0; 2 when ``--suite`` is missing).
+
+    Raises
+    ------
+    UserError
+        For an invalid suite, argument, policy or output folder (checked before anything
+        runs, except for files that cannot be written at the end; then none is).
+    KeyboardInterrupt
+        On Ctrl-C (no output file is written).
+    """
     if args.list:
         print(describe_suites(), end="")
         return 0
     if not args.suite:
-        print("uuv-gym bench: error: --suite is required (or --list)", file=sys.stderr)
-        return 2
+        raise UserError("--suite is required (or --list)")
     t0 = time.perf_counter()
     policies = list(args.policy or [])
+    if args.threads is not None and not 1 <= args.threads <= MAX_THREADS:
+        raise UserError(
+            f"invalid --threads: got {args.threads}; allowed: an integer from 1 to "
+            f"{MAX_THREADS}"
+        )
     try:
         suite = load_suite(args.suite).with_overrides(args.episodes, args.seed)
         controllers = _parse_controllers(args.controllers)
         specs = build_specs(controllers, policies)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"uuv-gym bench: error: {exc}", file=sys.stderr)
-        return 2
-    if args.threads is not None and args.threads < 1:
-        print("uuv-gym bench: error: --threads must be >= 1", file=sys.stderr)
-        return 2
-    try:
-        results = run_suite(
-            suite,
-            specs,
-            num_threads=args.threads,
-            progress=None if args.no_progress else sys.stderr,
-            timings=sys.stderr,
-        )
-    except ValueError as exc:
-        print(f"uuv-gym bench: error: {exc}", file=sys.stderr)
-        return 2
-    record = {
-        "suite": args.suite,
-        "controllers": controllers,
-        "policy": policies,
-        "episodes": args.episodes,
-        "seed": args.seed,
-    }
-    report = build_report(suite, specs, results, record)
+    except (ValueError, OSError) as exc:
+        raise UserError(one_line(exc)) from None
     out_dir = Path(args.out) if args.out else Path("out") / "bench" / _safe(suite.name)
     plots = not args.no_plots
     if plots:
@@ -1675,7 +1703,27 @@ def run(args: argparse.Namespace) -> int:
             print("uuv-gym bench: matplotlib is missing; skipping the box plots "
                   "(install the 'plot' extra)", file=sys.stderr)
             plots = False
-    paths = write_outputs(report, out_dir, plots=plots)
+    with OutputDir(out_dir) as out:  # fails before the run if --out cannot be written
+        try:
+            results = run_suite(
+                suite,
+                specs,
+                num_threads=args.threads,
+                progress=None if args.no_progress else sys.stderr,
+                timings=sys.stderr,
+            )
+        except ValueError as exc:
+            raise UserError(one_line(exc)) from None
+        record = {
+            "suite": args.suite,
+            "controllers": controllers,
+            "policy": policies,
+            "episodes": args.episodes,
+            "seed": args.seed,
+        }
+        report = build_report(suite, specs, results, record)
+        _stage_outputs(report, out, plots)
+        paths = out.commit()
     if not args.quiet:
         print(format_markdown(report))
     print(

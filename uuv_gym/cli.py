@@ -8,6 +8,11 @@ Every subcommand lives in its own module that exposes two functions::
 The modules are imported lazily: only the module of the subcommand that is actually run
 is imported (so ``uuv-gym --help`` and the other subcommands keep working if one module,
 or one of its optional dependencies, is missing).
+
+Errors: a user error (a bad argument, an input file that cannot be read, an output that
+cannot be written) is one line on stderr, ``uuv-gym <command>: error: ...``, and exit
+status 2, without a traceback; Ctrl-C stops a command with ``uuv-gym <command>:
+interrupted`` and exit status 130, leaving no partial output files.
 """
 
 from __future__ import annotations
@@ -17,15 +22,17 @@ import importlib
 import sys
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Callable, Optional, Protocol, Sequence, cast
+from typing import Callable, NoReturn, Optional, Protocol, Sequence, cast
 
 from uuv_gym import __version__
+from uuv_gym.commands.report import UserError, one_line
 
 __all__ = [
     "SUBCOMMANDS",
     "Subcommand",
     "SubcommandModule",
     "SubcommandUnavailable",
+    "UserError",
     "build_parser",
     "main",
 ]
@@ -78,6 +85,13 @@ class SubcommandModule(Protocol):
 
 class SubcommandUnavailable(RuntimeError):
     """Raised when a subcommand's module cannot be imported or breaks the protocol."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr (exit status 2)."""
+
+    def error(self, message: str) -> "NoReturn":
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
 
 
 def _load(name: str) -> SubcommandModule:
@@ -149,7 +163,7 @@ def build_parser(
     SubcommandUnavailable
         If the module of ``load`` cannot be imported.
     """
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="uuv-gym",
         description=(
             "Trajectory tracking of an underactuated UUV (PPG guidance, SMC/OPSMC, "
@@ -178,8 +192,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     Returns
     -------
     int
-        Exit status: 0 on success, 2 for a usage error or an unavailable subcommand,
-        otherwise what the subcommand returned.
+        Exit status: 0 on success, 2 for a usage or user error (:class:`UserError`) or
+        an unavailable subcommand, 130 when interrupted (Ctrl-C), otherwise what the
+        subcommand returned.
     """
     args_list = list(sys.argv[1:] if argv is None else argv)
     name = _selected_subcommand(args_list)
@@ -196,7 +211,15 @@ def main(argv: Optional[list[str]] = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     run: Callable[[argparse.Namespace], int] = module.run
-    return int(run(args))
+    prog = f"uuv-gym {args.command}"
+    try:
+        return int(run(args))
+    except UserError as exc:
+        print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
 
 
 def _exit_code(code: object) -> int:

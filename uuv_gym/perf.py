@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -30,6 +31,8 @@ from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
+
+from uuv_gym.commands.report import UserError, atomic_write
 
 __all__ = ["add_arguments", "run", "cpu_name", "bench_sim", "bench_env"]
 
@@ -230,8 +233,13 @@ def run(args: argparse.Namespace) -> int:
     sections = {s.strip() for s in str(args.section).split(",") if s.strip()}
     unknown = sections - {"sim", "env"}
     if unknown:
-        print(f"uuv-gym perf: unknown section(s) {sorted(unknown)}; allowed: sim, env")
-        return 2
+        raise UserError(f"invalid --section: unknown {', '.join(sorted(unknown))}; "
+                        "allowed: sim, env")
+    if not 1 <= args.repeats <= 10_000:
+        raise UserError(f"invalid --repeats: got {args.repeats}; allowed: 1 to 10000")
+    if not (math.isfinite(args.seconds) and 0.0 < args.seconds <= 3600.0):
+        raise UserError(f"invalid --seconds: got {args.seconds!r}; allowed: a number of "
+                        "seconds in (0, 3600]")
     from uuv_gym import __version__
 
     results: dict[str, Any] = {
@@ -272,6 +280,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"gym.make single env, 0.1-s decisions: {e['single_0p1']:.0f} steps/s")
         print(f"memory per env (batch of {e['memory_envs']}): {e['bytes_per_env']:.0f} bytes")
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(results, f, indent=2, default=str)
+        atomic_write(args.json, json.dumps(results, indent=2, default=str) + "\n",
+                     option="--json")
     return 0

@@ -16,8 +16,6 @@ divergence are kept in ``results.json``.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import math
 import sys
 import time
@@ -27,6 +25,13 @@ from typing import Any, Mapping, Optional, Sequence, TextIO
 
 import uuv_gym
 from uuv_gym import _core
+from uuv_gym.commands.limits import (
+    MAX_RESULT_BYTES,
+    RECORDED_BYTES_PER_SAMPLE,
+    core_limits,
+    format_bytes,
+)
+from uuv_gym.commands.report import OutputDir, UserError, csv_text, json_text, one_line
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, METRIC_TITLES, SCENARIOS, SimResult
 
 __all__ = [
@@ -123,24 +128,63 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``uuv-gym reproduce`` to ``parser``."""
     parser.add_argument("--out", type=Path, default=Path("out/reproduce"), metavar="DIR",
                         help="output directory (default: %(default)s)")
-    parser.add_argument("--t-final", type=_positive_float, default=PAPER_T_FINAL,
+    parser.add_argument("--t-final", type=float, default=PAPER_T_FINAL,
                         metavar="T", help="simulated duration [s] (default: %(default)g, "
                         "as in the paper)")
     parser.add_argument("--no-figures", action="store_true",
                         help="write the tables only (no matplotlib needed)")
-    parser.add_argument("--dpi", type=int, default=110, help="figure resolution "
-                        "(default: %(default)s)")
+    parser.add_argument("--dpi", type=int, default=110, help="figure resolution, "
+                        f"{MIN_DPI} to {MAX_DPI} (default: %(default)s)")
 
 
-def _positive_float(text: str) -> float:
-    """argparse type: a finite float > 0."""
-    try:
-        value = float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text!r}")
-    return value
+#: Range of ``--dpi``.
+MIN_DPI, MAX_DPI = 10, 1000
+
+
+def check_t_final(t_final: float, runs: int, option: str = "--t-final") -> float:
+    """Check a duration of ``runs`` recorded runs against the memory caps.
+
+    Parameters
+    ----------
+    t_final : float
+        Duration of every run [s].
+    runs : int
+        Recorded runs kept in memory at once.
+    option : str
+        Name of the argument (for the message).
+
+    Returns
+    -------
+    float
+        ``t_final``.
+
+    Raises
+    ------
+    ValueError
+        If ``t_final`` is not finite and > 0, or the recordings would need more samples
+        than the core records or more memory than :data:`MAX_RESULT_BYTES`; the message
+        names the argument and the estimated memory.
+    """
+    dt = float(SIM_CONFIG["dt"])
+    cap_samples = min(
+        int(core_limits()["max_recorded_samples"]),
+        MAX_RESULT_BYTES // (runs * RECORDED_BYTES_PER_SAMPLE),
+    )
+    t_max = cap_samples * dt
+    if not (isinstance(t_final, float) and math.isfinite(t_final) and 0.0 < t_final):
+        raise ValueError(
+            f"invalid {option}: got {t_final!r}; allowed: a finite number of seconds in "
+            f"(0, {t_max:g}]"
+        )
+    if t_final > t_max:
+        samples = t_final / dt
+        raise ValueError(
+            f"invalid {option}: got {t_final:g}; allowed: at most {t_max:g} s ({runs} "
+            f"recorded runs of {samples:.3g} samples of dt = {dt:g} s would take about "
+            f"{format_bytes(runs * samples * RECORDED_BYTES_PER_SAMPLE)}; the cap is "
+            f"{format_bytes(MAX_RESULT_BYTES)})"
+        )
+    return t_final
 
 
 def run_experiments(
@@ -337,65 +381,66 @@ def format_markdown(report: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write_csv(report: Mapping[str, Any], path: Path) -> None:
-    """Write the table as CSV (numbers in full precision; blank where none)."""
+def format_csv(report: Mapping[str, Any]) -> str:
+    """The table as CSV (numbers in full precision; blank where none)."""
     fields = ["case", "controller", "source", "status", "t_end", *METRIC_KEYS]
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        for case in report["cases"]:
-            for r in (r for r in report["runs"] if r["case"] == case):
-                status = f"diverged at t = {r['t_end']:.1f} s" if r["diverged"] else "ok"
-                row: dict[str, Any] = {"case": case, "controller": r["controller"],
-                                       "source": "ours", "status": status,
-                                       "t_end": repr(r["t_end"])}
-                for k in METRIC_KEYS:
-                    v = r["metrics"][k]
-                    row[k] = "" if r["diverged"] or v is None else repr(v)
-                writer.writerow(row)
-            for p in (p for p in report["paper"] if p["case"] == case):
-                row = {"case": case, "controller": p["controller"], "source": "paper",
-                       "status": "", "t_end": repr(report["paper_t_final"])}
-                for k in METRIC_KEYS:
-                    v = p["metrics"][k]
-                    row[k] = "" if v is None else repr(v)
-                writer.writerow(row)
-            for source in ("ours", "paper"):
-                values = report["change_pct"][source][case]
-                row = {"case": case, "controller": "opsmc_do_vs_smc_do",
-                       "source": f"{source}_change_pct", "status": "", "t_end": ""}
-                for k in METRIC_KEYS:
-                    v = values[k]
-                    row[k] = "" if v is None else repr(v)
-                writer.writerow(row)
+    rows: list[list[Any]] = []
+    for case in report["cases"]:
+        for r in (r for r in report["runs"] if r["case"] == case):
+            status = f"diverged at t = {r['t_end']:.1f} s" if r["diverged"] else "ok"
+            rows.append([case, r["controller"], "ours", status, repr(r["t_end"])] + [
+                "" if r["diverged"] or r["metrics"][k] is None else repr(r["metrics"][k])
+                for k in METRIC_KEYS
+            ])
+        for p in (p for p in report["paper"] if p["case"] == case):
+            rows.append([case, p["controller"], "paper", "", repr(report["paper_t_final"])]
+                        + ["" if p["metrics"][k] is None else repr(p["metrics"][k])
+                           for k in METRIC_KEYS])
+        for source in ("ours", "paper"):
+            values = report["change_pct"][source][case]
+            rows.append([case, "opsmc_do_vs_smc_do", f"{source}_change_pct", "", ""]
+                        + ["" if values[k] is None else repr(values[k])
+                           for k in METRIC_KEYS])
+    return csv_text(fields, rows)
 
 
 def write_outputs(report: dict[str, Any], out_dir: Path) -> list[Path]:
-    """Write results.md, results.csv and results.json into ``out_dir``.
+    """Write results.md, results.csv and results.json into ``out_dir``, all or none.
 
     Returns
     -------
     list of Path
         The written files.
+
+    Raises
+    ------
+    UserError
+        If the folder or a file in it cannot be written (then none is).
     """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    md, csv_path, js = (out_dir / n for n in ("results.md", "results.csv", "results.json"))
-    md.write_text(format_markdown(report))
-    _write_csv(report, csv_path)
-    js.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
-    return [md, csv_path, js]
+    with OutputDir(out_dir) as out:
+        _stage_outputs(report, out)
+        return out.commit()
 
 
-def _write_figures(records: Sequence[RunRecord], out_dir: Path, dpi: int,
+def _stage_outputs(report: Mapping[str, Any], out: OutputDir) -> None:
+    """Stage results.md, results.csv and results.json in ``out``."""
+    out.write_text("results.md", format_markdown(report))
+    out.write_text("results.csv", format_csv(report))
+    out.write_text("results.json", json_text(report))
+
+
+def _write_figures(records: Sequence[RunRecord], out: OutputDir, dpi: int,
                    progress: TextIO) -> list[Path]:
-    """Write the paper-style figures of every case."""
+    """Stage the paper-style figures of every case in ``out``."""
     from uuv_gym import plots  # lazy: matplotlib is optional
 
     written: list[Path] = []
     for case in dict.fromkeys(r.case for r in records):
         start = time.perf_counter()
         runs = {r.controller: r.result for r in records if r.case == case}
-        files = plots.save_case_figures(runs, out_dir, case, dpi=dpi)
+        for stem in plots.CASE_FIGURES:
+            out.path(f"{case}_{stem}.png")  # register the names for the commit
+        files = plots.save_case_figures(runs, out.stage, case, dpi=dpi)
         written += files
         print(f"figures {case}: {len(files)} PNG in {time.perf_counter() - start:.1f} s",
               file=progress, flush=True)
@@ -417,19 +462,32 @@ def run(args: argparse.Namespace) -> int:
     """
     out_dir = Path(args.out)
     t_final = float(args.t_final)
-    records = run_experiments(t_final=t_final, progress=sys.stderr)
-    report = build_report(records, t_final)
+    try:
+        check_t_final(t_final, len(SCENARIOS) * len(CONTROLLERS))
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    if not MIN_DPI <= args.dpi <= MAX_DPI:
+        raise UserError(
+            f"invalid --dpi: got {args.dpi}; allowed: an integer from {MIN_DPI} to {MAX_DPI}"
+        )
     status = 0
-    if not args.no_figures:
+    with OutputDir(out_dir) as out:  # fails before the runs if --out cannot be written
         try:
-            figures = _write_figures(records, out_dir, int(args.dpi), sys.stderr)
-        except ImportError as exc:
-            print(f"uuv-gym reproduce: cannot write figures ({exc}); install the 'plot' "
-                  "extra (matplotlib) or pass --no-figures", file=sys.stderr)
-            status = 1
-        else:
-            report["figures"] = [str(p.relative_to(out_dir)) for p in figures]
-    files = write_outputs(report, out_dir)
+            records = run_experiments(t_final=t_final, progress=sys.stderr)
+        except ValueError as exc:  # a duration the core rejects
+            raise UserError(one_line(exc)) from None
+        report = build_report(records, t_final)
+        if not args.no_figures:
+            try:
+                figures = _write_figures(records, out, int(args.dpi), sys.stderr)
+            except ImportError as exc:
+                print(f"uuv-gym reproduce: cannot write figures ({exc}); install the "
+                      "'plot' extra (matplotlib) or pass --no-figures", file=sys.stderr)
+                status = 1
+            else:
+                report["figures"] = [p.name for p in figures]
+        _stage_outputs(report, out)
+        files = [p for p in out.commit() if p.suffix != ".png"]
     sys.stdout.write(format_markdown(report))
     print("wrote " + ", ".join(p.name for p in files)
           + (f" and {len(report['figures'])} figures" if report["figures"] else "")

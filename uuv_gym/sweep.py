@@ -15,8 +15,6 @@ record=False)`` (metrics only).
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import math
 import sys
 import time
@@ -25,6 +23,8 @@ from typing import Any, Mapping, Optional, Sequence
 
 import uuv_gym
 from uuv_gym import _core
+from uuv_gym.commands.limits import core_limits
+from uuv_gym.commands.report import OutputDir, UserError, csv_text, json_text, one_line
 from uuv_gym.simulate import METRIC_KEYS, METRIC_LABELS, SCENARIOS
 
 __all__ = [
@@ -48,6 +48,9 @@ DEFAULT_W3: tuple[float, ...] = (1e-4, 5e-4, 2e-3, 1e-2, 5e-2, 0.2, 0.5)
 #: (Table 1: 15.98 % for x_e on the line ... 68.71 % for z_e on the line).
 CLAIM_MIN_REDUCTION = 16.0
 CLAIM_MAX_REDUCTION = 69.0
+
+#: Largest grid (``--w2`` values x ``--w3`` values).
+MAX_GRID_POINTS = 10_000
 
 _IAE_KEYS: tuple[str, ...] = ("iae_xe", "iae_ye", "iae_ze")
 _ISV_KEYS: tuple[str, ...] = ("isv_tau_u", "isv_tau_r", "isv_tau_w")
@@ -361,22 +364,21 @@ def format_markdown(result: Mapping[str, Any], summary: Mapping[str, Any]) -> st
     return "\n".join(lines) + "\n"
 
 
-def _write_csv(result: Mapping[str, Any], path: Path) -> None:
+def format_csv(result: Mapping[str, Any]) -> str:
+    """sweep.csv: one row per grid point and case (numbers in full precision)."""
     fields = ["case", "w1", "w2", "w3", "w2_over_w1", "w3_over_w1", "remark2", "diverged",
               "t_end", *METRIC_KEYS, *(f"change_pct_{k}" for k in METRIC_KEYS)]
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        for p in result["points"]:
-            row: dict[str, Any] = {k: p[k] for k in fields[:9]}
-            for k in METRIC_KEYS:
-                v, c = p["metrics"][k], p["change_pct"][k]
-                row[k] = "" if v is None else repr(v)
-                row[f"change_pct_{k}"] = "" if c is None else repr(c)
-            writer.writerow(row)
+    rows: list[list[Any]] = []
+    for p in result["points"]:
+        row: list[Any] = [p[k] for k in fields[:9]]
+        row += ["" if p["metrics"][k] is None else repr(p["metrics"][k]) for k in METRIC_KEYS]
+        row += ["" if p["change_pct"][k] is None else repr(p["change_pct"][k])
+                for k in METRIC_KEYS]
+        rows.append(row)
+    return csv_text(fields, rows)
 
 
-def _write_heatmaps(result: Mapping[str, Any], out_dir: Path) -> list[Path]:
+def _write_heatmaps(result: Mapping[str, Any], out: OutputDir) -> list[Path]:
     from uuv_gym import plots  # lazy: matplotlib is optional
 
     cfg = result["configuration"]
@@ -392,7 +394,7 @@ def _write_heatmaps(result: Mapping[str, Any], out_dir: Path) -> list[Path]:
             w2s, w3s, values, diverged,
             title=f"{case}: OPSMC+DO vs SMC+DO, IAE y_e change [%] (t_final = "
                   f"{cfg['t_final']:g} s)")
-        written.append(plots.save_figure(fig, out_dir / f"sweep_iae_ye_{case}.png"))
+        written.append(plots.save_figure(fig, out.path(f"sweep_iae_ye_{case}.png")))
     return written
 
 
@@ -411,25 +413,37 @@ def run(args: argparse.Namespace) -> int:
         0 on success, 1 if the heatmaps could not be written (matplotlib missing).
     """
     out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
     w2s = list(dict.fromkeys(args.w2))
     w3s = list(dict.fromkeys(args.w3))
-    result = run_sweep(w2s, w3s, t_final=float(args.t_final), progress=sys.stderr)
-    summary = summarize(result)
-    result["summary"] = summary
-    result["figures"] = []
+    t_final = float(args.t_final)
+    t_max = float(core_limits()["max_episode_steps"]) * 0.1
+    if t_final > t_max:
+        raise UserError(f"invalid --t-final: got {t_final:g}; allowed: at most {t_max:g} s "
+                        f"({t_max * 10:g} control samples of 0.1 s)")
+    if len(w2s) * len(w3s) > MAX_GRID_POINTS:
+        raise UserError(f"invalid --w2/--w3: {len(w2s)} x {len(w3s)} grid points; allowed: "
+                        f"at most {MAX_GRID_POINTS}")
     status = 0
-    if not args.no_figures:
+    with OutputDir(out_dir) as out:  # fails before the runs if --out cannot be written
         try:
-            result["figures"] = [p.name for p in _write_heatmaps(result, out_dir)]
-        except ImportError as exc:
-            print(f"uuv-gym sweep: cannot write heatmaps ({exc}); install the 'plot' extra "
-                  "(matplotlib) or pass --no-figures", file=sys.stderr)
-            status = 1
-    md = format_markdown(result, summary)
-    (out_dir / "sweep.md").write_text(md)
-    _write_csv(result, out_dir / "sweep.csv")
-    (out_dir / "sweep.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
+            result = run_sweep(w2s, w3s, t_final=t_final, progress=sys.stderr)
+        except ValueError as exc:  # a duration the core rejects
+            raise UserError(one_line(exc)) from None
+        summary = summarize(result)
+        result["summary"] = summary
+        result["figures"] = []
+        if not args.no_figures:
+            try:
+                result["figures"] = [p.name for p in _write_heatmaps(result, out)]
+            except ImportError as exc:
+                print(f"uuv-gym sweep: cannot write heatmaps ({exc}); install the 'plot' "
+                      "extra (matplotlib) or pass --no-figures", file=sys.stderr)
+                status = 1
+        md = format_markdown(result, summary)
+        out.write_text("sweep.md", md)
+        out.write_text("sweep.csv", format_csv(result))
+        out.write_text("sweep.json", json_text(result))
+        out.commit()
     sys.stdout.write(md)
     print(f"wrote sweep.md, sweep.csv, sweep.json and {len(result['figures'])} heatmaps "
           f"to {out_dir}", file=sys.stderr)
