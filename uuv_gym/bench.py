@@ -171,6 +171,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uuv_gym import _core
+from uuv_gym.commands.limits import (
+    BENCH_BYTES_PER_EPISODE,
+    MAX_BENCH_CHUNK,
+    MAX_EPISODE_SECONDS,
+    MAX_RESULT_BYTES,
+    core_limits,
+    format_bytes,
+)
 from uuv_gym.commands.report import OutputDir, UserError, csv_text, json_text, one_line
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, METRIC_TITLES
 
@@ -439,10 +447,16 @@ class Suite:
         Raises
         ------
         ValueError
-            For episodes < 1 or seeds that leave [0, 2**64).
+            For episodes < 1 or beyond the caps (:func:`check_episodes`), or seeds that
+        leave [0, 2**64).
         """
-        if episodes is not None and (isinstance(episodes, bool) or int(episodes) < 1):
-            raise ValueError(f"invalid --episodes: got {episodes!r}; allowed: an integer >= 1")
+        if episodes is not None:
+            if isinstance(episodes, bool) or int(episodes) < 1:
+                raise ValueError(
+                    f"invalid --episodes: got {episodes!r}; allowed: an integer >= 1"
+                )
+            check_episodes("--episodes", int(episodes),
+                           max(g.duration for g in self.groups))
         groups = []
         for i, g in enumerate(self.groups):
             n = g.episodes if episodes is None else int(episodes)
@@ -463,6 +477,61 @@ class Suite:
             "source": self.source,
             "group": [g.to_dict() for g in self.groups],
         }
+
+
+def check_episodes(where: str, episodes: int, duration: float, controllers: int = 1) -> None:
+    """Check a group's size against the resource caps, before anything is allocated.
+
+    Parameters
+    ----------
+    where : str
+        The argument or field path for the message (``--episodes``, ``group[1]``).
+    episodes : int
+        Episodes of the group.
+    duration : float
+        Episode duration [s].
+    controllers : int
+        Rows the results are kept for.
+
+    Raises
+    ------
+    ValueError
+        If ``episodes`` exceeds the core's ``max_episodes``, the results would take more
+        than :data:`~uuv_gym.commands.limits.MAX_RESULT_BYTES` (the message gives the
+        estimate), episodes x duration exceeds
+        :data:`~uuv_gym.commands.limits.MAX_EPISODE_SECONDS`, or an episode would be
+        more than the core's ``max_episode_steps`` decisions of the shortest decision
+        period (:data:`ZERO_DECISION_PERIOD`).
+    """
+    lim = core_limits()
+    group = not where.startswith("--")
+    field = f"{where}.episodes" if group else where
+    steps_cap = float(lim["max_episode_steps"]) * ZERO_DECISION_PERIOD
+    if duration > steps_cap:
+        raise ValueError(
+            f"invalid {where + '.duration' if group else 'duration'}: got {duration:g} s; "
+            f"allowed: at most {steps_cap:g} s ({lim['max_episode_steps']} decisions of "
+            f"{ZERO_DECISION_PERIOD:g} s)"
+        )
+    mem = float(episodes) * controllers * BENCH_BYTES_PER_EPISODE
+    cap = min(
+        int(lim["max_episodes"]),
+        MAX_RESULT_BYTES // (controllers * BENCH_BYTES_PER_EPISODE),
+    )
+    if episodes > cap:
+        raise ValueError(
+            f"invalid {field}: got {episodes}; allowed: an integer from 1 to {cap} (the "
+            f"results of {episodes:.3g} episodes would take about {format_bytes(mem)}"
+            + (f" for {controllers} controllers" if controllers > 1 else "")
+            + f"; the cap is {format_bytes(MAX_RESULT_BYTES)})"
+        )
+    total = float(episodes) * duration
+    if total > MAX_EPISODE_SECONDS:
+        raise ValueError(
+            f"invalid {field} x duration: {episodes} episodes x {duration:g} s = "
+            f"{total:.3g} s simulated; allowed: at most {MAX_EPISODE_SECONDS:.3g} s "
+            f"({total / 0.1:.3g} control periods per controller)"
+        )
 
 
 def _plain(v: Any) -> Any:
@@ -572,9 +641,9 @@ def suite_from_dict(d: Mapping[str, Any], source: str = "built-in") -> Suite:
         if "episodes" not in g:
             raise ValueError(f"{where}.episodes: missing (an integer >= 1)")
         episodes = g["episodes"]
-        if not _is_int(episodes) or not 1 <= episodes <= 10_000_000:
+        if not _is_int(episodes) or episodes < 1:
             raise ValueError(
-                f"{where}.episodes: expected an integer from 1 to 1e7, got {episodes!r}"
+                f"{where}.episodes: expected an integer >= 1, got {episodes!r}"
             )
         seed = g.get("seed", 0)
         if not _is_int(seed) or not 0 <= seed < 2**63:
@@ -583,6 +652,10 @@ def suite_from_dict(d: Mapping[str, Any], source: str = "built-in") -> Suite:
         if not _is_number(duration) or not math.isfinite(duration) or duration <= 0:
             raise ValueError(f"{where}.duration: expected a number > 0 [s], got {duration!r}")
         duration = float(duration)
+        try:
+            check_episodes(f"group[{i}]", int(episodes), duration)
+        except ValueError as exc:
+            raise ValueError(f"{pre}{str(exc).removeprefix('invalid ')}") from None
         try:
             _decisions(duration, CLASSICAL_DECISION_PERIOD)
         except ValueError:
@@ -805,7 +878,8 @@ class EpisodeResults:
         Control samples with the applied input at an actuator limit in some channel
         (counted by the core; zero without limits), and control samples of the episode.
     decisions : int
-        Core calls made.
+        Core calls of the longest batch (one per decision; the episodes run in batches
+        of at most :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK` envs).
     """
 
     metrics: NDArray[np.float64]
@@ -838,8 +912,11 @@ def run_group(
     spec: ControllerSpec,
     num_threads: Optional[int] = None,
     progress: Optional[ProgressFn] = None,
+    chunk: Optional[int] = None,
 ) -> EpisodeResults:
-    """Runs every episode of a group with one controller in one Rust batch.
+    """Runs every episode of a group with one controller, in Rust batches of at most
+    ``chunk`` envs (episode i is env ``i - start`` of the batch seeded ``seed + start``,
+    so the results do not depend on the chunking).
 
     Parameters
     ----------
@@ -850,7 +927,10 @@ def run_group(
     num_threads : int, optional
         Threads of the batch (default ``os.cpu_count()``; results do not depend on it).
     progress : callable, optional
-        Called with the number of decisions stepped since the last call.
+        Called with the number of decisions stepped since the last call (``steps`` per
+        batch in all).
+    chunk : int, optional
+        Envs per batch (default :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK`).
 
     Returns
     -------
@@ -873,7 +953,62 @@ def run_group(
     cfg = dict(spec.config)
     cfg.update(group.env)
     cfg["max_episode_steps"] = steps
-    core = _core.BatchCore(spec.mode, n, cfg, group.seed, num_threads=threads)
+    size = chunk_size(chunk)
+    metrics = np.zeros((n, len(METRIC_KEYS)))
+    diverged = np.zeros(n, dtype=np.bool_)
+    oob = np.zeros(n, dtype=np.bool_)
+    t_end = np.zeros(n)
+    final = np.zeros((n, 3))
+    saturated = np.zeros(n, dtype=np.int64)
+    samples = np.zeros(n, dtype=np.int64)
+    calls = 0
+    for start in range(0, n, size):
+        stop = min(n, start + size)
+        core = _core.BatchCore(spec.mode, stop - start, cfg, group.seed + start,
+                               num_threads=threads)
+        chunk_calls = _run_chunk(
+            core, group, spec, steps, progress,
+            metrics[start:stop], diverged[start:stop], oob[start:stop],
+            t_end[start:stop], final[start:stop], saturated[start:stop],
+            samples[start:stop],
+        )
+        del core
+        calls = max(calls, chunk_calls)
+    return EpisodeResults(
+        metrics, diverged, oob, t_end, final, saturated, samples, calls
+    )
+
+
+def chunk_size(chunk: Optional[int] = None) -> int:
+    """Envs per core batch: ``chunk`` (default :data:`~uuv_gym.commands.limits.
+    MAX_BENCH_CHUNK`), at most the core's ``max_envs``."""
+    size = MAX_BENCH_CHUNK if chunk is None else int(chunk)
+    return max(1, min(size, int(core_limits()["max_envs"])))
+
+
+def chunks_of(episodes: int, chunk: Optional[int] = None) -> int:
+    """Number of core batches :func:`run_group` steps for ``episodes`` episodes."""
+    size = chunk_size(chunk)
+    return (episodes + size - 1) // size
+
+
+def _run_chunk(
+    core: Any,
+    group: Group,
+    spec: ControllerSpec,
+    steps: int,
+    progress: Optional[ProgressFn],
+    metrics: NDArray[np.float64],
+    diverged: NDArray[np.bool_],
+    oob: NDArray[np.bool_],
+    t_end: NDArray[np.float64],
+    final: NDArray[np.float64],
+    saturated: NDArray[np.int64],
+    samples: NDArray[np.int64],
+) -> int:
+    """Steps one batch until every env's first episode ended, filling the given views
+    (rows of the group's arrays); returns the number of core calls."""
+    n = core.num_envs
     if group.paper:
         steps = _decisions(PAPER_DURATION, core.decision_period)
     policy = spec.policy
@@ -885,13 +1020,6 @@ def run_group(
         )
     zeros = np.zeros((n, core.act_dim), dtype=np.float32)
     obs = core.reset(mask=np.zeros(n, dtype=np.bool_))  # the first observations
-    metrics = np.zeros((n, len(METRIC_KEYS)))
-    diverged = np.zeros(n, dtype=np.bool_)
-    oob = np.zeros(n, dtype=np.bool_)
-    t_end = np.zeros(n)
-    final = np.zeros((n, 3))
-    saturated = np.zeros(n, dtype=np.int64)
-    samples = np.zeros(n, dtype=np.int64)
     done = np.zeros(n, dtype=np.bool_)
     calls = 0
     reported = 0
@@ -922,9 +1050,7 @@ def run_group(
             reported += 1
     if progress is not None and reported < steps:
         progress(steps - reported)
-    return EpisodeResults(
-        metrics, diverged, oob, t_end, final, saturated, samples, calls
-    )
+    return calls
 
 
 def run_suite(
@@ -959,7 +1085,9 @@ def run_suite(
         for s in specs:
             # Checked before anything runs: a whole number of decisions per episode.
             try:
-                total += _decisions(g.duration, float(s.config.get("decision_period", 1.0)))
+                total += _decisions(
+                    g.duration, float(s.config.get("decision_period", 1.0))
+                ) * chunks_of(g.episodes)
             except ValueError as exc:
                 raise ValueError(f"group {g.name!r}, controller {s.label!r}: {exc}") from None
     bar = ProgressBar(total, progress) if progress is not None else None
@@ -1692,6 +1820,9 @@ def run(args: argparse.Namespace) -> int:
         suite = load_suite(args.suite).with_overrides(args.episodes, args.seed)
         controllers = _parse_controllers(args.controllers)
         specs = build_specs(controllers, policies)
+        for i, g in enumerate(suite.groups):
+            check_episodes("--episodes" if args.episodes is not None else f"group[{i}]",
+                           g.episodes, g.duration, controllers=len(specs))
     except (ValueError, OSError) as exc:
         raise UserError(one_line(exc)) from None
     out_dir = Path(args.out) if args.out else Path("out") / "bench" / _safe(suite.name)
