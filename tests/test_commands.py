@@ -248,3 +248,35 @@ def test_report_toolkit() -> None:
         report.json_text({"a": float("nan")})
     assert report.one_line("a\n  b", 10) == "a b"
     assert report.one_line("x" * 50, 10) == "xxxxxxx..."
+
+
+def test_suites_use_the_core_validator_when_present(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``_core.parse_suite`` (issue 7) replaces the Python validation when it exists."""
+    from uuv_gym import _core
+
+    seen: list[object] = []
+
+    def parse_suite(d: dict[str, object]) -> dict[str, object]:
+        seen.append(d)
+        groups = d["group"]
+        assert isinstance(groups, list)
+        for g in groups:
+            if g.get("episodes") == 0:
+                raise ValueError("invalid group[0].episodes: got 0; allowed: 1 to 1000000")
+        return {"name": d["name"], "description": d.get("description", ""),
+                "group": [{"seed": 0, "duration": 3000.0, "env": {}, **g} for g in groups]}
+
+    p = tmp_path / "s.toml"
+    p.write_text(TINY)
+    native = bench.load_suite(str(p))
+    monkeypatch.setattr(_core, "parse_suite", parse_suite, raising=False)
+    bridged = bench.load_suite(str(p))
+    assert len(seen) == 1 and bridged == native
+    p.write_text(TINY.replace("episodes = 2", "episodes = 0"))
+    with pytest.raises(ValueError, match=rf"^{p}: invalid group\[0\]\.episodes"):
+        bench.load_suite(str(p))
+    p.write_text(TINY.replace("duration = 100", "duration = 25"))
+    with pytest.raises(ValueError, match=r"group\[0\]\.duration: .*multiple of 10"):
+        bench.load_suite(str(p))

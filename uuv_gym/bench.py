@@ -273,6 +273,20 @@ SCENARIO_DEFAULTS: dict[str, Any] = {
     "max_cross_track": 500.0,
     "max_depth_error": 100.0,
 }
+
+
+def scenario_defaults() -> dict[str, Any]:
+    """The env defaults of :data:`SCENARIO_KEYS`: the core's (``_core.defaults()``) when
+    it exports them, else :data:`SCENARIO_DEFAULTS`."""
+    # TODO(issue 7 merge): _core.defaults() lands from the config/binding branches; then
+    # drop the getattr and SCENARIO_DEFAULTS.
+    fn = getattr(_core, "defaults", None)
+    if not callable(fn):
+        return SCENARIO_DEFAULTS
+    env = fn()["env"]
+    return {k: _plain(env[k]) for k in SCENARIO_KEYS}
+
+
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _SEED_LIMIT = 2**64
 
@@ -407,7 +421,8 @@ class Group:
     def resolved_env(self) -> dict[str, Any]:
         """The env with the defaults filled in (only the keys a paper case uses)."""
         keys = PAPER_KEYS if self.paper else SCENARIO_KEYS
-        return {k: _plain(self.env.get(k, SCENARIO_DEFAULTS[k])) for k in keys}
+        defaults = scenario_defaults()
+        return {k: _plain(self.env.get(k, defaults[k])) for k in keys}
 
     def to_dict(self) -> dict[str, Any]:
         """The group in the TOML layout."""
@@ -606,6 +621,11 @@ def suite_from_dict(d: Mapping[str, Any], source: str = "built-in") -> Suite:
         Naming the field, e.g. ``group[1].episodes`` (groups counted from 0).
     """
     pre = "" if source == "built-in" else f"{source}: "
+    # TODO(issue 7 merge): _core.parse_suite lands from the config/binding branches; then
+    # drop the getattr and the Python validation below (the fallback until then).
+    parse = getattr(_core, "parse_suite", None)
+    if callable(parse):
+        return _suite_from_core(parse, d, source, pre)
     if not isinstance(d, Mapping):
         raise ValueError(f"{pre}expected a table, got {_type_name(d)}")
     _check_fields(d, pre, ("name", "description", "group"))
@@ -652,18 +672,6 @@ def suite_from_dict(d: Mapping[str, Any], source: str = "built-in") -> Suite:
         if not _is_number(duration) or not math.isfinite(duration) or duration <= 0:
             raise ValueError(f"{where}.duration: expected a number > 0 [s], got {duration!r}")
         duration = float(duration)
-        try:
-            check_episodes(f"group[{i}]", int(episodes), duration)
-        except ValueError as exc:
-            raise ValueError(f"{pre}{str(exc).removeprefix('invalid ')}") from None
-        try:
-            _decisions(duration, CLASSICAL_DECISION_PERIOD)
-        except ValueError:
-            raise ValueError(
-                f"{where}.duration: expected a whole multiple of "
-                f"{CLASSICAL_DECISION_PERIOD:g} s (the classical controllers' decision "
-                f"period), got {duration!r}"
-            ) from None
         env = g.get("env", {})
         if not isinstance(env, Mapping):
             raise ValueError(f"{where}.env: expected a table, got {_type_name(env)}")
@@ -679,11 +687,7 @@ def suite_from_dict(d: Mapping[str, Any], source: str = "built-in") -> Suite:
                     + ", ".join(SCENARIO_KEYS)
                 )
         group = Group(gname, int(episodes), int(seed), duration, _plain(dict(env)))
-        if group.paper and duration != PAPER_DURATION:
-            raise ValueError(
-                f"{where}.duration: the paper scenarios always run {PAPER_DURATION:g} s, "
-                f"got {duration!r}"
-            )
+        _bench_rules(group, where, i, pre)
         try:
             _core.BatchCore(
                 "residual", 1, _core_config(group, CLASSICAL_DECISION_PERIOD), group.seed
@@ -692,6 +696,58 @@ def suite_from_dict(d: Mapping[str, Any], source: str = "built-in") -> Suite:
             raise ValueError(f"{where}.env: {exc}") from None
         groups.append(group)
     return Suite(name, description, tuple(groups), source)
+
+
+def _bench_rules(group: Group, where: str, index: int, pre: str) -> None:
+    """The bench's own rules for a group (not part of the suite type): a whole number of
+    classical decisions, the paper duration, and the caps of :func:`check_episodes`."""
+    try:
+        check_episodes(f"group[{index}]", group.episodes, group.duration)
+    except ValueError as exc:
+        raise ValueError(f"{pre}{str(exc).removeprefix('invalid ')}") from None
+    try:
+        _decisions(group.duration, CLASSICAL_DECISION_PERIOD)
+    except ValueError:
+        raise ValueError(
+            f"{where}.duration: expected a whole multiple of "
+            f"{CLASSICAL_DECISION_PERIOD:g} s (the classical controllers' decision "
+            f"period), got {group.duration!r}"
+        ) from None
+    if group.paper and group.duration != PAPER_DURATION:
+        raise ValueError(
+            f"{where}.duration: the paper scenarios always run {PAPER_DURATION:g} s, "
+            f"got {group.duration!r}"
+        )
+
+
+def _suite_from_core(
+    parse: Callable[[Any], Any], d: Mapping[str, Any], source: str, pre: str
+) -> Suite:
+    """:func:`suite_from_dict` with the core's validator ``_core.parse_suite`` (field
+    paths, types, ranges, caps), plus the bench's own rules."""
+    try:
+        resolved = parse(_plain(dict(d)) if isinstance(d, Mapping) else d)
+    except (ValueError, TypeError, OverflowError) as exc:
+        raise ValueError(f"{pre}{exc}") from None
+    groups: list[Group] = []
+    names: set[str] = set()
+    for i, (raw, r) in enumerate(zip(d["group"], resolved["group"])):
+        where = f"{pre}group[{i}]"
+        gname = str(r["name"])
+        if not _NAME_RE.match(gname):
+            raise ValueError(
+                f"{where}.name: expected a string of letters, digits and _.- , got {gname!r}"
+            )
+        if gname in names:
+            raise ValueError(f"{where}.name: duplicate group name {gname!r}")
+        names.add(gname)
+        # The env as given (defaults are recorded by Group.resolved_env).
+        env = _plain(dict(raw.get("env", {})))
+        group = Group(gname, int(r["episodes"]), int(r["seed"]), float(r["duration"]), env)
+        _bench_rules(group, where, i, pre)
+        groups.append(group)
+    return Suite(str(resolved["name"]), str(resolved.get("description", "")),
+                 tuple(groups), source)
 
 
 def load_suite(spec: str) -> Suite:
