@@ -1,4 +1,4 @@
-"""``uuv-gym bench`` (uuv_gym.bench) and saved policies (uuv_gym.policy): suites load and
+"""``uuv-gym bench`` (uuv_gym.commands.bench) and saved policies (uuv_gym.policy): suites load and
 validate, ``--policy zero`` equals opsmc_do, runs are reproducible byte for byte, a tiny
 suite runs end to end, and a trained model loads and evaluates. No timing is asserted."""
 
@@ -13,8 +13,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from uuv_gym import METRIC_KEYS, _core, bench, simulate
-from uuv_gym.cli import main
+from uuv_gym import METRIC_KEYS, _core, simulate
+from uuv_gym.commands import bench
+from uuv_gym.commands.cli import main
 
 TINY = """\
 name = "tiny"
@@ -300,7 +301,12 @@ def test_tiny_suite_end_to_end(tiny: Path, tmp_path: Path,
     assert main(["bench", "--suite", str(tiny), "--out", str(out)]) == 0
     captured = capsys.readouterr()
     assert "# uuv-gym bench: suite `tiny`" in captured.out  # results.md on stdout
-    assert "100.0 %" in captured.err  # the progress bar
+    try:
+        import tqdm  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        assert "100%" in captured.err  # the progress bar
     for name in ("results.json", "results.csv", "results.md", "box_g0.png",
                  "box_limited.png"):
         assert (out / name).stat().st_size > 0, name

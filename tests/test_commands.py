@@ -16,9 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uuv_gym import bench
-from uuv_gym.cli import main
-from uuv_gym.commands import report
+from uuv_gym.commands import bench, report
+from uuv_gym.commands.cli import main
 from uuv_gym.commands.report import OutputDir, UserError
 
 ROOT = Path(__file__).resolve().parents[1]

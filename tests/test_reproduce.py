@@ -17,7 +17,8 @@ from typing import Any
 import pytest
 
 import uuv_gym
-from uuv_gym import cli, plots, reproduce, sweep
+from uuv_gym import plots
+from uuv_gym.commands import cli, reproduce, sweep
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, SCENARIOS
 
 T_SHORT = 20.0
@@ -217,9 +218,10 @@ def test_missing_subcommand_module_is_a_clear_error(
 
 
 def test_subcommands_are_imported_lazily() -> None:
-    code = ("import sys; from uuv_gym import cli; cli.build_parser(); "
+    code = ("import sys; from uuv_gym.commands import cli; cli.build_parser(); "
             "print(any(m in sys.modules for m in "
-            "('uuv_gym.reproduce', 'uuv_gym.sweep', 'uuv_gym.perf', 'matplotlib')))")
+            "('uuv_gym.commands.reproduce', 'uuv_gym.commands.sweep', "
+            "'uuv_gym.commands.perf', 'uuv_gym.commands.bench', 'matplotlib')))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     assert proc.stdout.strip() == "False"
@@ -236,7 +238,7 @@ def test_percent_change_helper() -> None:
 def test_perf_quick_runs_and_writes_json(tmp_path: Path) -> None:
     """``uuv-gym perf --quick`` runs every section and writes its JSON (no timing is
     asserted: the numbers are only checked to be positive)."""
-    from uuv_gym.cli import main
+    from uuv_gym.commands.cli import main
 
     out = tmp_path / "perf.json"
     assert main(["perf", "--quick", "--json", str(out)]) == 0

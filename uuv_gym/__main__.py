@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from uuv_gym.cli import main
+from uuv_gym.commands.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -57,19 +57,19 @@ class Subcommand:
 #: Registered subcommands, name -> implementing module (imported on demand).
 SUBCOMMANDS: dict[str, Subcommand] = {
     "reproduce": Subcommand(
-        "uuv_gym.reproduce",
+        "uuv_gym.commands.reproduce",
         "reproduce the paper's Tables 1-2 and Figs. 4-19 (both cases, 3 controllers)",
     ),
     "sweep": Subcommand(
-        "uuv_gym.sweep",
+        "uuv_gym.commands.sweep",
         "sweep the OPSMC weights w2/w1, w3/w1 against SMC+DO",
     ),
     "perf": Subcommand(
-        "uuv_gym.perf",
+        "uuv_gym.commands.perf",
         "benchmark the simulation core",
     ),
     "bench": Subcommand(
-        "uuv_gym.bench",
+        "uuv_gym.commands.bench",
         "evaluate controllers and trained policies on named, seeded test suites",
     ),
 }

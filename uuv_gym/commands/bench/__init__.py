@@ -1,0 +1,456 @@
+"""``uuv-gym bench``: controllers and trained policies on named, seeded test suites.
+
+Usage::
+
+    uuv-gym bench --suite NAME|FILE.toml [--controllers smc,smc_do,opsmc_do]
+                  [--policy PATH|zero ...] [--episodes N] [--seed S] [--out DIR]
+    uuv-gym bench --list
+
+Suites
+------
+A suite is a name, a description and a list of *groups*; a group is ``name``,
+``episodes``, ``seed``, ``duration`` [s] and ``env``, the scenario distribution as env
+constructor arguments (the keys of :data:`SCENARIO_KEYS`; anything else, such as
+``baseline`` or ``decision_period``, belongs to the controller under test and is
+rejected). Episode i of a group is env i of one Rust batch, seeded ``seed + i``; what an
+episode draws (path, disturbance, plant perturbation, initial state) depends only on that
+seed and the distribution, never on the controller or its decision period, so every
+controller sees the same episodes. The built-in suites spell out every distribution key
+(they do not follow later changes of the env defaults):
+
+============  ===========  ====  ====  ===============================================
+suite         group        eps.  seed  distribution
+============  ===========  ====  ====  ===============================================
+paper         paper-line   1     0     the paper's Case 1 (straight line): Eq. 27
+                                       disturbance, nominal plant, paper initial state
+paper         paper-curve  1     0     the paper's Case 2 (curve), likewise
+disturbance   disturbance  100   1000  polyline/sinusoid/helix paths; fourier,
+                                       gauss-markov or steps disturbance at 0.5-1.5x;
+                                       nominal plant (p = 0)
+perturbation  p20          100   2000  polyline/sinusoid/helix paths; paper disturbance
+                                       (Eq. 27, random phases) at 1x; p = 0.2 (+-20 %)
+perturbation  p40          100   2000  the same episodes with p = 0.4 (+-40 %)
+stress        stress       100   3000  all 5 path families; all 6 disturbance families
+                                       at 2x; p = 0.3; tau_limits = (1.5e4 N,
+                                       1.5e4 N m, 2e4 N)
+============  ===========  ====  ====  ===============================================
+
+Every group runs 3000 s (the paper's duration; paper scenarios always run exactly their
+3000 s, so their groups must say so). The random groups start from the env's default
+offsets, drawn uniformly: up to 20 m along and 50 m across the path, 10 m in depth, 45
+deg in heading, at 3-7 m/s; the termination bounds are the env's |y_e| > 500 m and
+|z_e| > 100 m. A disturbance's scale (0.5-1.5x, 1x, 2x) is its amplitude relative to
+the paper's Eq. (27) amplitudes (4e3 N, 1e3 N, 2e3 N, 3e3 N m), drawn per episode from
+the range; p is the maximum relative plant perturbation: every NPS AUV II coefficient, W
+and I_z of the plant (not of the controller and observer) is scaled by 1 + delta, delta
+uniform in [-p, p].
+The two ``perturbation`` groups share their seed on purpose: they draw the same paths,
+disturbances and initial states, and the same perturbation pattern at twice the size.
+The ``disturbance`` suite keeps the plant nominal, so it measures disturbance rejection
+alone. In the ``stress`` suite the actuator limits bind: with smc_do and opsmc_do the
+input is at a limit at about 3 % of all control samples (2.8 % surge, 0.4 % yaw, 0.03 %
+heave), in three quarters of the episodes; every result with limits reports that
+fraction, counted by the core at every control sample, as ``saturation_rate`` (3.2 %
+and 3.1 % for these two). The paper groups switch the termination bounds off (1e6 m) so that every
+controller runs the paper's full 3000 s as in ``uuv-gym reproduce`` (SMC without the
+observer overshoots to |y_e| = 772 m at t = 63 s in Case 1 and leaves the validity
+envelope at t = 190 s, as in the paper reproduction).
+
+A suite can also be a TOML file mirroring the dicts of :data:`BUILTIN_SUITES` (see
+``baselines/suites/example.toml``)::
+
+    name = "my-suite"
+    description = "..."
+    [[group]]
+    name = "helix-gm"
+    episodes = 20
+    seed = 7
+    duration = 600          # s, a whole multiple of 10 s; default 3000
+    [group.env]
+    path = "helix"
+    disturbance = ["gauss-markov"]
+    disturbance_scale = [0.5, 1.5]
+    perturbation = 0.1
+
+Fields left out of ``[group.env]`` take the env defaults (recorded, resolved, in
+results.json). Unknown fields, wrong types and values the core rejects raise
+``ValueError`` naming the field, e.g. ``group[1].episodes`` (groups are counted from 0,
+in file order). ``--episodes N`` replaces every group's episode count and ``--seed S``
+adds S to every group's seed (episode i of a group is then seeded ``seed + S + i``).
+
+Controllers
+-----------
+``smc``, ``smc_do``, ``opsmc_do``: the classical controllers, each run as a residual-mode
+batch with ``baseline=<controller>`` and zero actions (which reproduces the controller
+exactly; e.g. the ``paper`` suite's ``opsmc_do`` row is bitwise
+``uuv_gym.simulate("paper-line", "opsmc_do")``), with 10-s decisions so that a 3000-s
+episode is 300 calls into the core. A zero action makes the decision period irrelevant:
+the dynamics are the controller's, and the envelope and the termination bounds end an
+episode at the first control sample beyond them, whatever the decision period.
+
+``--policy PATH``: a model saved by :func:`uuv_gym.policy.save_policy` (the training
+scripts in ``baselines/``), residual or gains mode, with its ``VecNormalize`` statistics.
+Its env configuration is the training ``env_kwargs`` (action scaling, decision period,
+baseline, reward weights) with the scenario-distribution keys replaced by the group's
+and ``max_episode_steps = duration / decision_period``; it acts deterministically at
+every decision. Its label is the file stem. ``--policy zero`` is a residual-mode batch on
+``opsmc_do`` with zero actions and 1-s decisions: its numbers equal the ``opsmc_do`` row
+exactly. ``--policy`` may be repeated.
+
+Statistics
+----------
+Per group and controller, over the episodes: mean, median and a 95 % bootstrap interval
+of the mean (percentile method, :data:`BOOTSTRAP_RESAMPLES` resamples of the episodes
+from ``numpy.random.default_rng(BOOTSTRAP_SEED)``; the same resamples for every
+controller of a group) of the six metrics of Eq. (28): IAE of x_e, y_e, z_e [m s] and
+ISV of tau_u [N^2 s], tau_r [N^2 m^2 s], tau_w [N^2 s]; and the change of each mean
+against ``opsmc_do`` in per cent. An episode that leaves the model's validity envelope
+(diverges) or the termination bounds ends there; its metrics cover the samples before
+and are included in the statistics, next to the divergence rate (so that a controller
+that diverges early does not look good by accident, read both). Success: the episode
+neither diverged nor left the termination bounds and ends with |y_e| <=
+:data:`SUCCESS_MAX_CROSS_TRACK` (10 m) and |z_e| <= :data:`SUCCESS_MAX_DEPTH_ERROR`
+(2 m). With actuator limits, ``saturation_rate`` is the fraction of control samples at
+which the applied input is at a limit in some channel (counted by the core, so it does
+not depend on the decision period).
+
+Note that the model's validity envelope (SPEC Section 2) ends a run only at u < 0 or a
+non-finite state: a diverging run can first grow to astronomically large errors and
+inputs (IAE 1e84 m s, ISV overflowing to infinity with ``smc`` at +-40 %), which then
+dominate its group's mean. Non-finite values are null in results.json (each statistic
+counts them in ``non_finite``; results.md shows ``inf``), the medians stay meaningful
+while fewer than half the episodes diverge, and every summary also holds the statistics
+over the episodes that did not diverge (``not_diverged``; a third table of results.md
+when any episode of the group diverged).
+
+Outputs (in ``--out``, default ``out/bench/<suite>``)
+-----------------------------------------------------
+``results.json``
+    Versions, the command and its arguments, the suite definition (after overrides, with
+    every group's env resolved), each run's full env configuration, per-episode seeds,
+    metrics, end state and outcome, and the summaries. No timings or timestamps: the
+    same command with the same seeds writes the same bytes (timings go to stderr).
+``results.csv``
+    One row per group x controller x metric with the statistics and rates.
+``results.md``
+    Per group: a table of means with intervals and rates, one of medians and changes
+    against ``opsmc_do``, and (with diverged episodes) one of means over the episodes
+    that did not diverge.
+``box_<group>.png``
+    Box plots, one panel per metric, one box per controller, over all episodes
+    (log scale, clipped at 1e3 times the largest upper quartile; a panel says how many
+    values lie above).
+
+Performance: each (group, controller) is one Rust batch stepped across all cores
+(``--threads``, default ``os.cpu_count()``); the default ``disturbance`` suite
+(100 episodes x 3000 s x 3 controllers, 9e6 control periods in 900 core calls) steps in
+2.6-2.8 s on an idle two-core machine (about 4.5 CPU-seconds, 500 ns per env and control
+period, nearly all of it inside the core); start-up adds about 0.2 s and matplotlib with
+the box plots about 0.8 s (``--no-plots`` skips them). Envs whose episode ended early
+keep being stepped (the core autoresets them and offers no way to park them), so a
+controller whose episodes end early (``smc``) costs as much as one whose do not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Sequence
+
+from uuv_gym.commands.bench.report import (
+    CSV_COLUMNS,
+    FORMAT,
+    build_report,
+    format_csv,
+    format_markdown,
+    safe_name,
+    stage_outputs,
+    versions,
+    write_outputs,
+)
+from uuv_gym.commands.bench.running import (
+    ControllerSpec,
+    EpisodeResults,
+    chunk_size,
+    chunks_of,
+    classical_spec,
+    policy_spec,
+    run_group,
+    run_suite,
+    zero_spec,
+)
+from uuv_gym.commands.bench.statistics import (
+    BOOTSTRAP_RESAMPLES,
+    BOOTSTRAP_SEED,
+    CONFIDENCE,
+    bootstrap_summary,
+    summarize_run,
+)
+from uuv_gym.commands.bench.suites import (
+    BUILTIN_SUITES,
+    CLASSICAL_DECISION_PERIOD,
+    DEFAULT_DURATION,
+    PAPER_DURATION,
+    PAPER_KEYS,
+    SCENARIO_DEFAULTS,
+    SCENARIO_KEYS,
+    SUCCESS_MAX_CROSS_TRACK,
+    SUCCESS_MAX_DEPTH_ERROR,
+    ZERO_DECISION_PERIOD,
+    Group,
+    Suite,
+    check_episodes,
+    describe_suites,
+    load_suite,
+    scenario_defaults,
+    suite_from_dict,
+)
+from uuv_gym.commands.report import OutputDir, UserError, one_line
+from uuv_gym.simulate import CONTROLLERS
+
+if TYPE_CHECKING:  # pragma: no cover
+    from uuv_gym.policy import Policy
+
+__all__ = [
+    "BOOTSTRAP_RESAMPLES",
+    "BOOTSTRAP_SEED",
+    "BUILTIN_SUITES",
+    "CLASSICAL_DECISION_PERIOD",
+    "CONFIDENCE",
+    "CSV_COLUMNS",
+    "ControllerSpec",
+    "DEFAULT_DURATION",
+    "EpisodeResults",
+    "FORMAT",
+    "Group",
+    "MAX_THREADS",
+    "PAPER_DURATION",
+    "PAPER_KEYS",
+    "SCENARIO_DEFAULTS",
+    "SCENARIO_KEYS",
+    "SUCCESS_MAX_CROSS_TRACK",
+    "SUCCESS_MAX_DEPTH_ERROR",
+    "Suite",
+    "ZERO_DECISION_PERIOD",
+    "add_arguments",
+    "bootstrap_summary",
+    "build_report",
+    "build_specs",
+    "check_episodes",
+    "chunk_size",
+    "chunks_of",
+    "classical_spec",
+    "describe_suites",
+    "format_csv",
+    "format_markdown",
+    "load_suite",
+    "policy_spec",
+    "run",
+    "run_group",
+    "run_suite",
+    "scenario_defaults",
+    "suite_from_dict",
+    "summarize_run",
+    "versions",
+    "write_outputs",
+    "zero_spec",
+]
+
+#: Largest ``--threads``.
+MAX_THREADS = 256
+
+
+# -- command line ------------------------------------------------------------------------
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``uuv-gym bench``."""
+    parser.description = (
+        "Benchmark controllers and trained policies on a named, seeded suite "
+        f"({', '.join(BUILTIN_SUITES)}) or a TOML suite; writes results.json, "
+        "results.csv, results.md and box plots."
+    )
+    parser.add_argument("--suite", help="built-in suite name or a suite .toml file")
+    parser.add_argument(
+        "--list", action="store_true", help="describe the built-in suites and exit"
+    )
+    parser.add_argument(
+        "--controllers",
+        default=",".join(CONTROLLERS),
+        help="comma-separated classical controllers (default: %(default)s; '' for none)",
+    )
+    parser.add_argument(
+        "--policy",
+        action="append",
+        default=None,
+        metavar="PATH|zero",
+        help="a policy saved by uuv_gym.policy.save_policy (<name>.zip), or 'zero' "
+        "(zero residual on opsmc_do, 1-s decisions); may be repeated",
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="episodes per group (overrides the suite)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="offset added to every group's seed (default 0)"
+    )
+    parser.add_argument(
+        "--out", default=None, help="output folder (default: out/bench/<suite name>)"
+    )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="threads per Rust batch (default: all cores; results do not depend on it)",
+    )
+    parser.add_argument("--no-plots", action="store_true", help="skip the box plots")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--quiet", action="store_true", help="do not print results.md to stdout"
+    )
+
+
+def _parse_controllers(text: str) -> list[str]:
+    names: list[str] = []
+    for c in text.split(","):
+        c = c.strip()
+        if not c or c in names:
+            continue
+        if c not in CONTROLLERS:
+            raise ValueError(
+                f"invalid --controllers entry {c!r}; allowed: {', '.join(CONTROLLERS)}"
+            )
+        names.append(c)
+    return names
+
+
+def _load_policy(path: str) -> "Policy":
+    """:func:`uuv_gym.policy.load_policy`, every failure to read the files as one
+    :class:`UserError` naming the path."""
+    try:
+        from uuv_gym.policy import load_policy
+    except ImportError as exc:
+        raise UserError(
+            f"--policy {path}: cannot load policies ({exc}); install the 'rl' extra"
+        ) from None
+    try:
+        return load_policy(path)
+    except (FileNotFoundError, ValueError) as exc:
+        raise UserError(f"--policy {path}: {one_line(exc)}") from None
+    except ImportError as exc:
+        raise UserError(
+            f"--policy {path}: cannot load policies ({exc}); install the 'rl' extra"
+        ) from None
+    except Exception as exc:  # noqa: BLE001 - a corrupt or truncated model file
+        # SB3 and torch raise many types for a damaged zip (BadZipFile, EOFError,
+        # KeyError, pickle and runtime errors); all mean the file cannot be used.
+        raise UserError(
+            f"--policy {path}: not a loadable policy ({type(exc).__name__}: "
+            f"{one_line(exc, 200)})"
+        ) from None
+
+
+def build_specs(controllers: Sequence[str], policies: Sequence[str]) -> list[ControllerSpec]:
+    """Rows for the command's ``--controllers`` and ``--policy`` values.
+
+    Raises
+    ------
+    ValueError
+        For unknown controllers or when nothing is to be run.
+    UserError
+        For policies that cannot be loaded.
+    """
+    specs = [classical_spec(c) for c in controllers]
+    labels = {s.label for s in specs}
+    for p in policies:
+        if p == "zero":
+            spec = zero_spec()
+        else:
+            spec = policy_spec(_load_policy(p), given=p)
+        label, k = spec.label, 2
+        while label in labels:
+            label, k = f"{spec.label}-{k}", k + 1
+        labels.add(label)
+        specs.append(replace(spec, label=label))
+    if not specs:
+        raise ValueError("nothing to run: give --controllers and/or --policy")
+    return specs
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``uuv-gym bench``.
+
+    Returns
+    -------
+    int
+        The exit status (0; 2 when ``--suite`` is missing).
+
+    Raises
+    ------
+    UserError
+        For an invalid suite, argument, policy or output folder (checked before anything
+        runs, except for files that cannot be written at the end; then none is).
+    KeyboardInterrupt
+        On Ctrl-C (no output file is written).
+    """
+    if args.list:
+        print(describe_suites(), end="")
+        return 0
+    if not args.suite:
+        raise UserError("--suite is required (or --list)")
+    t0 = time.perf_counter()
+    policies = list(args.policy or [])
+    if args.threads is not None and not 1 <= args.threads <= MAX_THREADS:
+        raise UserError(
+            f"invalid --threads: got {args.threads}; allowed: an integer from 1 to "
+            f"{MAX_THREADS}"
+        )
+    try:
+        suite = load_suite(args.suite).with_overrides(args.episodes, args.seed)
+        controllers = _parse_controllers(args.controllers)
+        specs = build_specs(controllers, policies)
+        for i, g in enumerate(suite.groups):
+            check_episodes("--episodes" if args.episodes is not None else f"group[{i}]",
+                           g.episodes, g.duration, controllers=len(specs))
+    except (ValueError, OSError) as exc:
+        raise UserError(one_line(exc)) from None
+    out_dir = Path(args.out) if args.out else Path("out") / "bench" / safe_name(suite.name)
+    plots = not args.no_plots
+    if plots:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            print("uuv-gym bench: matplotlib is missing; skipping the box plots "
+                  "(install the 'plot' extra)", file=sys.stderr)
+            plots = False
+    with OutputDir(out_dir) as out:  # fails before the run if --out cannot be written
+        try:
+            results = run_suite(
+                suite,
+                specs,
+                num_threads=args.threads,
+                progress=None if args.no_progress else sys.stderr,
+                timings=sys.stderr,
+            )
+        except ValueError as exc:
+            raise UserError(one_line(exc)) from None
+        record = {
+            "suite": args.suite,
+            "controllers": controllers,
+            "policy": policies,
+            "episodes": args.episodes,
+            "seed": args.seed,
+        }
+        report = build_report(suite, specs, results, record)
+        stage_outputs(report, out, plots)
+        paths = out.commit()
+    if not args.quiet:
+        print(format_markdown(report))
+    print(
+        f"bench: wrote {', '.join(p.name for p in paths)} to {out_dir} "
+        f"({time.perf_counter() - t0:.2f} s in all)",
+        file=sys.stderr,
+    )
+    return 0
