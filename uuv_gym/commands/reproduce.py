@@ -31,7 +31,18 @@ from uuv_gym.commands.limits import (
     core_limits,
     format_bytes,
 )
-from uuv_gym.commands.report import OutputDir, UserError, csv_text, json_text, one_line
+from uuv_gym.commands.report import (
+    OutputDir,
+    UserError,
+    csv_text,
+    finite_or_none,
+    fmt_e,
+    fmt_pct2,
+    json_text,
+    markdown_table,
+    one_line,
+    percent_change,
+)
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, METRIC_TITLES, SCENARIOS, SimResult
 
 __all__ = [
@@ -227,17 +238,6 @@ def run_experiments(
     return records
 
 
-def percent_change(new: Optional[float], base: Optional[float]) -> Optional[float]:
-    """Paper-style relative change ``(new - base) / base * 100``, or ``None``."""
-    if new is None or base is None or base == 0.0:
-        return None
-    return (new - base) / base * 100.0
-
-
-def _finite_or_none(value: float) -> Optional[float]:
-    return value if math.isfinite(value) else None
-
-
 def build_report(records: Sequence[RunRecord], t_final: float) -> dict[str, Any]:
     """Collect configuration, our metrics, the paper's values and the percent changes.
 
@@ -264,8 +264,8 @@ def build_report(records: Sequence[RunRecord], t_final: float) -> dict[str, Any]
             "t_end": float(r.result.t_end),
             "n_samples": len(r.result),
             "wall_time_s": r.wall_time,
-            "metrics": {k: _finite_or_none(float(r.result.metrics[k])) for k in METRIC_KEYS},
-            "final_state": [_finite_or_none(float(x)) for x in r.result.final_state],
+            "metrics": {k: finite_or_none(float(r.result.metrics[k])) for k in METRIC_KEYS},
+            "final_state": [finite_or_none(float(x)) for x in r.result.final_state],
         }
         for r in records
     ]
@@ -306,20 +306,6 @@ def build_report(records: Sequence[RunRecord], t_final: float) -> dict[str, Any]
     }
 
 
-def _sci(value: Optional[float], digits: int = 4) -> str:
-    """Compact scientific notation, ``1.234e4``; ``-`` for None."""
-    if value is None or not math.isfinite(value):
-        return "-"
-    if value == 0.0:
-        return "0"
-    mantissa, exponent = f"{value:.{digits - 1}e}".split("e")
-    return f"{mantissa}e{int(exponent)}"
-
-
-def _pct(value: Optional[float]) -> str:
-    return "n/a" if value is None else f"{value:+.2f}"
-
-
 def _table_rows(report: Mapping[str, Any], case: str) -> list[tuple[str, str, list[str]]]:
     """Rows ``(controller, source, cells)`` of one case's table."""
     runs = {r["controller"]: r for r in report["runs"] if r["case"] == case}
@@ -334,13 +320,13 @@ def _table_rows(report: Mapping[str, Any], case: str) -> list[tuple[str, str, li
             if r["diverged"]:
                 cells = [f"diverged at t = {r['t_end']:.1f} s"] + ["-"] * (len(METRIC_KEYS) - 1)
             else:
-                cells = [_sci(r["metrics"][k]) for k in METRIC_KEYS]
+                cells = [fmt_e(r["metrics"][k]) for k in METRIC_KEYS]
             rows.append((name, "ours", cells))
         if controller in paper:
-            rows.append((name, "paper", [_sci(paper[controller][k], 3) for k in METRIC_KEYS]))
+            rows.append((name, "paper", [fmt_e(paper[controller][k], 3) for k in METRIC_KEYS]))
     for source in ("ours", "paper"):
         values = report["change_pct"][source].get(case, {})
-        rows.append((_CHANGE_ROW, source, [_pct(values.get(k)) for k in METRIC_KEYS]))
+        rows.append((_CHANGE_ROW, source, [fmt_pct2(values.get(k)) for k in METRIC_KEYS]))
     return rows
 
 
@@ -358,12 +344,11 @@ def format_markdown(report: Mapping[str, Any]) -> str:
     if t_final != PAPER_T_FINAL:
         lines.append(f"**Note:** t_final = {t_final:g} s differs from the paper's "
                      f"{PAPER_T_FINAL:g} s; the integrals are not comparable.")
-    header = "| controller | source | " + " | ".join(METRIC_TITLES[k] for k in METRIC_KEYS) + " |"
-    rule = "|" + "---|" * (len(METRIC_KEYS) + 2)
+    head = ["controller", "source"] + [METRIC_TITLES[k] for k in METRIC_KEYS]
     for case in report["cases"]:
-        lines += ["", f"## {_CASE_NAMES.get(case, case)}: `{case}`", "", header, rule]
-        for controller, source, cells in _table_rows(report, case):
-            lines.append(f"| {controller} | {source} | " + " | ".join(cells) + " |")
+        lines += ["", f"## {_CASE_NAMES.get(case, case)}: `{case}`", ""]
+        lines += markdown_table(head, ([controller, source, *cells]
+                                       for controller, source, cells in _table_rows(report, case)))
     lines += [
         "",
         "A diverged run left the validity envelope of SPEC Section 2 (u < 0 or a "

@@ -24,7 +24,17 @@ from typing import Any, Mapping, Optional, Sequence
 import uuv_gym
 from uuv_gym import _core
 from uuv_gym.commands.limits import core_limits
-from uuv_gym.commands.report import OutputDir, UserError, csv_text, json_text, one_line
+from uuv_gym.commands.report import (
+    OutputDir,
+    UserError,
+    csv_text,
+    finite_or_none,
+    fmt_pct2,
+    json_text,
+    markdown_table,
+    one_line,
+    percent_change,
+)
 from uuv_gym.simulate import METRIC_KEYS, METRIC_LABELS, SCENARIOS
 
 __all__ = [
@@ -106,17 +116,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _metrics(raw: Mapping[str, Any]) -> dict[str, Optional[float]]:
-    out: dict[str, Optional[float]] = {}
-    for k in METRIC_KEYS:
-        v = float(raw["metrics"][k])
-        out[k] = v if math.isfinite(v) else None
-    return out
-
-
-def _change(new: Optional[float], base: Optional[float]) -> Optional[float]:
-    if new is None or base is None or base == 0.0:
-        return None
-    return (new - base) / base * 100.0
+    return {k: finite_or_none(raw["metrics"][k]) for k in METRIC_KEYS}
 
 
 def run_sweep(
@@ -176,7 +176,7 @@ def run_sweep(
                     "diverged": diverged,
                     "t_end": float(raw["t_end"]),
                     "metrics": metrics,
-                    "change_pct": {k: (_change(metrics[k], base[k]) if comparable else None)
+                    "change_pct": {k: (percent_change(metrics[k], base[k]) if comparable else None)
                                    for k in METRIC_KEYS},
                 })
         if progress is not None:
@@ -266,12 +266,8 @@ def summarize(result: Mapping[str, Any]) -> dict[str, Any]:
             "claim_reproduced": reproduced}
 
 
-def _pct(value: Optional[float]) -> str:
-    return "n/a" if value is None else f"{value:+.2f}"
-
-
 def _isv_cost(change: Mapping[str, Optional[float]]) -> str:
-    return ", ".join(f"{METRIC_LABELS[k]} {_pct(change[k])} %" for k in _ISV_KEYS)
+    return ", ".join(f"{METRIC_LABELS[k]} {fmt_pct2(change[k])} %" for k in _ISV_KEYS)
 
 
 def _describe(ref: Optional[Mapping[str, Any]], keys: Sequence[str]) -> str:
@@ -279,7 +275,7 @@ def _describe(ref: Optional[Mapping[str, Any]], keys: Sequence[str]) -> str:
         return "n/a"
     ch = ref["change_pct"]
     return (f"w2/w1 = {ref['w2_over_w1']:g}, w3/w1 = {ref['w3_over_w1']:g}: "
-            + ", ".join(f"{METRIC_LABELS[k]} {_pct(ch[k])} %" for k in keys)
+            + ", ".join(f"{METRIC_LABELS[k]} {fmt_pct2(ch[k])} %" for k in keys)
             + f" (ISV cost: {_isv_cost(ch)})")
 
 
@@ -338,26 +334,24 @@ def format_markdown(result: Mapping[str, Any], summary: Mapping[str, Any]) -> st
     for case in summary["per_case"]:
         pts = {(p["w2_over_w1"], p["w3_over_w1"]): p for p in result["points"]
                if p["case"] == case}
-        lines += ["", f"## `{case}`: IAE y_e change [%] (rows w2/w1, columns w3/w1)", "",
-                  "| w2/w1 \\ w3/w1 | " + " | ".join(f"{w:g}" for w in w3s) + " |",
-                  "|" + "---|" * (len(w3s) + 1)]
+        rows = []
         for w2 in w2s:
-            cells = []
+            cells = [f"{w2:g}"]
             for w3 in w3s:
                 p = pts.get((w2, w3))
                 cells.append("n/a" if p is None else
-                             ("diverged" if p["diverged"] else _pct(p["change_pct"]["iae_ye"])))
-            lines.append(f"| {w2:g} | " + " | ".join(cells) + " |")
-    header = ("| case | w2/w1 | w3/w1 | w1>w2>w3 | " + " | ".join(
-        f"{METRIC_LABELS[k]} [%]" for k in METRIC_KEYS) + " | diverged |")
-    lines += ["", "## All grid points (change vs SMC+DO)", "", header,
-              "|" + "---|" * (len(METRIC_KEYS) + 5)]
-    for p in result["points"]:
-        status = f"at t = {p['t_end']:.1f} s" if p["diverged"] else "no"
-        lines.append(f"| {p['case']} | {p['w2_over_w1']:g} | {p['w3_over_w1']:g} | "
-                     f"{'yes' if p['remark2'] else 'no'} | "
-                     + " | ".join(_pct(p["change_pct"][k]) for k in METRIC_KEYS)
-                     + f" | {status} |")
+                             ("diverged" if p["diverged"] else fmt_pct2(p["change_pct"]["iae_ye"])))
+            rows.append(cells)
+        lines += ["", f"## `{case}`: IAE y_e change [%] (rows w2/w1, columns w3/w1)", ""]
+        lines += markdown_table(["w2/w1 \\ w3/w1"] + [f"{w:g}" for w in w3s], rows)
+    head = (["case", "w2/w1", "w3/w1", "w1>w2>w3"]
+            + [f"{METRIC_LABELS[k]} [%]" for k in METRIC_KEYS] + ["diverged"])
+    lines += ["", "## All grid points (change vs SMC+DO)", ""]
+    lines += markdown_table(head, (
+        [p["case"], f"{p['w2_over_w1']:g}", f"{p['w3_over_w1']:g}",
+         "yes" if p["remark2"] else "no", *(fmt_pct2(p["change_pct"][k]) for k in METRIC_KEYS),
+         f"at t = {p['t_end']:.1f} s" if p["diverged"] else "no"]
+        for p in result["points"]))
     figures = result.get("figures") or []
     if figures:
         lines += ["", "## Figures", ""] + [f"- [{f}]({f})" for f in figures]

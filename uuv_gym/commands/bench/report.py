@@ -239,8 +239,7 @@ def format_markdown(report: Mapping[str, Any]) -> str:
         if sat:
             head.append("saturated")
         lines += ["Mean [95 % CI] over all episodes:", ""]
-        lines.append("| " + " | ".join(head) + " |")
-        lines.append("|" + "---|" * len(head))
+        rows: list[list[str]] = []
         for r in g["runs"]:
             sm = r["summary"]
             n = sm["episodes"]
@@ -254,11 +253,11 @@ def format_markdown(report: Mapping[str, Any]) -> str:
             if sat:
                 sr = sm["saturation_rate"]
                 cells.append("-" if sr is None else f"{sr * 100:.1f} %")
-            lines.append("| " + " | ".join(cells) + " |")
+            rows.append(cells)
+        lines += markdown_table(head, rows)
         lines += ["", "Median (change of the mean vs `opsmc_do`):", ""]
         head2 = ["controller"] + titles
-        lines.append("| " + " | ".join(head2) + " |")
-        lines.append("|" + "---|" * len(head2))
+        rows = []
         for r in g["runs"]:
             sm = r["summary"]
             cells = [f"`{r['controller']}`"]
@@ -266,7 +265,8 @@ def format_markdown(report: Mapping[str, Any]) -> str:
                 m = sm["metrics"][k]
                 ch = m["change_vs_opsmc_do_pct"]
                 cells.append(fmt_g(m["median"]) + ("" if ch is None else f" ({fmt_pct(ch)})"))
-            lines.append("| " + " | ".join(cells) + " |")
+            rows.append(cells)
+        lines += markdown_table(head2, rows)
         if any(r["summary"]["divergence_rate"] > 0 for r in g["runs"]):
             lines += [
                 "",
@@ -276,8 +276,7 @@ def format_markdown(report: Mapping[str, Any]) -> str:
                 "",
             ]
             head3 = ["controller", "episodes"] + titles
-            lines.append("| " + " | ".join(head3) + " |")
-            lines.append("|" + "---|" * len(head3))
+            rows = []
             for r in g["runs"]:
                 nd = r["summary"]["not_diverged"]
                 cells = [f"`{r['controller']}`", str(nd["episodes"])]
@@ -285,7 +284,8 @@ def format_markdown(report: Mapping[str, Any]) -> str:
                     cells += ["-"] * len(METRIC_KEYS)
                 else:
                     cells += [_mean_cell(nd["metrics"][k]) for k in METRIC_KEYS]
-                lines.append("| " + " | ".join(cells) + " |")
+                rows.append(cells)
+            lines += markdown_table(head3, rows)
         lines.append("")
     return "\n".join(lines)
 
