@@ -279,3 +279,33 @@ def test_suites_use_the_core_validator_when_present(
     p.write_text(TINY.replace("duration = 100", "duration = 25"))
     with pytest.raises(ValueError, match=r"group\[0\]\.duration: .*multiple of 10"):
         bench.load_suite(str(p))
+
+
+def test_perf_soak_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``uuv-gym perf --soak 2000``: every id and autoreset mode, nothing non-finite."""
+    out = tmp_path / "soak.json"
+    assert main(["perf", "--soak", "2000", "--soak-envs", "8", "--out", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert "resident memory" in table and "TrackDirect-v0 | SAME_STEP" in table
+    data = json.loads(out.read_text())["soak"]
+    assert {(r["id"], r["autoreset_mode"]) for r in data["runs"]} == {
+        (i, m) for i in ("uuv_gym/TrackResidual-v0", "uuv_gym/TrackGains-v0",
+                         "uuv_gym/TrackDirect-v0") for m in ("NEXT_STEP", "SAME_STEP")}
+    assert data["total"]["steps"] >= 2000
+    for k in ("non_finite_obs", "out_of_bounds_obs", "non_finite_reward", "non_finite_info"):
+        assert data["total"][k] == 0, k
+    assert data["rss_start_bytes"] > 0 and data["rss_end_bytes"] > 0
+
+
+def test_soak_counts_masked_info_floats() -> None:
+    from uuv_gym.commands.perf import _count_info
+
+    nan = float("nan")
+    info = {
+        "t": np.array([1.0, nan]), "_t": np.array([True, True]),
+        "xe": np.array([nan, 0.0]), "_xe": np.array([False, True]),  # masked out
+        "metrics": {"iae_xe": np.array([np.inf, 1.0]), "_iae_xe": np.array([True, True])},
+        "_metrics": np.array([True, True]),
+        "diverged": np.array([True, False]),
+    }
+    assert _count_info(info) == 2

@@ -15,6 +15,15 @@ so that a ratio holds even when the machine's speed drifts. Sections:
     of the same single env at N = 256. ``gym.make`` single env with 0.1-s decisions
     (steps per second). Memory per env of a batch of 100 000 (resident set growth).
 
+``--soak STEPS`` (instead of the sections)
+    STEPS random-action env steps, split evenly over the three ids and both autoreset
+    modes of the native vector env (``gymnasium.make_vec(id, num_envs=--soak-envs,
+    autoreset_mode=...)``). Counts non-finite values (observations, rewards, every float
+    of ``infos``, nested ones such as the metrics included; only entries whose ``_key``
+    mask is set) and observations outside ``single_observation_space``; reports the
+    resident set (``VmRSS`` of /proc/self/status) at the start and the end. Ctrl-C stops
+    it (exit 130). Not part of CI (a tiny smoke run is).
+
 Nothing here is asserted by tests; the numbers go into the README and the issue notes.
 """
 
@@ -34,7 +43,25 @@ from numpy.typing import NDArray
 
 from uuv_gym.commands.report import UserError, atomic_write
 
-__all__ = ["add_arguments", "run", "cpu_name", "bench_sim", "bench_env"]
+__all__ = [
+    "SOAK_IDS",
+    "add_arguments",
+    "bench_env",
+    "bench_sim",
+    "cpu_name",
+    "format_soak",
+    "run",
+    "soak",
+]
+
+#: The env ids of the soak.
+SOAK_IDS: tuple[str, ...] = (
+    "uuv_gym/TrackResidual-v0",
+    "uuv_gym/TrackGains-v0",
+    "uuv_gym/TrackDirect-v0",
+)
+#: Largest ``--soak`` (10^12 env steps: days of CPU time).
+MAX_SOAK_STEPS = 10**12
 
 
 def cpu_name() -> str:
@@ -225,7 +252,168 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="tiny windows and sizes (a smoke run; the numbers are not meaningful)",
     )
-    parser.add_argument("--json", default=None, help="also write the results to this file")
+    parser.add_argument("--json", "--out", dest="json", default=None, metavar="FILE",
+                        help="also write the results to this JSON file")
+    parser.add_argument("--soak", type=int, default=None, metavar="STEPS",
+                        help="instead of the sections: STEPS random-action env steps over "
+                        "the three ids and both autoreset modes, counting non-finite and "
+                        "out-of-bounds values and reporting resident memory")
+    parser.add_argument("--soak-envs", type=int, default=64, metavar="N",
+                        help="envs per vector env of the soak (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the soak's envs and actions (default: %(default)s)")
+
+
+def _count_info(info: Any, mask: Any = None) -> int:
+    """Non-finite floats in a vector env's ``infos`` (entries whose ``_key`` mask is
+    set; nested dicts are searched too)."""
+    bad = 0
+    if isinstance(info, dict):
+        for k, v in info.items():
+            if isinstance(k, str) and k.startswith("_"):
+                continue
+            bad += _count_info(v, info.get(f"_{k}"))
+        return bad
+    arr = np.asarray(info) if not isinstance(info, np.ndarray) else info
+    if arr.dtype.kind not in "fc":
+        if arr.dtype == object:
+            return sum(_count_info(x) for x in arr.ravel() if x is not None)
+        return 0
+    if mask is not None:
+        m = np.asarray(mask, dtype=bool)
+        if m.shape == arr.shape[: m.ndim]:
+            arr = arr[m]
+    return int((~np.isfinite(arr)).sum())
+
+
+def soak(
+    steps: int,
+    num_envs: int = 64,
+    seed: int = 0,
+    ids: tuple[str, ...] = SOAK_IDS,
+    progress: Any = None,
+    episode_steps: int = 300,
+) -> dict[str, Any]:
+    """Random-action soak of the native vector envs.
+
+    Parameters
+    ----------
+    steps : int
+        Env steps in all, split evenly over ``ids`` x both autoreset modes (each part
+        rounded up to whole vector steps).
+    num_envs : int
+        Envs per vector env.
+    seed : int
+        Seed of the envs' first reset and of the action spaces.
+    ids : tuple of str
+        Env ids.
+    progress : text stream, optional
+        Where to draw a tqdm bar (when tqdm is installed).
+    episode_steps : int
+        ``max_episode_steps`` of the envs (short episodes exercise the autoreset).
+
+    Returns
+    -------
+    dict
+        ``runs`` (per id and mode: ``steps``, ``episodes``, ``non_finite_obs``,
+        ``out_of_bounds_obs``, ``non_finite_reward``, ``non_finite_info``, ``seconds``),
+        the totals, and ``rss_start_bytes`` / ``rss_end_bytes``.
+    """
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+
+    import uuv_gym  # noqa: F401  (registers the ids)
+
+    modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+    parts = len(ids) * len(modes)
+    calls = max(1, -(-int(steps) // (parts * num_envs)))
+    bar: Any = None
+    if progress is not None:
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            pass
+        else:
+            bar = tqdm(total=calls * parts * num_envs, file=progress, unit=" steps",
+                       unit_scale=True, mininterval=0.2, dynamic_ncols=True)
+    rss_start = _rss_bytes()
+    runs: list[dict[str, Any]] = []
+    try:
+        for env_id in ids:
+            for mode in modes:
+                if bar is not None:
+                    bar.set_description_str(f"{env_id.split('/')[-1]} {mode.name}",
+                                            refresh=False)
+                env = gym.make_vec(env_id, num_envs=num_envs,
+                                   vectorization_mode="vector_entry_point",
+                                   autoreset_mode=mode, max_episode_steps=episode_steps)
+                try:
+                    space = env.single_observation_space
+                    low = np.asarray(getattr(space, "low"))
+                    high = np.asarray(getattr(space, "high"))
+                    env.action_space.seed(seed)
+                    obs, info = env.reset(seed=seed)
+                    r: dict[str, Any] = {"id": env_id, "autoreset_mode": mode.name,
+                                         "steps": 0, "episodes": 0, "non_finite_obs": 0,
+                                         "out_of_bounds_obs": 0, "non_finite_reward": 0,
+                                         "non_finite_info": 0}
+                    t0 = time.perf_counter()
+                    for _ in range(calls):
+                        r["non_finite_obs"] += int((~np.isfinite(obs)).sum())
+                        r["out_of_bounds_obs"] += int(((obs < low) | (obs > high)).sum())
+                        r["non_finite_info"] += _count_info(info)
+                        obs, reward, term, trunc, info = env.step(env.action_space.sample())
+                        r["non_finite_reward"] += int((~np.isfinite(reward)).sum())
+                        r["episodes"] += int((term | trunc).sum())
+                        r["steps"] += num_envs
+                        if bar is not None:
+                            bar.update(num_envs)
+                    r["non_finite_obs"] += int((~np.isfinite(obs)).sum())
+                    r["out_of_bounds_obs"] += int(((obs < low) | (obs > high)).sum())
+                    r["non_finite_info"] += _count_info(info)
+                    r["seconds"] = time.perf_counter() - t0
+                finally:
+                    env.close()
+                runs.append(r)
+    finally:
+        if bar is not None:
+            bar.close()
+    keys = ("steps", "episodes", "non_finite_obs", "out_of_bounds_obs",
+            "non_finite_reward", "non_finite_info")
+    return {
+        "steps_requested": int(steps),
+        "num_envs": num_envs,
+        "episode_steps": episode_steps,
+        "seed": seed,
+        "runs": runs,
+        "total": {k: sum(int(r[k]) for r in runs) for k in keys},
+        "rss_start_bytes": rss_start,
+        "rss_end_bytes": _rss_bytes(),
+    }
+
+
+def format_soak(result: dict[str, Any]) -> str:
+    """The soak's table (Markdown) and memory line."""
+    from uuv_gym.commands.report import markdown_table
+
+    head = ["id", "autoreset", "steps", "episodes", "non-finite obs", "obs out of bounds",
+            "non-finite reward", "non-finite info", "steps/s"]
+    rows = [[r["id"], r["autoreset_mode"], str(r["steps"]), str(r["episodes"]),
+             str(r["non_finite_obs"]), str(r["out_of_bounds_obs"]),
+             str(r["non_finite_reward"]), str(r["non_finite_info"]),
+             f"{r['steps'] / max(r['seconds'], 1e-9):.0f}"] for r in result["runs"]]
+    t = result["total"]
+    rows.append(["all", "", str(t["steps"]), str(t["episodes"]), str(t["non_finite_obs"]),
+                 str(t["out_of_bounds_obs"]), str(t["non_finite_reward"]),
+                 str(t["non_finite_info"]), ""])
+    mib = 1 << 20
+    start, end = result["rss_start_bytes"], result["rss_end_bytes"]
+    lines = markdown_table(head, rows) + [
+        "",
+        f"resident memory: {start / mib:.1f} MiB at the start, {end / mib:.1f} MiB at "
+        f"the end ({(end - start) / mib:+.1f} MiB)",
+    ]
+    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -241,6 +429,26 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"invalid --seconds: got {args.seconds!r}; allowed: a number of "
                         "seconds in (0, 3600]")
     from uuv_gym import __version__
+
+    if args.soak is not None:
+        if not 1 <= args.soak <= MAX_SOAK_STEPS:
+            raise UserError(f"invalid --soak: got {args.soak}; allowed: an integer from 1 "
+                            f"to {MAX_SOAK_STEPS}")
+        if not 1 <= args.soak_envs <= 4096:
+            raise UserError(f"invalid --soak-envs: got {args.soak_envs}; allowed: an "
+                            "integer from 1 to 4096")
+        if not 0 <= args.seed < 2**63:
+            raise UserError(f"invalid --seed: got {args.seed}; allowed: 0 <= seed < 2**63")
+        import sys
+
+        print(f"uuv-gym {__version__} perf --soak {args.soak}: {len(SOAK_IDS)} ids x 2 "
+              f"autoreset modes, {args.soak_envs} envs each", file=sys.stderr)
+        soaked = soak(args.soak, args.soak_envs, args.seed, progress=sys.stderr)
+        result = {"version": __version__, "cpu": cpu_name(), "soak": soaked}
+        print(format_soak(soaked))
+        if args.json:
+            atomic_write(args.json, json.dumps(result, indent=2) + "\n", option="--out")
+        return 0
 
     results: dict[str, Any] = {
         "version": __version__,
