@@ -46,10 +46,10 @@ __all__ = [
 ]
 
 
-class UserError(Exception):
+class UserError(ValueError):
     """An error in what the user gave (argument, input file, output folder).
 
-    The command line prints ``uuv-gym <command>: error: <message>`` on one line of
+    A ``ValueError``, as every configuration error of the package. The command line prints ``uuv-gym <command>: error: <message>`` on one line of
     stderr and exits with status 2, without a traceback.
     """
 
@@ -303,7 +303,8 @@ class OutputDir:
     ) -> None:
         self.discard()
 
-    def _fail(self, name: str, exc: OSError) -> UserError:
+    def error(self, name: str, exc: OSError) -> UserError:
+        """The :class:`UserError` for output file ``name`` that could not be written."""
         return UserError(
             f"cannot write {name} in {self.option} {self.dest}: {os_reason(exc)}"
         )
@@ -333,7 +334,7 @@ class OutputDir:
         try:
             p.write_bytes(data)
         except OSError as exc:
-            raise self._fail(name, exc) from None
+            raise self.error(name, exc) from None
         return self.dest / name
 
     def commit(self) -> list[Path]:
@@ -362,7 +363,7 @@ class OutputDir:
             for n in names:
                 _fsync_file(self.stage / n)
         except OSError as exc:
-            raise self._fail(n, exc) from None
+            raise self.error(n, exc) from None
         backup = self.stage / ".previous"
         n = ""
         done: list[tuple[str, bool]] = []  # (name, had a previous file)
@@ -383,7 +384,7 @@ class OutputDir:
                             os.replace(backup / m, self.dest / m)
                         elif os.path.lexists(self.dest / m):
                             os.unlink(self.dest / m)
-                raise self._fail(n, exc) from None
+                raise self.error(n, exc) from None
             _fsync_dir(self.dest)
         self.discard()
         return [self.dest / n for n in names]

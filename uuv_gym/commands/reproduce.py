@@ -465,6 +465,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.no_figures:
             try:
                 figures = _write_figures(records, out, int(args.dpi), sys.stderr)
+            except OSError as exc:
+                raise out.error("the figures", exc) from None
             except ImportError as exc:
                 print(f"uuv-gym reproduce: cannot write figures ({exc}); install the "
                       "'plot' extra (matplotlib) or pass --no-figures", file=sys.stderr)

@@ -429,6 +429,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.no_figures:
             try:
                 result["figures"] = [p.name for p in _write_heatmaps(result, out)]
+            except OSError as exc:
+                raise out.error("the heatmaps", exc) from None
             except ImportError as exc:
                 print(f"uuv-gym sweep: cannot write heatmaps ({exc}); install the 'plot' "
                       "extra (matplotlib) or pass --no-figures", file=sys.stderr)

@@ -141,7 +141,18 @@ Outputs (in ``--out``, default ``out/bench/<suite>``)
     (log scale, clipped at 1e3 times the largest upper quartile; a panel says how many
     values lie above).
 
-Performance: each (group, controller) is one Rust batch stepped across all cores
+Resource limits: the episodes of a (group, controller) run in Rust batches of at most
+:data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK` envs (episode i is env ``i - start`` of
+the batch seeded ``seed + start``, so the numbers do not depend on the batching), and a
+suite is rejected before anything runs when a group's episodes exceed the core's
+``max_episodes`` or would need more than
+:data:`~uuv_gym.commands.limits.MAX_RESULT_BYTES` for their results (the message names
+the field and the estimate), or episodes x duration exceeds
+:data:`~uuv_gym.commands.limits.MAX_EPISODE_SECONDS`. Errors in the suite, the
+arguments, a policy file or ``--out`` are one line on stderr with exit status 2; Ctrl-C
+stops the run with exit status 130; the output files appear together or not at all.
+
+Performance: each batch is stepped across all cores
 (``--threads``, default ``os.cpu_count()``); the default ``disturbance`` suite
 (100 episodes x 3000 s x 3 controllers, 9e6 control periods in 900 core calls) steps in
 2.6-2.8 s on an idle two-core machine (about 4.5 CPU-seconds, 500 ns per env and control

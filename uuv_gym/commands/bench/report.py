@@ -430,4 +430,7 @@ def stage_outputs(report: Mapping[str, Any], out: OutputDir, plots: bool) -> Non
     out.write_text("results.csv", format_csv(report))
     out.write_text("results.md", format_markdown(report))
     if plots:
-        _box_plots(report, out)
+        try:
+            _box_plots(report, out)
+        except OSError as exc:
+            raise out.error("the box plots", exc) from None
