@@ -10,7 +10,7 @@ which draws its episodes from ``--seed``, never uses).
 from __future__ import annotations
 
 import argparse
-import csv
+import io
 import json
 import os
 import subprocess
@@ -20,6 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from uuv_gym.commands.report import atomic_write, csv_text, json_text
 
 #: Scenario distribution used for training: the default random mix of the environments
 #: (all path and disturbance families, 0.5-1.5x the paper's amplitudes, +-20 %
@@ -54,7 +56,8 @@ def make_env(env_id: str, n_envs: int, seed: int, threads: int, env_kwargs: dict
 
     from uuv_gym.sb3 import make_vec_env
 
-    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, num_threads=threads, **env_kwargs)
+    venv: Any = make_vec_env(env_id, n_envs=n_envs, seed=seed, num_threads=threads,
+                             **env_kwargs)
     venv = VecMonitor(venv)
     return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=0.99)
 
@@ -110,10 +113,8 @@ class CurveRecorder:
 def save_curve(rows: list[tuple[int, float, float]], out: Path, title: str) -> None:
     """Writes curve.csv and curve.png (episode return and IAE y_e per decision, with a
     moving average)."""
-    with open(out / "curve.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(["timesteps", "episode_return", "iae_ye_per_step"])
-        w.writerows(rows)
+    atomic_write(out / "curve.csv",
+                 csv_text(["timesteps", "episode_return", "iae_ye_per_step"], rows))
     if not rows:
         return
     import matplotlib
@@ -139,13 +140,16 @@ def save_curve(rows: list[tuple[int, float, float]], out: Path, title: str) -> N
         ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out / "curve.png", dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
+    atomic_write(out / "curve.png", buf.getvalue())
 
 
 def evaluate(model_path: Path, suite: str, episodes: int | None, out: Path) -> dict[str, Any] | None:
     """Runs ``uuv-gym bench --suite SUITE --controllers opsmc_do --policy MODEL`` and
-    returns its results.json."""
+    returns its results.json (exits with the bench's status if it fails: the bench has
+    printed its one-line error)."""
     if not suite:
         return None
     cmd = [sys.executable, "-m", "uuv_gym", "bench", "--suite", suite,
@@ -153,7 +157,9 @@ def evaluate(model_path: Path, suite: str, episodes: int | None, out: Path) -> d
     if episodes is not None:
         cmd += ["--episodes", str(episodes)]
     print("evaluating:", " ".join(cmd), flush=True)
-    subprocess.run(cmd, check=True)
+    status = subprocess.run(cmd, check=False).returncode
+    if status != 0:
+        sys.exit(status)
     with open(out / "results.json", encoding="utf-8") as f:
         result: dict[str, Any] = json.load(f)
     return result
@@ -190,10 +196,10 @@ def train(
     save_policy(model, venv, model_path, env_id=env_id, env_kwargs=env_kwargs, algo=algo,
                 timesteps=args.timesteps, seed=args.seed)
     save_curve(rec.rows, out, f"{name}: {algo.upper()} on {env_id}")
-    with open(out / "train.json", "w", encoding="utf-8") as f:
-        json.dump({"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs,
-                   "model_kwargs": {k: str(v) for k, v in model_kwargs.items()},
-                   "timesteps": args.timesteps, "seed": args.seed, "n_envs": args.n_envs,
-                   "wall_seconds": round(wall, 1)}, f, indent=2)
+    atomic_write(out / "train.json", json_text(
+        {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs,
+         "model_kwargs": {k: str(v) for k, v in model_kwargs.items()},
+         "timesteps": args.timesteps, "seed": args.seed, "n_envs": args.n_envs,
+         "wall_seconds": round(wall, 1)}))
     evaluate(model_path, args.eval_suite, args.eval_episodes, out / "bench")
     return model_path

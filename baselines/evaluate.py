@@ -47,7 +47,9 @@ def main() -> None:
         for m in args.models:
             cmd += ["--policy", m]
         print("+", " ".join(cmd), flush=True)
-        subprocess.run(cmd, check=True)
+        status = subprocess.run(cmd, check=False).returncode
+        if status != 0:  # the bench printed its one-line error
+            sys.exit(status)
 
 
 if __name__ == "__main__":
