@@ -1,4 +1,5 @@
-"""Resource caps of the commands, checked before anything is allocated.
+"""Resource caps of the commands, checked before anything is allocated, and the paper
+duration (:data:`PAPER_DURATION`, from the core).
 
 The core declares its caps once (``uuv_gym._core.limits()``); the commands add what they
 keep in Python (recorded runs, per-episode results) and reject a request whose estimated
@@ -14,6 +15,7 @@ from uuv_gym import _core
 
 __all__ = [
     "BENCH_BYTES_PER_EPISODE",
+    "PAPER_DURATION",
     "FALLBACK_LIMITS",
     "MAX_BENCH_CHUNK",
     "MAX_EPISODE_SECONDS",
@@ -44,6 +46,17 @@ MAX_RESULT_BYTES = 8 << 30
 #: Largest simulated time of a bench group, episodes x duration [s] (3e10 control
 #: periods: hours of CPU time per controller).
 MAX_EPISODE_SECONDS = 3e9
+
+
+def _paper_duration() -> float:
+    # TODO(issue 7 merge): _core.defaults() lands from the config/binding branches; drop
+    # the getattr and the 3000.0 then.
+    fn = getattr(_core, "defaults", None)
+    return float(fn()["paper_duration"]) if callable(fn) else 3000.0
+
+
+#: Duration of the paper's runs [s] (SPEC Section 3; ``_core.defaults()["paper_duration"]``).
+PAPER_DURATION: float = _paper_duration()
 
 
 def core_limits() -> dict[str, Any]:

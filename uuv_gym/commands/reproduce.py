@@ -27,6 +27,7 @@ import uuv_gym
 from uuv_gym import _core
 from uuv_gym.commands.limits import (
     MAX_RESULT_BYTES,
+    PAPER_DURATION,
     RECORDED_BYTES_PER_SAMPLE,
     core_limits,
     format_bytes,
@@ -59,8 +60,8 @@ __all__ = [
     "write_outputs",
 ]
 
-#: Duration of the paper's runs [s] (SPEC Section 3).
-PAPER_T_FINAL = 3000.0
+#: Duration of the paper's runs [s] (SPEC Section 3; from the core).
+PAPER_T_FINAL = PAPER_DURATION
 
 #: Options passed to :func:`uuv_gym.simulate` besides scenario, controller, t_final and
 #: gains (the paper's, :func:`uuv_gym.paper_gains`): the default configuration of

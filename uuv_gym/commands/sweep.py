@@ -23,7 +23,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 import uuv_gym
 from uuv_gym import _core
-from uuv_gym.commands.limits import core_limits
+from uuv_gym.commands.limits import PAPER_DURATION, core_limits
 from uuv_gym.commands.report import (
     OutputDir,
     UserError,
@@ -109,7 +109,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--w3", type=parse_list, default=list(DEFAULT_W3), metavar="LIST",
                         help="comma-separated w3/w1 values (default: "
                         + ",".join(f"{v:g}" for v in DEFAULT_W3) + ")")
-    parser.add_argument("--t-final", type=_positive_float, default=3000.0, metavar="T",
+    parser.add_argument("--t-final", type=_positive_float, default=PAPER_DURATION, metavar="T",
                         help="simulated duration [s] (default: %(default)g)")
     parser.add_argument("--no-figures", action="store_true",
                         help="do not write the heatmaps (no matplotlib needed)")
@@ -122,7 +122,7 @@ def _metrics(raw: Mapping[str, Any]) -> dict[str, Optional[float]]:
 def run_sweep(
     w2_values: Sequence[float],
     w3_values: Sequence[float],
-    t_final: float = 3000.0,
+    t_final: float = PAPER_DURATION,
     cases: Sequence[str] = SCENARIOS,
     w1: float = 1.0,
     progress: Optional[Any] = None,

@@ -18,6 +18,7 @@ from uuv_gym.commands.limits import (
     BENCH_BYTES_PER_EPISODE,
     MAX_EPISODE_SECONDS,
     MAX_RESULT_BYTES,
+    PAPER_DURATION,
     core_limits,
     format_bytes,
 )
@@ -54,10 +55,9 @@ SUCCESS_MAX_DEPTH_ERROR = 2.0
 CLASSICAL_DECISION_PERIOD = 10.0
 #: Decision period of ``--policy zero`` [s] (the env default).
 ZERO_DECISION_PERIOD = 1.0
-#: Duration of the paper scenarios [s] (the core always runs them to the end).
-PAPER_DURATION = 3000.0
-#: Default group duration [s].
-DEFAULT_DURATION = 3000.0#: Env arguments a group's ``env`` may set: the scenario distribution, the actuator
+#: Default group duration [s]: the paper's (the core always runs the paper scenarios
+#: for exactly :data:`~uuv_gym.commands.limits.PAPER_DURATION`).
+DEFAULT_DURATION = PAPER_DURATION#: Env arguments a group's ``env`` may set: the scenario distribution, the actuator
 #: limits and the termination bounds (the conditions of the test, not of a controller).
 SCENARIO_KEYS: tuple[str, ...] = (
     "scenario",
@@ -145,9 +145,9 @@ BUILTIN_SUITES: dict[str, dict[str, Any]] = {
             "deterministic (one episode each)."
         ),
         "group": [
-            {"name": "paper-line", "episodes": 1, "seed": 0, "duration": 3000.0,
+            {"name": "paper-line", "episodes": 1, "seed": 0, "duration": PAPER_DURATION,
              "env": {"scenario": "paper-line", **_NO_BOUNDS}},
-            {"name": "paper-curve", "episodes": 1, "seed": 0, "duration": 3000.0,
+            {"name": "paper-curve", "episodes": 1, "seed": 0, "duration": PAPER_DURATION,
              "env": {"scenario": "paper-curve", **_NO_BOUNDS}},
         ],
     },
@@ -159,7 +159,7 @@ BUILTIN_SUITES: dict[str, dict[str, Any]] = {
             "amplitudes, nominal plant, random initial offsets, 3000 s."
         ),
         "group": [
-            {"name": "disturbance", "episodes": 100, "seed": 1000, "duration": 3000.0,
+            {"name": "disturbance", "episodes": 100, "seed": 1000, "duration": PAPER_DURATION,
              "env": _random_env(
                  path=list(_RANDOM_PATHS),
                  disturbance=["fourier", "gauss-markov", "steps"],
@@ -177,10 +177,10 @@ BUILTIN_SUITES: dict[str, dict[str, Any]] = {
             "(paired: same seeds), random initial offsets, 3000 s."
         ),
         "group": [
-            {"name": "p20", "episodes": 100, "seed": 2000, "duration": 3000.0,
+            {"name": "p20", "episodes": 100, "seed": 2000, "duration": PAPER_DURATION,
              "env": _random_env(path=list(_RANDOM_PATHS), disturbance="paper",
                                 disturbance_scale=[1.0, 1.0], perturbation=0.2)},
-            {"name": "p40", "episodes": 100, "seed": 2000, "duration": 3000.0,
+            {"name": "p40", "episodes": 100, "seed": 2000, "duration": PAPER_DURATION,
              "env": _random_env(path=list(_RANDOM_PATHS), disturbance="paper",
                                 disturbance_scale=[1.0, 1.0], perturbation=0.4)},
         ],
@@ -193,7 +193,7 @@ BUILTIN_SUITES: dict[str, dict[str, Any]] = {
             "random initial offsets, 3000 s."
         ),
         "group": [
-            {"name": "stress", "episodes": 100, "seed": 3000, "duration": 3000.0,
+            {"name": "stress", "episodes": 100, "seed": 3000, "duration": PAPER_DURATION,
              "env": _random_env(path="mix", disturbance="mix", disturbance_scale=[2.0, 2.0],
                                 perturbation=0.3, tau_limits=[1.5e4, 1.5e4, 2e4])},
         ],
