@@ -396,7 +396,7 @@ def run(args: argparse.Namespace) -> int:
     Returns
     -------
     int
-        The exit status (0; 2 when ``--suite`` is missing).
+        The exit status, 0 (errors are raised).
 
     Raises
     ------

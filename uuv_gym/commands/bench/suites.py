@@ -592,12 +592,20 @@ def load_suite(spec: str) -> Suite:
     p = Path(spec)
     if spec.endswith(".toml") or p.is_file():
         if not p.is_file():
-            raise FileNotFoundError(f"suite file {spec!r} does not exist")
+            raise FileNotFoundError(f"suite file {spec!r} does not exist (or is not a file)")
         try:
             with open(p, "rb") as f:
                 data = tomllib.load(f)
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"{spec}: invalid TOML: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise ValueError(
+                f"{spec}: invalid TOML: not UTF-8 text (byte {exc.start})"
+            ) from None
+        except OSError as exc:
+            raise ValueError(
+                f"{spec}: cannot read the suite file: {exc.strerror or exc}"
+            ) from None
         return suite_from_dict(data, source=spec)
     raise ValueError(
         f"unknown suite {spec!r}; allowed: {', '.join(BUILTIN_SUITES)} or a .toml file"
