@@ -49,7 +49,8 @@ __all__ = [
 class UserError(ValueError):
     """An error in what the user gave (argument, input file, output folder).
 
-    A ``ValueError``, as every configuration error of the package. The command line prints ``uuv-gym <command>: error: <message>`` on one line of
+    A ``ValueError``, as every configuration error of the package. The command line
+    prints ``uuv-gym <command>: error: <message>`` on one line of
     stderr and exits with status 2, without a traceback.
     """
 

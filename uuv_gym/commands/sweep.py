@@ -314,7 +314,8 @@ def format_markdown(result: Mapping[str, Any], summary: Mapping[str, Any]) -> st
             for ref in s[name]:
                 lines.append(f"  - meets ({key}): " + _describe(ref, _IAE_KEYS))
         for k in _IAE_KEYS:
-            lines.append(f"  - lowest {METRIC_LABELS[k]} change: " + _describe(s["best"][k], _IAE_KEYS))
+            lines.append(f"  - lowest {METRIC_LABELS[k]} change: "
+                         + _describe(s["best"][k], _IAE_KEYS))
         lines.append("  - best worst-of-three IAE: "
                      + _describe(s["best_all_three"], _IAE_KEYS))
     both = summary["both_cases"]

@@ -58,6 +58,10 @@ FORMAT = "uuv-gym-bench/1"
 
 
 def episodes_json(group: Group, r: EpisodeResults) -> dict[str, Any]:
+
+
+    """Per-episode seeds, metrics (None where not finite), outcome and end state of one
+    row, as lists (the ``episodes`` entry of a run in results.json)."""
     d: dict[str, Any] = {"seed": group.seeds}
     for j, k in enumerate(METRIC_KEYS):
         d[k] = [finite_or_none(v) for v in r.metrics[:, j].tolist()]
@@ -176,6 +180,9 @@ def build_report(
 
 
 def command_line(args: Mapping[str, Any]) -> str:
+
+
+    """The command that reproduces a run, from its recorded arguments."""
     parts = ["uuv-gym", "bench", "--suite", str(args.get("suite", "?"))]
     ctrl = args.get("controllers")
     if ctrl is not None:
@@ -189,6 +196,7 @@ def command_line(args: Mapping[str, Any]) -> str:
 
 
 # -- outputs -----------------------------------------------------------------------------
+
 
 def _rate(rate: float, n: int) -> str:
     return f"{rate * 100:.0f} % ({int(round(rate * n))}/{n})"
@@ -353,6 +361,9 @@ def format_csv(report: Mapping[str, Any]) -> str:
 
 
 def safe_name(name: str) -> str:
+
+
+    """``name`` with every character but letters, digits and ``_.-`` replaced by ``_``."""
     return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
 
 
@@ -362,6 +373,9 @@ _PLOT_CLIP = 1e3
 
 
 def _box_plots(report: Mapping[str, Any], out: OutputDir, dpi: int = 110) -> list[Path]:
+
+
+    """Stage one box-plot PNG per group in ``out``; returns their destination paths."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import NullLocator

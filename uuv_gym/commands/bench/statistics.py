@@ -80,6 +80,11 @@ def bootstrap_summary(
 
 
 def summarize_run(r: EpisodeResults, has_limits: bool) -> dict[str, Any]:
+
+
+    """The ``summary`` of one row: bootstrap statistics of every metric over all episodes
+    and over those that did not diverge, and the success, divergence, out-of-bounds and
+    (with ``has_limits``) saturation rates."""
     n = r.metrics.shape[0]
     stats = bootstrap_summary(r.metrics)
     kept = ~r.diverged

@@ -57,7 +57,9 @@ CLASSICAL_DECISION_PERIOD = 10.0
 ZERO_DECISION_PERIOD = 1.0
 #: Default group duration [s]: the paper's (the core always runs the paper scenarios
 #: for exactly :data:`~uuv_gym.commands.limits.PAPER_DURATION`).
-DEFAULT_DURATION = PAPER_DURATION#: Env arguments a group's ``env`` may set: the scenario distribution, the actuator
+DEFAULT_DURATION = PAPER_DURATION
+
+#: Env arguments a group's ``env`` may set: the scenario distribution, the actuator
 #: limits and the termination bounds (the conditions of the test, not of a controller).
 SCENARIO_KEYS: tuple[str, ...] = (
     "scenario",
@@ -399,6 +401,9 @@ def _check_fields(d: Mapping[str, Any], where: str, allowed: Sequence[str]) -> N
 
 
 def core_config(group: Group, decision_period: float) -> dict[str, Any]:
+
+
+    """The env arguments of a group with ``decision_period`` and ``max_episode_steps``."""
     steps = decisions_per_episode(group.duration, decision_period)
     cfg = dict(group.env)
     cfg["decision_period"] = decision_period
@@ -631,6 +636,9 @@ def describe_suites() -> str:
 
 
 def format_value(v: Any) -> str:
+
+
+    """A suite value for text: floats with 6 significant digits, lists in brackets."""
     if isinstance(v, float):
         return f"{v:.6g}"
     if isinstance(v, (list, tuple)):
