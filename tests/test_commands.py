@@ -309,3 +309,24 @@ def test_soak_counts_masked_info_floats() -> None:
         "diverged": np.array([True, False]),
     }
     assert _count_info(info) == 2
+
+
+@pytest.mark.parametrize("argv", [
+    ["sweep", "--t-final", "100000", "--no-figures"],
+    ["reproduce", "--t-final", "100000", "--no-figures"],
+])
+def test_ctrl_c_stops_reproduce_and_sweep(tmp_path: Path, argv: list[str]) -> None:
+    out = tmp_path / "out"
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "uuv_gym", *argv, "--out", str(out)],
+                            stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                            env=env)
+    deadline = time.monotonic() + 60
+    while not out.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == f"uuv-gym {argv[0]}: interrupted"
+    assert list(out.iterdir()) == []

@@ -23,6 +23,8 @@ Examples
 
 from __future__ import annotations
 
+import io
+
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional, Sequence, Union, cast
 
@@ -34,6 +36,7 @@ from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.axes3d import Axes3D
 from numpy.typing import ArrayLike, NDArray
 
+from uuv_gym.commands.report import atomic_write
 from uuv_gym.simulate import SimResult
 
 __all__ = [
@@ -522,10 +525,19 @@ CASE_FIGURES: dict[str, tuple[str, tuple[int, int]]] = {
 
 
 def save_figure(fig: Figure, path: Union[str, Path], dpi: int = 110) -> Path:
-    """Save ``fig`` as ``path`` (format from the suffix) and return the path."""
+    """Save ``fig`` as ``path`` (format from the suffix, PNG without one) and return the
+    path. The file is written atomically (a temporary file in the same directory, fsync,
+    rename), so an interrupted save leaves no partial image.
+
+    Raises
+    ------
+    uuv_gym.commands.report.UserError
+        If the file cannot be written (a ``ValueError``).
+    """
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=out.suffix.lstrip(".").lower() or "png", dpi=dpi)
+    atomic_write(out, buf.getvalue())
     return out
 
 
