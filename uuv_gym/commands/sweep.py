@@ -15,8 +15,6 @@ record=False)`` (metrics only).
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import math
 import sys
 import time
@@ -25,6 +23,18 @@ from typing import Any, Mapping, Optional, Sequence
 
 import uuv_gym
 from uuv_gym import _core
+from uuv_gym.commands.limits import PAPER_DURATION, core_limits
+from uuv_gym.commands.report import (
+    OutputDir,
+    UserError,
+    csv_text,
+    finite_or_none,
+    fmt_pct2,
+    json_text,
+    markdown_table,
+    one_line,
+    percent_change,
+)
 from uuv_gym.simulate import METRIC_KEYS, METRIC_LABELS, SCENARIOS
 
 __all__ = [
@@ -48,6 +58,9 @@ DEFAULT_W3: tuple[float, ...] = (1e-4, 5e-4, 2e-3, 1e-2, 5e-2, 0.2, 0.5)
 #: (Table 1: 15.98 % for x_e on the line ... 68.71 % for z_e on the line).
 CLAIM_MIN_REDUCTION = 16.0
 CLAIM_MAX_REDUCTION = 69.0
+
+#: Largest grid (``--w2`` values x ``--w3`` values).
+MAX_GRID_POINTS = 10_000
 
 _IAE_KEYS: tuple[str, ...] = ("iae_xe", "iae_ye", "iae_ze")
 _ISV_KEYS: tuple[str, ...] = ("isv_tau_u", "isv_tau_r", "isv_tau_w")
@@ -96,30 +109,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--w3", type=parse_list, default=list(DEFAULT_W3), metavar="LIST",
                         help="comma-separated w3/w1 values (default: "
                         + ",".join(f"{v:g}" for v in DEFAULT_W3) + ")")
-    parser.add_argument("--t-final", type=_positive_float, default=3000.0, metavar="T",
+    parser.add_argument("--t-final", type=_positive_float, default=PAPER_DURATION, metavar="T",
                         help="simulated duration [s] (default: %(default)g)")
     parser.add_argument("--no-figures", action="store_true",
                         help="do not write the heatmaps (no matplotlib needed)")
 
 
 def _metrics(raw: Mapping[str, Any]) -> dict[str, Optional[float]]:
-    out: dict[str, Optional[float]] = {}
-    for k in METRIC_KEYS:
-        v = float(raw["metrics"][k])
-        out[k] = v if math.isfinite(v) else None
-    return out
-
-
-def _change(new: Optional[float], base: Optional[float]) -> Optional[float]:
-    if new is None or base is None or base == 0.0:
-        return None
-    return (new - base) / base * 100.0
+    return {k: finite_or_none(raw["metrics"][k]) for k in METRIC_KEYS}
 
 
 def run_sweep(
     w2_values: Sequence[float],
     w3_values: Sequence[float],
-    t_final: float = 3000.0,
+    t_final: float = PAPER_DURATION,
     cases: Sequence[str] = SCENARIOS,
     w1: float = 1.0,
     progress: Optional[Any] = None,
@@ -173,7 +176,7 @@ def run_sweep(
                     "diverged": diverged,
                     "t_end": float(raw["t_end"]),
                     "metrics": metrics,
-                    "change_pct": {k: (_change(metrics[k], base[k]) if comparable else None)
+                    "change_pct": {k: (percent_change(metrics[k], base[k]) if comparable else None)
                                    for k in METRIC_KEYS},
                 })
         if progress is not None:
@@ -263,12 +266,8 @@ def summarize(result: Mapping[str, Any]) -> dict[str, Any]:
             "claim_reproduced": reproduced}
 
 
-def _pct(value: Optional[float]) -> str:
-    return "n/a" if value is None else f"{value:+.2f}"
-
-
 def _isv_cost(change: Mapping[str, Optional[float]]) -> str:
-    return ", ".join(f"{METRIC_LABELS[k]} {_pct(change[k])} %" for k in _ISV_KEYS)
+    return ", ".join(f"{METRIC_LABELS[k]} {fmt_pct2(change[k])} %" for k in _ISV_KEYS)
 
 
 def _describe(ref: Optional[Mapping[str, Any]], keys: Sequence[str]) -> str:
@@ -276,7 +275,7 @@ def _describe(ref: Optional[Mapping[str, Any]], keys: Sequence[str]) -> str:
         return "n/a"
     ch = ref["change_pct"]
     return (f"w2/w1 = {ref['w2_over_w1']:g}, w3/w1 = {ref['w3_over_w1']:g}: "
-            + ", ".join(f"{METRIC_LABELS[k]} {_pct(ch[k])} %" for k in keys)
+            + ", ".join(f"{METRIC_LABELS[k]} {fmt_pct2(ch[k])} %" for k in keys)
             + f" (ISV cost: {_isv_cost(ch)})")
 
 
@@ -315,7 +314,8 @@ def format_markdown(result: Mapping[str, Any], summary: Mapping[str, Any]) -> st
             for ref in s[name]:
                 lines.append(f"  - meets ({key}): " + _describe(ref, _IAE_KEYS))
         for k in _IAE_KEYS:
-            lines.append(f"  - lowest {METRIC_LABELS[k]} change: " + _describe(s["best"][k], _IAE_KEYS))
+            lines.append(f"  - lowest {METRIC_LABELS[k]} change: "
+                         + _describe(s["best"][k], _IAE_KEYS))
         lines.append("  - best worst-of-three IAE: "
                      + _describe(s["best_all_three"], _IAE_KEYS))
     both = summary["both_cases"]
@@ -335,48 +335,45 @@ def format_markdown(result: Mapping[str, Any], summary: Mapping[str, Any]) -> st
     for case in summary["per_case"]:
         pts = {(p["w2_over_w1"], p["w3_over_w1"]): p for p in result["points"]
                if p["case"] == case}
-        lines += ["", f"## `{case}`: IAE y_e change [%] (rows w2/w1, columns w3/w1)", "",
-                  "| w2/w1 \\ w3/w1 | " + " | ".join(f"{w:g}" for w in w3s) + " |",
-                  "|" + "---|" * (len(w3s) + 1)]
+        rows = []
         for w2 in w2s:
-            cells = []
+            cells = [f"{w2:g}"]
             for w3 in w3s:
                 p = pts.get((w2, w3))
                 cells.append("n/a" if p is None else
-                             ("diverged" if p["diverged"] else _pct(p["change_pct"]["iae_ye"])))
-            lines.append(f"| {w2:g} | " + " | ".join(cells) + " |")
-    header = ("| case | w2/w1 | w3/w1 | w1>w2>w3 | " + " | ".join(
-        f"{METRIC_LABELS[k]} [%]" for k in METRIC_KEYS) + " | diverged |")
-    lines += ["", "## All grid points (change vs SMC+DO)", "", header,
-              "|" + "---|" * (len(METRIC_KEYS) + 5)]
-    for p in result["points"]:
-        status = f"at t = {p['t_end']:.1f} s" if p["diverged"] else "no"
-        lines.append(f"| {p['case']} | {p['w2_over_w1']:g} | {p['w3_over_w1']:g} | "
-                     f"{'yes' if p['remark2'] else 'no'} | "
-                     + " | ".join(_pct(p["change_pct"][k]) for k in METRIC_KEYS)
-                     + f" | {status} |")
+                             ("diverged" if p["diverged"] else fmt_pct2(p["change_pct"]["iae_ye"])))
+            rows.append(cells)
+        lines += ["", f"## `{case}`: IAE y_e change [%] (rows w2/w1, columns w3/w1)", ""]
+        lines += markdown_table(["w2/w1 \\ w3/w1"] + [f"{w:g}" for w in w3s], rows)
+    head = (["case", "w2/w1", "w3/w1", "w1>w2>w3"]
+            + [f"{METRIC_LABELS[k]} [%]" for k in METRIC_KEYS] + ["diverged"])
+    lines += ["", "## All grid points (change vs SMC+DO)", ""]
+    lines += markdown_table(head, (
+        [p["case"], f"{p['w2_over_w1']:g}", f"{p['w3_over_w1']:g}",
+         "yes" if p["remark2"] else "no", *(fmt_pct2(p["change_pct"][k]) for k in METRIC_KEYS),
+         f"at t = {p['t_end']:.1f} s" if p["diverged"] else "no"]
+        for p in result["points"]))
     figures = result.get("figures") or []
     if figures:
         lines += ["", "## Figures", ""] + [f"- [{f}]({f})" for f in figures]
     return "\n".join(lines) + "\n"
 
 
-def _write_csv(result: Mapping[str, Any], path: Path) -> None:
+def format_csv(result: Mapping[str, Any]) -> str:
+    """sweep.csv: one row per grid point and case (numbers in full precision)."""
     fields = ["case", "w1", "w2", "w3", "w2_over_w1", "w3_over_w1", "remark2", "diverged",
               "t_end", *METRIC_KEYS, *(f"change_pct_{k}" for k in METRIC_KEYS)]
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        for p in result["points"]:
-            row: dict[str, Any] = {k: p[k] for k in fields[:9]}
-            for k in METRIC_KEYS:
-                v, c = p["metrics"][k], p["change_pct"][k]
-                row[k] = "" if v is None else repr(v)
-                row[f"change_pct_{k}"] = "" if c is None else repr(c)
-            writer.writerow(row)
+    rows: list[list[Any]] = []
+    for p in result["points"]:
+        row: list[Any] = [p[k] for k in fields[:9]]
+        row += ["" if p["metrics"][k] is None else repr(p["metrics"][k]) for k in METRIC_KEYS]
+        row += ["" if p["change_pct"][k] is None else repr(p["change_pct"][k])
+                for k in METRIC_KEYS]
+        rows.append(row)
+    return csv_text(fields, rows)
 
 
-def _write_heatmaps(result: Mapping[str, Any], out_dir: Path) -> list[Path]:
+def _write_heatmaps(result: Mapping[str, Any], out: OutputDir) -> list[Path]:
     from uuv_gym import plots  # lazy: matplotlib is optional
 
     cfg = result["configuration"]
@@ -392,7 +389,7 @@ def _write_heatmaps(result: Mapping[str, Any], out_dir: Path) -> list[Path]:
             w2s, w3s, values, diverged,
             title=f"{case}: OPSMC+DO vs SMC+DO, IAE y_e change [%] (t_final = "
                   f"{cfg['t_final']:g} s)")
-        written.append(plots.save_figure(fig, out_dir / f"sweep_iae_ye_{case}.png"))
+        written.append(plots.save_figure(fig, out.path(f"sweep_iae_ye_{case}.png")))
     return written
 
 
@@ -411,25 +408,39 @@ def run(args: argparse.Namespace) -> int:
         0 on success, 1 if the heatmaps could not be written (matplotlib missing).
     """
     out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
     w2s = list(dict.fromkeys(args.w2))
     w3s = list(dict.fromkeys(args.w3))
-    result = run_sweep(w2s, w3s, t_final=float(args.t_final), progress=sys.stderr)
-    summary = summarize(result)
-    result["summary"] = summary
-    result["figures"] = []
+    t_final = float(args.t_final)
+    t_max = float(core_limits()["max_episode_steps"]) * 0.1
+    if t_final > t_max:
+        raise UserError(f"invalid --t-final: got {t_final:g}; allowed: at most {t_max:g} s "
+                        f"({t_max * 10:g} control samples of 0.1 s)")
+    if len(w2s) * len(w3s) > MAX_GRID_POINTS:
+        raise UserError(f"invalid --w2/--w3: {len(w2s)} x {len(w3s)} grid points; allowed: "
+                        f"at most {MAX_GRID_POINTS}")
     status = 0
-    if not args.no_figures:
+    with OutputDir(out_dir) as out:  # fails before the runs if --out cannot be written
         try:
-            result["figures"] = [p.name for p in _write_heatmaps(result, out_dir)]
-        except ImportError as exc:
-            print(f"uuv-gym sweep: cannot write heatmaps ({exc}); install the 'plot' extra "
-                  "(matplotlib) or pass --no-figures", file=sys.stderr)
-            status = 1
-    md = format_markdown(result, summary)
-    (out_dir / "sweep.md").write_text(md)
-    _write_csv(result, out_dir / "sweep.csv")
-    (out_dir / "sweep.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
+            result = run_sweep(w2s, w3s, t_final=t_final, progress=sys.stderr)
+        except ValueError as exc:  # a duration the core rejects
+            raise UserError(one_line(exc)) from None
+        summary = summarize(result)
+        result["summary"] = summary
+        result["figures"] = []
+        if not args.no_figures:
+            try:
+                result["figures"] = [p.name for p in _write_heatmaps(result, out)]
+            except OSError as exc:
+                raise out.error("the heatmaps", exc) from None
+            except ImportError as exc:
+                print(f"uuv-gym sweep: cannot write heatmaps ({exc}); install the 'plot' "
+                      "extra (matplotlib) or pass --no-figures", file=sys.stderr)
+                status = 1
+        md = format_markdown(result, summary)
+        out.write_text("sweep.md", md)
+        out.write_text("sweep.csv", format_csv(result))
+        out.write_text("sweep.json", json_text(result))
+        out.commit()
     sys.stdout.write(md)
     print(f"wrote sweep.md, sweep.csv, sweep.json and {len(result['figures'])} heatmaps "
           f"to {out_dir}", file=sys.stderr)

@@ -1,0 +1,493 @@
+"""``uuv-gym perf``: the project's benchmark command.
+
+Every figure is measured in this process, next to a baseline measured in the same run,
+so that a ratio holds even when the machine's speed drifts. Sections:
+
+``sim``
+    A 3000-s paper-line ``opsmc_do`` run of the Rust core (metrics only, and with every
+    array recorded through :func:`uuv_gym.simulate`): wall time per run (median of
+    ``--repeats``), simulated seconds per wall second, time per control step; baseline:
+    the straightforward NumPy implementation :mod:`uuv_gym._numpy_reference` of the same
+    loop, timed over ``--ref-seconds`` of simulated time.
+``env``
+    The native vector env (TrackResidual, 1-s decisions) at N = 1, 16, 256, 4096 with 1
+    and 2 threads (env steps per second); baseline: ``gymnasium.vector.SyncVectorEnv``
+    of the same single env at N = 256. ``gym.make`` single env with 0.1-s decisions
+    (steps per second). Memory per env of a batch of 100 000 (resident set growth).
+
+``--soak STEPS`` (instead of the sections)
+    STEPS random-action env steps, split evenly over the three ids and both autoreset
+    modes of the native vector env (``gymnasium.make_vec(id, num_envs=--soak-envs,
+    autoreset_mode=...)``). Counts non-finite values (observations, rewards, every float
+    of ``infos``, nested ones such as the metrics included; only entries whose ``_key``
+    mask is set) and observations outside ``single_observation_space``; reports the
+    resident set (``VmRSS`` of /proc/self/status) at the start and the end. Ctrl-C stops
+    it (exit 130). Not part of CI (a tiny smoke run is).
+
+Nothing here is asserted by tests; the numbers go into the README and the issue notes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import time
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uuv_gym.commands.report import UserError, atomic_write
+
+__all__ = [
+    "SOAK_IDS",
+    "add_arguments",
+    "bench_env",
+    "bench_sim",
+    "cpu_name",
+    "format_soak",
+    "run",
+    "soak",
+]
+
+#: The env ids of the soak.
+SOAK_IDS: tuple[str, ...] = (
+    "uuv_gym/TrackResidual-v0",
+    "uuv_gym/TrackGains-v0",
+    "uuv_gym/TrackDirect-v0",
+)
+#: Largest ``--soak`` (10^12 env steps: days of CPU time).
+MAX_SOAK_STEPS = 10**12
+
+
+def cpu_name() -> str:
+    """The processor's model name (from /proc/cpuinfo where available)."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _median_time(fn: Callable[[], Any], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _rss_bytes() -> int:
+    try:
+        with open("/proc/self/status", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def bench_sim(repeats: int = 11, ref_seconds: float = 30.0) -> dict[str, float]:
+    """Benchmark the closed loop of ``simulate`` (single thread).
+
+    Parameters
+    ----------
+    repeats : int
+        Runs per figure (the median is reported).
+    ref_seconds : float
+        Simulated seconds for the NumPy baseline (extrapolated per control step).
+
+    Returns
+    -------
+    dict
+        ``ms_per_run`` (metrics only), ``ms_per_run_recorded``, ``ns_per_step``,
+        ``sim_s_per_wall_s``, ``numpy_us_per_step``, ``numpy_s_per_run`` (extrapolated)
+        and ``speedup`` (NumPy time per step / core time per step).
+    """
+    from uuv_gym import _core, simulate
+    from uuv_gym._numpy_reference import simulate_reference
+
+    steps = 30000
+    _core.simulate("paper-line", "opsmc_do", record=False)  # warm-up
+    t_run = _median_time(
+        lambda: _core.simulate("paper-line", "opsmc_do", record=False), repeats
+    )
+    t_rec = _median_time(lambda: simulate("paper-line", "opsmc_do"), repeats)
+    n_ref = int(round(ref_seconds / 0.1))
+    t_ref = _median_time(
+        lambda: simulate_reference("paper-line", "opsmc_do", t_final=ref_seconds), 3
+    )
+    ref_step = t_ref / n_ref
+    return {
+        "ms_per_run": t_run * 1e3,
+        "ms_per_run_recorded": t_rec * 1e3,
+        "ns_per_step": t_run / steps * 1e9,
+        "sim_s_per_wall_s": 3000.0 / t_run,
+        "numpy_us_per_step": ref_step * 1e6,
+        "numpy_s_per_run": ref_step * steps,
+        "speedup": ref_step / (t_run / steps),
+    }
+
+
+def _steps_per_s(step: Callable[[NDArray[np.float32]], Any], n: int, seconds: float) -> float:
+    """Env steps per second of ``step`` (one call steps ``n`` envs) over at least
+    ``seconds``, with small random residual actions, after one warm-up call."""
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.1, 0.1, size=(8, n, 3)).astype(np.float32)
+    step(actions[0])
+    steps, t0 = 0, time.perf_counter()
+    while True:
+        step(actions[steps % 8])
+        steps += 1
+        el = time.perf_counter() - t0
+        if el >= seconds and steps >= 3:
+            return steps * n / el
+
+
+def _vector_steps_per_s(n: int, threads: int, seconds: float) -> float:
+    from uuv_gym._core import BatchCore
+
+    core = BatchCore("residual", n, {}, 0, num_threads=threads)
+    core.reset(seeds=list(range(n)))
+    return _steps_per_s(core.step, n, seconds)
+
+
+def _python_vector_steps_per_s(make: Callable[[], Any], n: int, seconds: float) -> float:
+    env = make()
+    env.reset(seed=0)
+    rate = _steps_per_s(env.step, n, seconds)
+    env.close()
+    return rate
+
+
+def bench_env(seconds: float = 1.0, sizes: tuple[int, ...] = (1, 16, 256, 4096),
+              memory_envs: int = 100_000) -> dict[str, Any]:
+    """Benchmark the environments.
+
+    Parameters
+    ----------
+    seconds : float
+        Minimum timing window per figure.
+    sizes : tuple of int
+        Batch sizes of the native vector env.
+    memory_envs : int
+        Batch size for the memory figure (0 skips it).
+
+    Returns
+    -------
+    dict
+        ``native`` {threads: {N: steps/s}}, ``sync_256`` (SyncVectorEnv steps/s at
+        N = 256), ``ratio_256_2threads``, ``single_0p1`` (gym.make steps/s with 0.1-s
+        decisions) and ``bytes_per_env``.
+    """
+    import gymnasium as gym
+
+    import uuv_gym  # noqa: F401  (registers the ids)
+    from uuv_gym._core import BatchCore
+
+    native: dict[int, dict[int, float]] = {}
+    for threads in (1, 2):
+        native[threads] = {n: _vector_steps_per_s(n, threads, seconds) for n in sizes}
+    sync_n = 256
+    sync = _python_vector_steps_per_s(
+        lambda: gym.vector.SyncVectorEnv(
+            [lambda: gym.make("uuv_gym/TrackResidual-v0") for _ in range(sync_n)]
+        ),
+        sync_n,
+        max(seconds, 2.0),
+    )
+    env = gym.make("uuv_gym/TrackResidual-v0", decision_period=0.1)
+    env.reset(seed=0)
+    a = np.zeros(3, dtype=np.float32)
+    steps, t0 = 0, time.perf_counter()
+    while True:
+        _, _, term, trunc, _ = env.step(a)
+        steps += 1
+        if term or trunc:
+            env.reset()
+        el = time.perf_counter() - t0
+        if el >= seconds and steps >= 100:
+            break
+    single = steps / el
+    bytes_per_env = float("nan")
+    if memory_envs > 0:
+        before = _rss_bytes()
+        core = BatchCore("residual", memory_envs, {}, 0)
+        after = _rss_bytes()
+        bytes_per_env = (after - before) / memory_envs
+        del core
+    out: dict[str, Any] = {
+        "native": native,
+        "sync_256": sync,
+        "ratio_256_2threads": native[2].get(256, float("nan")) / sync,
+        "single_0p1": single,
+        "bytes_per_env": bytes_per_env,
+        "memory_envs": memory_envs,
+    }
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``uuv-gym perf``."""
+    parser.add_argument(
+        "--section",
+        default="sim,env",
+        help="comma-separated sections to run: sim, env (default: both)",
+    )
+    parser.add_argument("--repeats", type=int, default=11, help="runs per sim figure")
+    parser.add_argument(
+        "--seconds", type=float, default=1.0, help="timing window per env figure [s]"
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="tiny windows and sizes (a smoke run; the numbers are not meaningful)",
+    )
+    parser.add_argument("--json", "--out", dest="json", default=None, metavar="FILE",
+                        help="also write the results to this JSON file")
+    parser.add_argument("--soak", type=int, default=None, metavar="STEPS",
+                        help="instead of the sections: STEPS random-action env steps over "
+                        "the three ids and both autoreset modes, counting non-finite and "
+                        "out-of-bounds values and reporting resident memory")
+    parser.add_argument("--soak-envs", type=int, default=64, metavar="N",
+                        help="envs per vector env of the soak (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the soak's envs and actions (default: %(default)s)")
+
+
+def _count_info(info: Any, mask: Any = None) -> int:
+    """Non-finite floats in a vector env's ``infos`` (entries whose ``_key`` mask is
+    set; nested dicts are searched too)."""
+    bad = 0
+    if isinstance(info, dict):
+        for k, v in info.items():
+            if isinstance(k, str) and k.startswith("_"):
+                continue
+            bad += _count_info(v, info.get(f"_{k}"))
+        return bad
+    arr = np.asarray(info) if not isinstance(info, np.ndarray) else info
+    if arr.dtype.kind not in "fc":
+        if arr.dtype == object:
+            return sum(_count_info(x) for x in arr.ravel() if x is not None)
+        return 0
+    if mask is not None:
+        m = np.asarray(mask, dtype=bool)
+        if m.shape == arr.shape[: m.ndim]:
+            arr = arr[m]
+    return int((~np.isfinite(arr)).sum())
+
+
+def soak(
+    steps: int,
+    num_envs: int = 64,
+    seed: int = 0,
+    ids: tuple[str, ...] = SOAK_IDS,
+    progress: Any = None,
+    episode_steps: int = 300,
+) -> dict[str, Any]:
+    """Random-action soak of the native vector envs.
+
+    Parameters
+    ----------
+    steps : int
+        Env steps in all, split evenly over ``ids`` x both autoreset modes (each part
+        rounded up to whole vector steps).
+    num_envs : int
+        Envs per vector env.
+    seed : int
+        Seed of the envs' first reset and of the action spaces.
+    ids : tuple of str
+        Env ids.
+    progress : text stream, optional
+        Where to draw a tqdm bar (when tqdm is installed).
+    episode_steps : int
+        ``max_episode_steps`` of the envs (short episodes exercise the autoreset).
+
+    Returns
+    -------
+    dict
+        ``runs`` (per id and mode: ``steps``, ``episodes``, ``non_finite_obs``,
+        ``out_of_bounds_obs``, ``non_finite_reward``, ``non_finite_info``, ``seconds``),
+        the totals, and ``rss_start_bytes`` / ``rss_end_bytes``.
+    """
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+
+    import uuv_gym  # noqa: F401  (registers the ids)
+
+    modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+    parts = len(ids) * len(modes)
+    calls = max(1, -(-int(steps) // (parts * num_envs)))
+    bar: Any = None
+    if progress is not None:
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            pass
+        else:
+            bar = tqdm(total=calls * parts * num_envs, file=progress, unit=" steps",
+                       unit_scale=True, mininterval=0.2, dynamic_ncols=True)
+    rss_start = _rss_bytes()
+    runs: list[dict[str, Any]] = []
+    try:
+        for env_id in ids:
+            for mode in modes:
+                if bar is not None:
+                    bar.set_description_str(f"{env_id.split('/')[-1]} {mode.name}",
+                                            refresh=False)
+                env = gym.make_vec(env_id, num_envs=num_envs,
+                                   vectorization_mode="vector_entry_point",
+                                   autoreset_mode=mode, max_episode_steps=episode_steps)
+                try:
+                    space = env.single_observation_space
+                    low = np.asarray(getattr(space, "low"))
+                    high = np.asarray(getattr(space, "high"))
+                    env.action_space.seed(seed)
+                    obs, info = env.reset(seed=seed)
+                    r: dict[str, Any] = {"id": env_id, "autoreset_mode": mode.name,
+                                         "steps": 0, "episodes": 0, "non_finite_obs": 0,
+                                         "out_of_bounds_obs": 0, "non_finite_reward": 0,
+                                         "non_finite_info": 0}
+                    t0 = time.perf_counter()
+                    for _ in range(calls):
+                        r["non_finite_obs"] += int((~np.isfinite(obs)).sum())
+                        r["out_of_bounds_obs"] += int(((obs < low) | (obs > high)).sum())
+                        r["non_finite_info"] += _count_info(info)
+                        obs, reward, term, trunc, info = env.step(env.action_space.sample())
+                        r["non_finite_reward"] += int((~np.isfinite(reward)).sum())
+                        r["episodes"] += int((term | trunc).sum())
+                        r["steps"] += num_envs
+                        if bar is not None:
+                            bar.update(num_envs)
+                    r["non_finite_obs"] += int((~np.isfinite(obs)).sum())
+                    r["out_of_bounds_obs"] += int(((obs < low) | (obs > high)).sum())
+                    r["non_finite_info"] += _count_info(info)
+                    r["seconds"] = time.perf_counter() - t0
+                finally:
+                    env.close()
+                runs.append(r)
+    finally:
+        if bar is not None:
+            bar.close()
+    keys = ("steps", "episodes", "non_finite_obs", "out_of_bounds_obs",
+            "non_finite_reward", "non_finite_info")
+    return {
+        "steps_requested": int(steps),
+        "num_envs": num_envs,
+        "episode_steps": episode_steps,
+        "seed": seed,
+        "runs": runs,
+        "total": {k: sum(int(r[k]) for r in runs) for k in keys},
+        "rss_start_bytes": rss_start,
+        "rss_end_bytes": _rss_bytes(),
+    }
+
+
+def format_soak(result: dict[str, Any]) -> str:
+    """The soak's table (Markdown) and memory line."""
+    from uuv_gym.commands.report import markdown_table
+
+    head = ["id", "autoreset", "steps", "episodes", "non-finite obs", "obs out of bounds",
+            "non-finite reward", "non-finite info", "steps/s"]
+    rows = [[r["id"], r["autoreset_mode"], str(r["steps"]), str(r["episodes"]),
+             str(r["non_finite_obs"]), str(r["out_of_bounds_obs"]),
+             str(r["non_finite_reward"]), str(r["non_finite_info"]),
+             f"{r['steps'] / max(r['seconds'], 1e-9):.0f}"] for r in result["runs"]]
+    t = result["total"]
+    rows.append(["all", "", str(t["steps"]), str(t["episodes"]), str(t["non_finite_obs"]),
+                 str(t["out_of_bounds_obs"]), str(t["non_finite_reward"]),
+                 str(t["non_finite_info"]), ""])
+    mib = 1 << 20
+    start, end = result["rss_start_bytes"], result["rss_end_bytes"]
+    lines = markdown_table(head, rows) + [
+        "",
+        f"resident memory: {start / mib:.1f} MiB at the start, {end / mib:.1f} MiB at "
+        f"the end ({(end - start) / mib:+.1f} MiB)",
+    ]
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmarks and print a report."""
+    sections = {s.strip() for s in str(args.section).split(",") if s.strip()}
+    unknown = sections - {"sim", "env"}
+    if unknown:
+        raise UserError(f"invalid --section: unknown {', '.join(sorted(unknown))}; "
+                        "allowed: sim, env")
+    if not 1 <= args.repeats <= 10_000:
+        raise UserError(f"invalid --repeats: got {args.repeats}; allowed: 1 to 10000")
+    if not (math.isfinite(args.seconds) and 0.0 < args.seconds <= 3600.0):
+        raise UserError(f"invalid --seconds: got {args.seconds!r}; allowed: a number of "
+                        "seconds in (0, 3600]")
+    from uuv_gym import __version__
+
+    if args.soak is not None:
+        if not 1 <= args.soak <= MAX_SOAK_STEPS:
+            raise UserError(f"invalid --soak: got {args.soak}; allowed: an integer from 1 "
+                            f"to {MAX_SOAK_STEPS}")
+        if not 1 <= args.soak_envs <= 4096:
+            raise UserError(f"invalid --soak-envs: got {args.soak_envs}; allowed: an "
+                            "integer from 1 to 4096")
+        if not 0 <= args.seed < 2**63:
+            raise UserError(f"invalid --seed: got {args.seed}; allowed: 0 <= seed < 2**63")
+        import sys
+
+        print(f"uuv-gym {__version__} perf --soak {args.soak}: {len(SOAK_IDS)} ids x 2 "
+              f"autoreset modes, {args.soak_envs} envs each", file=sys.stderr)
+        soaked = soak(args.soak, args.soak_envs, args.seed, progress=sys.stderr)
+        result = {"version": __version__, "cpu": cpu_name(), "soak": soaked}
+        print(format_soak(soaked))
+        if args.json:
+            atomic_write(args.json, json.dumps(result, indent=2) + "\n", option="--out")
+        return 0
+
+    results: dict[str, Any] = {
+        "version": __version__,
+        "cpu": cpu_name(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+    }
+    print(f"uuv-gym {__version__} perf on {results['cpu']} ({results['cores']} cores)")
+    if "sim" in sections:
+        r = bench_sim(
+            repeats=2 if args.quick else args.repeats,
+            ref_seconds=1.0 if args.quick else 30.0,
+        )
+        results["sim"] = r
+        print("\n3000-s paper-line opsmc_do run, single thread (median):")
+        print(f"  core, metrics only     {r['ms_per_run']:9.2f} ms/run   "
+              f"{r['ns_per_step']:7.0f} ns/control step   "
+              f"{r['sim_s_per_wall_s']:10.0f} simulated s per wall s")
+        print(f"  simulate(), recorded   {r['ms_per_run_recorded']:9.2f} ms/run")
+        print(f"  NumPy reference loop   {r['numpy_s_per_run']:9.2f} s/run (extrapolated, "
+              f"{r['numpy_us_per_step']:.1f} us/step)   core is {r['speedup']:.0f}x faster")
+    if "env" in sections:
+        e = bench_env(
+            seconds=0.05 if args.quick else args.seconds,
+            sizes=(1, 16) if args.quick else (1, 16, 256, 4096),
+            memory_envs=1000 if args.quick else 100_000,
+        )
+        results["env"] = e
+        print("\nNative vector env, TrackResidual, 1-s decisions (env steps/s):")
+        sizes = sorted(e["native"][1])
+        print("  threads " + "".join(f"{'N=' + str(n):>12}" for n in sizes))
+        for th, row in e["native"].items():
+            print(f"  {th:7d} " + "".join(f"{row[n]:12.0f}" for n in sizes))
+        ratio = e["ratio_256_2threads"]
+        tail = (f"; native N=256, 2 threads is {ratio:.0f}x faster" if ratio == ratio else "")
+        print(f"SyncVectorEnv of the single env, N=256: {e['sync_256']:.0f} steps/s{tail}")
+        print(f"gym.make single env, 0.1-s decisions: {e['single_0p1']:.0f} steps/s")
+        print(f"memory per env (batch of {e['memory_envs']}): {e['bytes_per_env']:.0f} bytes")
+    if args.json:
+        atomic_write(args.json, json.dumps(results, indent=2, default=str) + "\n",
+                     option="--json")
+    return 0
