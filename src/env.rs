@@ -1323,6 +1323,9 @@ impl Env {
         let mut n = 0u32;
         let dt = self.cl.dt();
         for j in 0..p.hold {
+            if crate::sim::interrupt_requested() {
+                break;
+            }
             if self.diverged || !self.cl.state_valid() {
                 self.diverged = true;
                 break;

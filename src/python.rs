@@ -3,18 +3,23 @@
 //! arrays without copying. Work runs with the GIL released through [`detached`], which
 //! also keeps Rust panics from crossing into Python.
 
+use std::any::Any;
 use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::time::Duration;
 
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
-use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
 
 use crate::config::{ConfigMap, ConfigValue};
-use crate::env::{ActionMode, EnvParams, ResetOptions};
+use crate::env::{ActionMode, EnvParams, ResetOptions, StepInfo};
 use crate::vec_env::{Autoreset, Batch, EnvOut};
 
 use crate::control::ControllerKind;
@@ -24,31 +29,164 @@ use crate::observer::ObserverGainMode;
 use crate::params::{Gains, Perturbation, COEFFICIENT_NAMES, GAIN_NAMES};
 use crate::sim::{self, LoopConfig, Scenario, Trajectory};
 
+create_exception!(
+    _core,
+    InternalError,
+    PyRuntimeError,
+    "An internal error of the uuv-gym core (a Rust panic caught at the boundary); please \
+     report it. Never a configuration error: those are ValueError."
+);
+
 /// The one conversion of core errors into Python exceptions: every configuration or
 /// input error is a `ValueError`.
 fn to_pyerr(e: CoreError) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-/// Runs `f` with the GIL released; a panic becomes a `RuntimeError`.
-fn detached<T, F>(py: Python<'_>, f: F) -> PyResult<T>
+/// A caught panic as an [`InternalError`].
+fn panic_err(p: Box<dyn Any + Send>) -> PyErr {
+    let msg = p
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    InternalError::new_err(format!("uuv_gym internal error (please report): {msg}"))
+}
+
+/// Estimated work, in RK4 steps of the augmented ODE (about 130 ns each), from which a
+/// call runs on a worker thread while the calling thread watches for signals.
+const LONG_CALL: f64 = 2e5;
+/// How often a long call's caller re-attaches to check for signals.
+const SIGNAL_POLL: Duration = Duration::from_millis(20);
+/// Incremented at every interruption: a call that overlapped one discards its result.
+static INTERRUPTS: AtomicU64 = AtomicU64::new(0);
+
+/// The one way into the core: runs `f` with the GIL released and turns its error into a
+/// `ValueError` and a panic into an [`InternalError`]. A call whose estimated `cost`
+/// (RK4 steps, see [`LONG_CALL`]) is large runs on a scoped worker thread while the
+/// calling thread re-attaches every [`SIGNAL_POLL`] to run `check_signals`: on Ctrl-C it
+/// asks the core to stop ([`sim::set_interrupt`]), waits for the worker (at most one
+/// control sample) and raises `KeyboardInterrupt`. Calls in other threads that overlap
+/// an interruption raise `KeyboardInterrupt` too (the core stopped them early).
+fn detached<T, F>(py: Python<'_>, cost: f64, f: F) -> PyResult<T>
 where
     T: Send,
     F: FnOnce() -> Result<T, CoreError> + Send,
 {
-    match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
-        Ok(r) => r.map_err(to_pyerr),
-        Err(p) => {
-            let msg = p
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| p.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".into());
-            Err(PyRuntimeError::new_err(format!(
-                "uuv_gym internal error (please report): {msg}"
-            )))
-        }
+    let epoch = INTERRUPTS.load(Ordering::SeqCst);
+    let r = if cost < LONG_CALL {
+        py.detach(|| catch_unwind(AssertUnwindSafe(f)))
+    } else {
+        interruptible(py, f)?
+    };
+    if INTERRUPTS.load(Ordering::SeqCst) != epoch {
+        return Err(PyKeyboardInterrupt::new_err(
+            "a long uuv_gym call was interrupted (Ctrl-C) while this one ran",
+        ));
     }
+    match r {
+        Ok(r) => r.map_err(to_pyerr),
+        Err(p) => Err(panic_err(p)),
+    }
+}
+
+type Caught<T> = std::thread::Result<Result<T, CoreError>>;
+
+fn interruptible<T, F>(py: Python<'_>, f: F) -> PyResult<Caught<T>>
+where
+    T: Send,
+    F: FnOnce() -> Result<T, CoreError> + Send,
+{
+    std::thread::scope(|s| {
+        let (tx, rx) = mpsc::sync_channel::<Caught<T>>(1);
+        std::thread::Builder::new()
+            .name("uuv-gym-call".into())
+            .spawn_scoped(s, move || {
+                let _ = tx.send(catch_unwind(AssertUnwindSafe(f)));
+            })
+            .map_err(|e| InternalError::new_err(format!("cannot start a worker thread: {e}")))?;
+        let mut rx = rx;
+        loop {
+            let (back, got) = py.detach(move || {
+                let got = rx.recv_timeout(SIGNAL_POLL);
+                (rx, got)
+            });
+            rx = back;
+            match got {
+                Ok(r) => return Ok(r),
+                Err(RecvTimeoutError::Timeout) => {
+                    if let Err(e) = py.check_signals() {
+                        INTERRUPTS.fetch_add(1, Ordering::SeqCst);
+                        sim::set_interrupt(true);
+                        let _ = py.detach(move || rx.recv());
+                        sim::set_interrupt(false);
+                        return Err(e);
+                    }
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(InternalError::new_err(
+                        "uuv_gym internal error (please report): worker ended without a result",
+                    ))
+                }
+            }
+        }
+    })
+}
+
+/// A cut `repr` of a Python value for messages (never megabytes, never failing).
+fn short_repr(obj: &Bound<'_, PyAny>) -> String {
+    let r = obj
+        .repr()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|_| format!("<{}>", type_name(obj)));
+    cut(&r, 80)
+}
+
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "object".into())
+}
+
+/// `s` cut to at most `n` characters (with "...").
+fn cut(s: &str, n: usize) -> String {
+    if s.chars().count() <= n {
+        s.to_string()
+    } else {
+        let head: String = s.chars().take(n.saturating_sub(3)).collect();
+        format!("{head}...")
+    }
+}
+
+/// An integer argument (a Python int or NumPy integer, not a bool) in `[lo, hi]`;
+/// anything else is a `ValueError` naming `name`.
+fn int_arg(obj: &Bound<'_, PyAny>, name: &str, lo: u64, hi: u64) -> PyResult<u64> {
+    let bad = || {
+        to_pyerr(CoreError::invalid(
+            name,
+            short_repr(obj),
+            format!("an integer from {lo} to {hi}"),
+        ))
+    };
+    if obj.is_instance_of::<PyBool>() {
+        return Err(bad());
+    }
+    match obj.extract::<u64>() {
+        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+        _ => Err(bad()),
+    }
+}
+
+/// A float argument (a Python int or float or NumPy number, not a bool); anything else
+/// (or an int too large for a float) is a `ValueError` naming `name`. Ranges are the
+/// core's to check.
+fn float_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
+    let bad = || to_pyerr(CoreError::invalid(name, short_repr(obj), "a number"));
+    if obj.is_instance_of::<PyBool>() {
+        return Err(bad());
+    }
+    obj.extract::<f64>().map_err(|_| bad())
 }
 
 /// Arguments of `simulate`, as extracted from Python.
@@ -187,7 +325,7 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, 
 
 /// Runs one closed loop and returns its recorded arrays and metrics as a dict.
 #[pyfunction]
-#[pyo3(signature = (scenario, controller, t_final=None, dt=0.1, n_sub=2, guidance="ppg",
+#[pyo3(signature = (scenario, controller, t_final=None, dt=None, n_sub=None, guidance="ppg",
     derivative="filter", observer_gains="default", gains=None, opsmc_weights=None,
     tau_limits=None, perturbation=None, disturbance="paper", initial_state=None, record=true))]
 #[allow(clippy::too_many_arguments)]
@@ -195,9 +333,9 @@ fn simulate<'py>(
     py: Python<'py>,
     scenario: &str,
     controller: &str,
-    t_final: Option<f64>,
-    dt: f64,
-    n_sub: i64,
+    t_final: Option<&Bound<'py, PyAny>>,
+    dt: Option<&Bound<'py, PyAny>>,
+    n_sub: Option<&Bound<'py, PyAny>>,
     guidance: &str,
     derivative: &str,
     observer_gains: &str,
@@ -209,6 +347,18 @@ fn simulate<'py>(
     initial_state: Option<Vec<f64>>,
     record: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let t_final = match t_final {
+        Some(t) if !t.is_none() => Some(float_arg(t, "t_final")?),
+        _ => None,
+    };
+    let dt = match dt {
+        Some(d) if !d.is_none() => float_arg(d, "dt")?,
+        _ => 0.1,
+    };
+    let n_sub = match n_sub {
+        Some(n) if !n.is_none() => int_arg(n, "n_sub", 1, 1_000_000)? as i64,
+        _ => 2,
+    };
     let (cfg, t_final) = build_config(
         scenario,
         controller,
@@ -226,7 +376,8 @@ fn simulate<'py>(
         initial_state,
     )
     .map_err(to_pyerr)?;
-    let tr = detached(py, move || sim::simulate(&cfg, t_final, record))?;
+    let cost = (t_final / cfg.dt) * cfg.n_sub as f64;
+    let tr = detached(py, cost, move || sim::simulate(&cfg, t_final, record))?;
     trajectory_dict(py, tr)
 }
 
@@ -301,7 +452,69 @@ fn to_config_map(d: &Bound<'_, PyDict>) -> PyResult<ConfigMap> {
 #[pyclass(module = "uuv_gym._core")]
 struct BatchCore {
     inner: Batch,
+    /// A step was interrupted (Ctrl-C) half-way: the envs must be reset before stepping.
+    interrupted: bool,
 }
+
+/// Estimated cost of resetting or creating one env, in RK4 steps (see [`LONG_CALL`]).
+const RESET_COST: f64 = 50.0;
+
+/// Outcome of [`BatchCore::step_single`]: observation, reward, flags and the info dict,
+/// with the position and reference position kept for rendering.
+#[pyclass(module = "uuv_gym._core", frozen)]
+struct StepResult {
+    /// Observation (obs_dim,) float32.
+    #[pyo3(get)]
+    obs: Py<PyArray1<f32>>,
+    /// Reward of the decision.
+    #[pyo3(get)]
+    reward: f64,
+    /// The episode ended inside the decision (envelope or error bounds).
+    #[pyo3(get)]
+    terminated: bool,
+    /// The episode reached its decision limit.
+    #[pyo3(get)]
+    truncated: bool,
+    /// Time of the new sample [s].
+    #[pyo3(get)]
+    t: f64,
+    /// Vehicle position (x, y, z) at `t` [m].
+    #[pyo3(get)]
+    position: (f64, f64, f64),
+    /// Reference position p_d at `t` [m].
+    #[pyo3(get)]
+    reference: (f64, f64, f64),
+    info: StepInfo,
+}
+
+#[pymethods]
+impl StepResult {
+    /// The single env's step info: reward terms, ``t``, ``xe``, ``ye``, ``ze``,
+    /// ``diverged`` and ``metrics`` (the episode so far).
+    #[getter]
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let i = &self.info;
+        let d = PyDict::new(py);
+        for (k, v) in REWARD_TERMS.iter().zip(i.terms) {
+            d.set_item(k, v)?;
+        }
+        d.set_item("t", i.t)?;
+        d.set_item("xe", i.errors[0])?;
+        d.set_item("ye", i.errors[1])?;
+        d.set_item("ze", i.errors[2])?;
+        d.set_item("diverged", i.diverged)?;
+        d.set_item("metrics", metrics_dict(py, &i.metrics)?)?;
+        Ok(d)
+    }
+}
+
+/// Names of the reward terms, in the core's order.
+const REWARD_TERMS: [&str; 4] = [
+    "reward_tracking",
+    "reward_effort",
+    "reward_action",
+    "reward_termination",
+];
 
 fn out_dict<'py>(
     py: Python<'py>,
@@ -312,10 +525,9 @@ fn out_dict<'py>(
     let d = PyDict::new(py);
     let col = |f: &dyn Fn(&EnvOut) -> f64| PyArray1::from_vec(py, out.iter().map(f).collect());
     let bcol = |f: &dyn Fn(&EnvOut) -> bool| PyArray1::from_vec(py, out.iter().map(f).collect());
-    d.set_item("reward_tracking", col(&|o| o.info.terms[0]))?;
-    d.set_item("reward_effort", col(&|o| o.info.terms[1]))?;
-    d.set_item("reward_action", col(&|o| o.info.terms[2]))?;
-    d.set_item("reward_termination", col(&|o| o.info.terms[3]))?;
+    for (j, k) in REWARD_TERMS.iter().enumerate() {
+        d.set_item(k, col(&|o| o.info.terms[j]))?;
+    }
     d.set_item("t", col(&|o| o.info.t))?;
     d.set_item("xe", col(&|o| o.info.errors[0]))?;
     d.set_item("ye", col(&|o| o.info.errors[1]))?;
@@ -353,18 +565,24 @@ impl BatchCore {
     /// `num_envs` environments of `mode` ("residual", "gains", "direct") configured by
     /// `config` (constructor arguments), env i seeded `seed + i`.
     #[new]
-    #[pyo3(signature = (mode, num_envs, config, seed, num_threads=1, same_step=false, extra_args=Vec::new()))]
+    #[pyo3(signature = (mode, num_envs, config, seed, num_threads=None, same_step=false, extra_args=Vec::new()))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         mode: &str,
-        num_envs: usize,
+        num_envs: &Bound<'_, PyAny>,
         config: &Bound<'_, PyDict>,
-        seed: u64,
-        num_threads: usize,
+        seed: &Bound<'_, PyAny>,
+        num_threads: Option<&Bound<'_, PyAny>>,
         same_step: bool,
         extra_args: Vec<String>,
     ) -> PyResult<Self> {
+        let num_envs = int_arg(num_envs, "num_envs", 1, u32::MAX as u64)? as usize;
+        let seed = int_arg(seed, "seed", 0, u64::MAX)?;
+        let num_threads = match num_threads {
+            Some(t) => int_arg(t, "num_threads", 1, 1024)? as usize,
+            None => 1,
+        };
         let map = to_config_map(config)?;
         let extra: Vec<&str> = extra_args.iter().map(|s| s.as_str()).collect();
         let mode = ActionMode::parse(mode).map_err(to_pyerr)?;
@@ -374,10 +592,14 @@ impl BatchCore {
         } else {
             Autoreset::NextStep
         };
-        let inner = detached(py, move || {
+        let cost = num_envs as f64 * RESET_COST;
+        let inner = detached(py, cost, move || {
             Batch::new(params, num_envs, seed, autoreset, num_threads)
         })?;
-        Ok(BatchCore { inner })
+        Ok(BatchCore {
+            inner,
+            interrupted: false,
+        })
     }
 
     /// Number of environments.
@@ -431,7 +653,7 @@ impl BatchCore {
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        seeds: Option<Vec<u64>>,
+        seeds: Option<&Bound<'py, PyAny>>,
         mask: Option<PyReadonlyArray1<'py, bool>>,
         options: Option<&Bound<'py, PyDict>>,
         extra_options: Vec<String>,
@@ -441,17 +663,38 @@ impl BatchCore {
             Some(d) => ResetOptions::from_map(&to_config_map(d)?, &extra).map_err(to_pyerr)?,
             None => ResetOptions::default(),
         };
-        let mask: Option<Vec<bool>> = match mask {
-            Some(m) => Some(m.as_slice()?.to_vec()),
-            None => None,
+        let seeds: Option<Vec<u64>> = match seeds {
+            Some(s) if !s.is_none() => Some(
+                s.try_iter()
+                    .map_err(|_| {
+                        to_pyerr(CoreError::invalid(
+                            "seed",
+                            short_repr(s),
+                            "a sequence of integers in [0, 2**64)",
+                        ))
+                    })?
+                    .enumerate()
+                    .map(|(i, x)| int_arg(&x?, &format!("seed[{i}]"), 0, u64::MAX))
+                    .collect::<PyResult<_>>()?,
+            ),
+            _ => None,
         };
+        let mask: Option<Vec<bool>> = mask.map(|m| m.as_array().iter().copied().collect());
         let (n, d) = (self.inner.len(), self.inner.obs_dim());
+        let all = mask.as_ref().is_none_or(|m| m.iter().all(|x| *x));
+        if self.interrupted && !all {
+            return Err(interrupted_err());
+        }
+        let selected = mask
+            .as_ref()
+            .map_or(n, |m| m.iter().filter(|x| **x).count());
         let inner = &mut self.inner;
-        let obs = detached(py, move || {
+        let obs = detached(py, selected as f64 * RESET_COST, move || {
             let mut obs = vec![0.0f32; n * d];
             inner.reset(seeds.as_deref(), mask.as_deref(), &opts, &mut obs)?;
             Ok(obs)
         })?;
+        self.interrupted = false;
         PyArray1::from_vec(py, obs).reshape([n, d])
     }
 
@@ -478,16 +721,21 @@ impl BatchCore {
                 given: format!("{:?}", shape),
             }));
         }
+        if self.interrupted {
+            return Err(interrupted_err());
+        }
         let act: Vec<f32> = actions.as_array().iter().copied().collect();
         let same_step = self.inner.autoreset() == Autoreset::SameStep;
+        let cost = n as f64 * self.step_cost();
         let inner = &mut self.inner;
-        let (obs, fo, out) = detached(py, move || {
+        let r = detached(py, cost, move || {
             let mut obs = vec![0.0f32; n * d];
             let mut fo = vec![0.0f32; n * d];
             let mut out = vec![EnvOut::default(); n];
             inner.step(&act, &mut obs, &mut fo, &mut out)?;
             Ok((obs, fo, out))
-        })?;
+        });
+        let (obs, fo, out) = self.note_interrupt(py, r)?;
         let rew = PyArray1::from_vec(py, out.iter().map(|o| o.info.reward).collect());
         let term = PyArray1::from_vec(py, out.iter().map(|o| o.info.terminated).collect());
         let trunc = PyArray1::from_vec(py, out.iter().map(|o| o.info.truncated).collect());
@@ -501,25 +749,12 @@ impl BatchCore {
         ))
     }
 
-    /// Steps a batch of one: `action` (act_dim,) float32. Returns (obs (obs_dim,),
-    /// reward, terminated, truncated, terms (tracking, effort, action, termination), t,
-    /// diverged, metrics (6 floats), errors (x_e, y_e, z_e)).
-    #[allow(clippy::type_complexity)]
+    /// Steps a batch of one: `action` (act_dim,) float32. Returns a [`StepResult`].
     fn step_single<'py>(
         &mut self,
         py: Python<'py>,
         action: PyReadonlyArray1<'py, f32>,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f32>>,
-        f64,
-        bool,
-        bool,
-        (f64, f64, f64, f64),
-        f64,
-        bool,
-        (f64, f64, f64, f64, f64, f64),
-        (f64, f64, f64),
-    )> {
+    ) -> PyResult<StepResult> {
         let (n, d, a) = (self.inner.len(), self.inner.obs_dim(), self.inner.act_dim());
         if n != 1 || action.shape() != [a] {
             return Err(to_pyerr(CoreError::Shape {
@@ -528,27 +763,33 @@ impl BatchCore {
                 given: format!("{:?}", action.shape()),
             }));
         }
+        if self.interrupted {
+            return Err(interrupted_err());
+        }
         let act: Vec<f32> = action.as_array().iter().copied().collect();
-        let mut obs = vec![0.0f32; d];
-        let mut fo = vec![0.0f32; d];
-        let mut out = [EnvOut::default()];
-        self.inner
-            .step(&act, &mut obs, &mut fo, &mut out)
-            .map_err(to_pyerr)?;
-        let i = out[0].info;
-        let t = i.terms;
-        let m = i.metrics;
-        Ok((
-            PyArray1::from_vec(py, obs),
-            i.reward,
-            i.terminated,
-            i.truncated,
-            (t[0], t[1], t[2], t[3]),
-            i.t,
-            i.diverged,
-            (m.iae[0], m.iae[1], m.iae[2], m.isv[0], m.isv[1], m.isv[2]),
-            (i.errors[0], i.errors[1], i.errors[2]),
-        ))
+        let cost = self.step_cost();
+        let inner = &mut self.inner;
+        let r = detached(py, cost, move || {
+            let mut obs = vec![0.0f32; d];
+            let mut fo = vec![0.0f32; d];
+            let mut out = [EnvOut::default()];
+            inner.step(&act, &mut obs, &mut fo, &mut out)?;
+            let e = inner.env(0);
+            let x = e.closed_loop().state();
+            let p = e.evaluation().sample.reference.p;
+            Ok((obs, out[0].info, (x[0], x[1], x[2]), (p[0], p[1], p[2])))
+        });
+        let (obs, info, position, reference) = self.note_interrupt(py, r)?;
+        Ok(StepResult {
+            obs: PyArray1::from_vec(py, obs).unbind(),
+            reward: info.reward,
+            terminated: info.terminated,
+            truncated: info.truncated,
+            t: info.t,
+            position,
+            reference,
+            info,
+        })
     }
 
     /// Plant state, time, sample index and the current sample's errors, references and
@@ -581,6 +822,13 @@ impl BatchCore {
         Ok(d)
     }
 
+    /// Whether a step was interrupted (Ctrl-C) half-way: stepping raises until a reset of
+    /// every env.
+    #[getter]
+    fn interrupted(&self) -> bool {
+        self.interrupted
+    }
+
     /// The whole batch as bytes (for pickle and deepcopy).
     fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
         PyBytes::new(py, &self.inner.to_bytes())
@@ -588,17 +836,46 @@ impl BatchCore {
 
     /// Restores a batch from `to_bytes`.
     #[staticmethod]
-    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+    fn from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<Self> {
+        let inner = detached(py, 0.0, || Batch::from_bytes(data))?;
         Ok(BatchCore {
-            inner: Batch::from_bytes(data).map_err(to_pyerr)?,
+            inner,
+            interrupted: false,
         })
     }
+}
+
+impl BatchCore {
+    /// Estimated cost of one env's decision in RK4 steps.
+    fn step_cost(&self) -> f64 {
+        let p = self.inner.params();
+        p.hold as f64 * p.base.n_sub as f64
+    }
+
+    /// Marks the batch as interrupted when `r` is a `KeyboardInterrupt`.
+    fn note_interrupt<T>(&mut self, py: Python<'_>, r: PyResult<T>) -> PyResult<T> {
+        if let Err(e) = &r {
+            if e.is_instance_of::<PyKeyboardInterrupt>(py) {
+                self.interrupted = true;
+            }
+        }
+        r
+    }
+}
+
+fn interrupted_err() -> PyErr {
+    PyRuntimeError::new_err(
+        "the previous step was interrupted (KeyboardInterrupt) half-way; call reset() \
+         (of every env) before stepping again",
+    )
 }
 
 /// The native module `uuv_gym._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<BatchCore>()?;
+    m.add_class::<StepResult>()?;
+    m.add("InternalError", m.py().get_type::<InternalError>())?;
     m.add("ENV_ARGS", crate::env::ENV_ARGS.to_vec())?;
     m.add("RESET_OPTIONS", crate::env::RESET_OPTIONS.to_vec())?;
     m.add("PATH_FAMILIES", crate::env::PATH_FAMILIES.to_vec())?;

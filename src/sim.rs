@@ -22,6 +22,23 @@ use crate::params::{
 };
 use crate::reference::{Path, RefPoint, PAPER_INITIAL_STATE};
 
+/// Cooperative interruption of long calls (Ctrl-C in Python): the binding raises this
+/// flag when a signal arrives while a long call runs on a worker thread; [`simulate`],
+/// the env's decision loop and the batch's per-env loops stop at their next control
+/// sample (or env). The interrupted call's result is discarded by the binding.
+static INTERRUPT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether an interruption of the running calls was requested (see [`set_interrupt`]).
+#[inline]
+pub fn interrupt_requested() -> bool {
+    INTERRUPT.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Requests (`true`) or clears (`false`) the interruption of every running long call.
+pub fn set_interrupt(on: bool) {
+    INTERRUPT.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Length of the augmented state: plant (8), observer (8), command filters (4).
 pub const N_AUG: usize = 20;
 /// Offset of the observer states in the augmented state.
@@ -770,6 +787,9 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
     let mut tr = Trajectory::with_capacity(if record { n as usize } else { 0 });
     let mut last_state = cl.state();
     while cl.k() < n {
+        if interrupt_requested() {
+            break;
+        }
         match cl.step(Input::Residual([0.0; 3])) {
             Some(s) => {
                 last_state = s.state;

@@ -84,7 +84,12 @@ impl Batch {
             ));
         }
         let envs = (0..n)
-            .map(|i| Env::new(&params, seed.wrapping_add(i as u64)))
+            .map(|i| {
+                if crate::sim::interrupt_requested() {
+                    return Err(CoreError::invalid("num_envs", n, "(interrupted)"));
+                }
+                Env::new(&params, seed.wrapping_add(i as u64))
+            })
             .collect::<Result<Vec<_>>>()?;
         let mut b = Batch {
             params,
@@ -193,6 +198,9 @@ impl Batch {
         // Draw into copies first so that an error leaves the batch unchanged.
         let mut fresh: Vec<(usize, Env)> = Vec::new();
         for i in (0..n).filter(|i| selected(*i)) {
+            if crate::sim::interrupt_requested() {
+                return Err(CoreError::invalid("reset", i, "(interrupted)"));
+            }
             let mut e = self.envs[i].clone();
             e.reset(&params, seeds.map(|s| s[i]), options, None)?;
             fresh.push((i, e));

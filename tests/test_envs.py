@@ -159,8 +159,8 @@ def check_paper_equivalence(
     assert_bitwise([i["t"] for i in infos[:-1]], r.t[HOLD::HOLD], f"{what}: t")
     assert infos[-1]["t"] == r.t_end == 3000.0
     assert not any(i["diverged"] for i in infos)
-    # Metrics only at the end, exactly simulate's.
-    assert all("metrics" not in i for i in infos[:-1]), what
+    # Metrics (the episode so far) at every step; at the end exactly simulate's.
+    assert all("metrics" in i for i in infos), what
     assert infos[-1]["metrics"] == r.metrics, what
     assert list(infos[-1]["metrics"]) == list(METRIC_KEYS)
     assert all(i["reward_action"] == 0.0 for i in infos)
@@ -330,7 +330,7 @@ def test_info_has_every_reward_term_and_reward_is_their_sum(env_id: str) -> None
             assert all(np.isfinite(v) and v >= 0 for v in info["metrics"].values())
             env.reset()
         else:
-            assert "metrics" not in info
+            assert set(info["metrics"]) == set(METRIC_KEYS)
     assert ends >= 3
 
 

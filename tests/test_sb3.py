@@ -67,6 +67,11 @@ def test_matches_dummy_vec_env(env_id: str) -> None:
         r1, r2 = ref.step(a), vec.step(a)
         for x, y in zip(r1[:3], r2[:3]):
             assert x.dtype == y.dtype and np.array_equal(x, y)
+        # The single env reports the episode-so-far metrics at every step (for an outer
+        # TimeLimit); the VecEnv, which truncates itself, at episode ends only.
+        for i, done in enumerate(r1[2]):
+            if not done:
+                r1[3][i].pop("metrics")
         assert_infos_equal(r1[3], r2[3])
         assert ref.reset_infos == vec.reset_infos
         ends += int(r1[2].sum())

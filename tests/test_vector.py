@@ -376,7 +376,7 @@ def test_next_step_info_layout() -> None:
     env.reset(seed=0)
     zero = zeros(env)
     _, _, _, _, info = env.step(zero)
-    assert "metrics" not in info and info["_reward_tracking"].all()
+    assert info["_metrics"].all() and info["_reward_tracking"].all()
     _, _, _, trunc, info = env.step(zero)
     assert trunc.all()
     assert info["_metrics"].all()

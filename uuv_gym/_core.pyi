@@ -5,7 +5,7 @@ project comes from here; :mod:`uuv_gym.simulate` wraps :func:`simulate`'s dict i
 ``SimResult``.
 """
 
-from typing import Any, Sequence, final
+from typing import Any, Mapping, Sequence, final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,10 +17,12 @@ __all__ = [
     "DISTURBANCE_FAMILIES",
     "ENV_ARGS",
     "GAIN_NAMES",
+    "InternalError",
     "PAPER_INITIAL_STATE",
     "PATH_FAMILIES",
     "RESET_OPTIONS",
     "SCHEDULED_GAINS",
+    "StepResult",
     "__version__",
     "paper_gains",
     "simulate",
@@ -37,19 +39,23 @@ COEFFICIENT_NAMES: list[str]
 """Names accepted by ``simulate(perturbation=...)``: the NPS AUV II coefficients of SPEC
 Section 1 (``X_udot`` ... ``N_prop``, ``C_d0``), ``W`` and ``I_z``."""
 
+class InternalError(RuntimeError):
+    """An internal error of the core (a Rust panic caught at the boundary); please
+    report it. Configuration and input errors are always ``ValueError``."""
+
 def simulate(
     scenario: str,
     controller: str,
     t_final: float | None = None,
-    dt: float = 0.1,
-    n_sub: int = 2,
+    dt: float | None = None,
+    n_sub: int | None = None,
     guidance: str = "ppg",
     derivative: str = "filter",
     observer_gains: str = "default",
-    gains: dict[str, float] | None = None,
+    gains: Mapping[str, float] | None = None,
     opsmc_weights: Sequence[float] | None = None,
     tau_limits: Sequence[float] | None = None,
-    perturbation: dict[str, float] | None = None,
+    perturbation: Mapping[str, float] | None = None,
     disturbance: str = "paper",
     initial_state: Sequence[float] | None = None,
     record: bool = True,
@@ -71,7 +77,10 @@ def simulate(
     ``t_end`` (float). With ``record=False`` the per-sample arrays are empty (length 0)
     while metrics, ``diverged``, ``t_end`` and ``final_state`` are still reported.
 
+    ``dt`` and ``n_sub`` default (None) to SPEC's 0.1 s and 2.
+
     Raises ``ValueError`` naming the parameter, the given value and what is allowed.
+    Long runs release the GIL and stop with ``KeyboardInterrupt`` on Ctrl-C.
     """
 
 def paper_gains() -> dict[str, float]:
@@ -113,7 +122,7 @@ class BatchCore:
         num_envs: int,
         config: dict[str, Any],
         seed: int,
-        num_threads: int = 1,
+        num_threads: int | None = None,
         same_step: bool = False,
         extra_args: list[str] = ...,
     ) -> BatchCore: ...
@@ -131,9 +140,13 @@ class BatchCore:
     def max_episode_steps(self) -> int: ...
     def obs_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """(low, high) observation bounds."""
+    @property
+    def interrupted(self) -> bool:
+        """A step was interrupted (Ctrl-C) half-way; stepping raises until every env is
+        reset."""
     def reset(
         self,
-        seeds: list[int] | None = None,
+        seeds: Sequence[int] | None = None,
         mask: NDArray[np.bool_] | None = None,
         options: dict[str, Any] | None = None,
         extra_options: list[str] = ...,
@@ -149,21 +162,8 @@ class BatchCore:
         dict[str, NDArray[Any]],
     ]:
         """Steps every env: (obs, reward, terminated, truncated, info arrays)."""
-    def step_single(
-        self, action: NDArray[np.float32]
-    ) -> tuple[
-        NDArray[np.float32],
-        float,
-        bool,
-        bool,
-        tuple[float, float, float, float],
-        float,
-        bool,
-        tuple[float, float, float, float, float, float],
-        tuple[float, float, float],
-    ]:
-        """Steps a batch of one: (obs, reward, terminated, truncated, terms, t, diverged,
-        metrics, errors)."""
+    def step_single(self, action: NDArray[np.float32]) -> StepResult:
+        """Steps a batch of one."""
     def env_state(self, i: int) -> dict[str, Any]:
         """State, time and the current sample's quantities of env ``i``."""
     def to_bytes(self) -> bytes:
@@ -171,3 +171,33 @@ class BatchCore:
     @staticmethod
     def from_bytes(data: bytes) -> BatchCore:
         """Restores a batch from :meth:`to_bytes`."""
+
+@final
+class StepResult:
+    """Outcome of :meth:`BatchCore.step_single`."""
+
+    @property
+    def obs(self) -> NDArray[np.float32]:
+        """Observation (obs_dim,)."""
+    @property
+    def reward(self) -> float:
+        """Reward of the decision."""
+    @property
+    def terminated(self) -> bool:
+        """The episode ended inside the decision."""
+    @property
+    def truncated(self) -> bool:
+        """The episode reached its decision limit."""
+    @property
+    def t(self) -> float:
+        """Time of the new sample [s]."""
+    @property
+    def position(self) -> tuple[float, float, float]:
+        """Vehicle position (x, y, z) at ``t`` [m]."""
+    @property
+    def reference(self) -> tuple[float, float, float]:
+        """Reference position p_d at ``t`` [m]."""
+    @property
+    def info(self) -> dict[str, Any]:
+        """Reward terms, ``t``, ``xe``, ``ye``, ``ze``, ``diverged`` and ``metrics``
+        (the episode so far)."""

@@ -211,8 +211,9 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
       max_episode_steps=N)`` adds Gymnasium's TimeLimit on top, which can only shorten
       episodes.)
 
-    At episode end ``info["metrics"]`` holds the episode's IAE and ISV with the keys of
-    ``simulate``. Nothing returned is ever NaN.
+    ``info["metrics"]`` holds the episode's IAE and ISV so far (the keys of
+    ``simulate``) at every step, so it is there at every episode end, also when an outer
+    ``TimeLimit`` truncates. Nothing returned is ever NaN.
 
     ## Arguments
 
@@ -259,7 +260,7 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
     }
     #: Action mode of the class.
     mode: ClassVar[str] = "residual"
-    _transient: ClassVar[tuple[str, ...]] = ("_human",)
+    _transient: ClassVar[tuple[str, ...]] = ("_human", "_pending")
 
     def __init__(self, render_mode: Optional[str] = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -279,6 +280,8 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         )
         self._act_shape: tuple[int, ...] = (self._core.act_dim,)
         self._canvas: Optional[TrackCanvas] = None
+        # Step results since the last frame (their positions feed the canvas).
+        self._pending: list[_core.StepResult] = []
         self._human: Any = None
         self._closed = False
 
@@ -304,6 +307,8 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         info : dict
             ``t``, ``xe``, ``ye``, ``ze`` and ``diverged`` at the first sample.
         """
+        if self._closed:
+            raise RuntimeError(f"{type(self).__name__} is closed; create a new env")
         super().reset(seed=seed)
         if seed is not None:
             seed = int(seed)
@@ -322,6 +327,7 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         }
         if self.render_mode is not None:
             self._canvas = TrackCanvas()
+            self._pending.clear()
             self._record(st)
             if self.render_mode == "human":
                 self.render()
@@ -341,7 +347,7 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         -------
         obs, reward, terminated, truncated, info
             ``info`` holds every reward term, ``t``, ``xe``, ``ye``, ``ze``,
-            ``diverged`` and, at episode end, ``metrics``.
+            ``diverged`` and ``metrics`` (the episode so far).
 
         Raises
         ------
@@ -349,21 +355,17 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
             For an action of the wrong shape or dtype or with non-finite values (the
             state is then unchanged).
         """
+        if self._closed:
+            raise RuntimeError(f"{type(self).__name__} is closed; create a new env")
         a = check_action(action, self._act_shape)
-        obs, reward, terminated, truncated, terms, t, diverged, metrics, err = (
-            self._core.step_single(a)
-        )
-        info: dict[str, Any] = dict(zip(REWARD_TERMS, terms))
-        info["t"] = t
-        info["xe"], info["ye"], info["ze"] = err
-        info["diverged"] = diverged
-        if terminated or truncated:
-            info["metrics"] = dict(zip(METRIC_KEYS, metrics))
+        res = self._core.step_single(a)
+        info = res.info
         if self.render_mode is not None:
-            self._record(self._core.env_state(0))
+            # Only the positions are kept; the canvas takes them when a frame is drawn.
+            self._pending.append(res)
             if self.render_mode == "human":
                 self.render()
-        return obs, reward, terminated, truncated, info
+        return res.obs, res.reward, res.terminated, res.truncated, info
 
     def render(self) -> Optional[NDArray[np.uint8]]:  # type: ignore[override]
         """Picture of the track so far: plan view (left) and depth against time (right).
@@ -380,6 +382,7 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         if self._canvas is None:
             self._canvas = TrackCanvas()
             self._record(self._core.env_state(0))
+        self._flush()
         frame = self._canvas.draw()
         if self.render_mode == "rgb_array":
             return frame
@@ -387,7 +390,8 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         return None
 
     def close(self) -> None:
-        """Release the window, if any (safe to call more than once)."""
+        """Release the window, if any (safe to call more than once); ``step`` and
+        ``reset`` then raise ``RuntimeError``."""
         if self._human is not None:
             try:
                 import matplotlib.pyplot as plt
@@ -406,7 +410,22 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         """
         return self._core.env_state(0)
 
+    def __getstate__(self) -> dict[str, Any]:
+        self._flush()
+        return super().__getstate__()
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        super().__setstate__(state)
+        self._pending = []
+
     # -- helpers -----------------------------------------------------------------------------
+
+    def _flush(self) -> None:
+        """Hands the positions of the steps since the last frame to the canvas."""
+        if self._canvas is not None:
+            for r in self._pending:
+                self._canvas.add(r.t, r.position, r.reference)
+        self._pending.clear()
 
     def _record(self, st: dict[str, Any]) -> None:
         if self._canvas is not None:

@@ -211,24 +211,29 @@ class TrackVecEnv(CorePickle, VecEnv):
         """
         core = self._live_core()
         n = self.num_envs
-        seeds = seed_list(list(self._seeds), n)
-        groups = _option_groups(self._options, n)
-        if len(groups) == 1:
-            opts, mask = groups[0]
-            obs = reset_batch(core, seeds, None, opts or None, extra_options=())
-        else:
-            # Several option sets: one masked reset each; undo them all on an error.
-            snapshot = core.to_bytes()
-            try:
-                for opts, mask in groups:
-                    obs = reset_batch(core, seeds, mask, opts or None, extra_options=())
-            except Exception:
-                self._core = _core.BatchCore.from_bytes(snapshot)
-                raise
+        try:
+            seeds = seed_list(list(self._seeds), n)
+            groups = _option_groups(self._options, n)
+            if len(groups) == 1:
+                opts, mask = groups[0]
+                obs = reset_batch(core, seeds, None, opts or None, extra_options=())
+            else:
+                # Several option sets: one masked reset each; undo them all on an error.
+                snapshot = core.to_bytes()
+                try:
+                    for opts, mask in groups:
+                        obs = reset_batch(
+                            core, seeds, mask, opts or None, extra_options=()
+                        )
+                except Exception:
+                    self._core = core = _core.BatchCore.from_bytes(snapshot)
+                    raise
+        finally:
+            # Seeds and options are used once, also when they made the reset fail.
+            self._reset_seeds()
+            self._reset_options()
         vals = reset_info_rows(core, range(n))
         self.reset_infos = [{k: vals[k][i] for k in vals} for i in range(n)]
-        self._reset_seeds()
-        self._reset_options()
         return obs
 
     def step(self, actions: NDArray[Any]) -> _StepReturn:

@@ -208,11 +208,11 @@ def simulate(
         guidance=guidance,
         derivative=derivative,
         observer_gains=observer_gains,
-        gains=None if gains is None else dict(gains),
-        opsmc_weights=None if opsmc_weights is None else list(opsmc_weights),
-        tau_limits=None if tau_limits is None else list(tau_limits),
-        perturbation=None if perturbation is None else dict(perturbation),
+        gains=gains,
+        opsmc_weights=opsmc_weights,
+        tau_limits=tau_limits,
+        perturbation=perturbation,
         disturbance=disturbance,
-        initial_state=None if initial_state is None else list(initial_state),
+        initial_state=initial_state,
     )
     return SimResult(**raw)

@@ -15,9 +15,9 @@ step for step, in both autoreset modes, including the layout of ``infos``:
     The step after an episode ended resets that env and ignores its action: its
     reward is 0, ``terminated`` and ``truncated`` are False and its row of ``infos``
     holds the reset info (``t``, ``xe``, ``ye``, ``ze``, ``diverged``), so the reward
-    terms are masked out (``infos["_reward_tracking"][i]`` is False). The step that ends
-    an episode reports ``infos["metrics"]`` (a dict of arrays with ``_iae_xe`` ...
-    masks) with ``infos["_metrics"]`` True for the envs that ended.
+    terms are masked out (``infos["_reward_tracking"][i]`` is False). Every step reports
+    ``infos["metrics"]`` (the episode-so-far values, a dict of arrays with ``_iae_xe``
+    ... masks) with ``infos["_metrics"]`` True for the envs that stepped.
 
 ``AutoresetMode.SAME_STEP``
     The step that ends an episode also resets the env: the returned observation is the
@@ -65,7 +65,7 @@ __all__ = [
     "seed_list",
 ]
 
-#: Keys of a single env's step info (besides ``metrics`` at episode end).
+#: Keys of a single env's step info (besides ``metrics``, the episode so far).
 STEP_INFO_KEYS: tuple[str, ...] = REWARD_TERMS + ("t", "xe", "ye", "ze", "diverged")
 #: Keys of a single env's reset info.
 RESET_INFO_KEYS: tuple[str, ...] = ("t", "xe", "ye", "ze", "diverged")
@@ -514,9 +514,9 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
             if mask.any():
                 infos[k] = arr
                 infos[f"_{k}"] = mask
-        if ended.any():
-            infos["metrics"] = _metrics_info(ci["metrics"], ended)
-            infos["_metrics"] = ended.copy()
+        if stepped.any():
+            infos["metrics"] = _metrics_info(ci["metrics"], stepped)
+            infos["_metrics"] = stepped.copy()
         return infos
 
     def _same_step_infos(
@@ -529,6 +529,8 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
             for k in STEP_INFO_KEYS:
                 infos[k] = ci[k]
                 infos[f"_{k}"] = np.ones(n, dtype=np.bool_)
+            infos["metrics"] = _metrics_info(ci["metrics"], None)
+            infos["_metrics"] = np.ones(n, dtype=np.bool_)
             return infos
         rows = np.flatnonzero(ended)
         final_obs = np.full(n, None, dtype=object)
@@ -559,17 +561,26 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
             if mask.any():
                 infos[k] = arr
                 infos[f"_{k}"] = mask
+        if kept.any():
+            infos["metrics"] = _metrics_info(ci["metrics"], kept)
+            infos["_metrics"] = kept.copy()
         return infos
 
 
 def _metrics_info(
-    metrics: NDArray[np.float64], ended: NDArray[np.bool_]
+    metrics: NDArray[np.float64], rows: Optional[NDArray[np.bool_]]
 ) -> dict[str, Any]:
-    """The ``metrics`` sub-dict of a vector info: one masked array per metric."""
+    """The ``metrics`` sub-dict of a vector info: one masked array per metric, for the
+    envs ``rows`` (all when None)."""
     out: dict[str, Any] = {}
+    n = metrics.shape[0]
     for j, k in enumerate(METRIC_KEYS):
-        out[k] = np.where(ended, metrics[:, j], 0.0)
-        out[f"_{k}"] = ended.copy()
+        if rows is None:
+            out[k] = metrics[:, j].copy()
+            out[f"_{k}"] = np.ones(n, dtype=np.bool_)
+        else:
+            out[k] = np.where(rows, metrics[:, j], 0.0)
+            out[f"_{k}"] = rows.copy()
     return out
 
 
