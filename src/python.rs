@@ -14,9 +14,11 @@ use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
 use pyo3::create_exception;
-use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
+use pyo3::types::{
+    PyBool, PyBytes, PyDict, PyFloat, PyFrozenSet, PyInt, PyList, PySet, PyString, PyTuple,
+};
 
 use crate::config::{ConfigMap, ConfigValue};
 use crate::env::{ActionMode, EnvParams, ResetOptions, StepInfo};
@@ -39,8 +41,21 @@ create_exception!(
 
 /// The one conversion of core errors into Python exceptions: every configuration or
 /// input error is a `ValueError`.
+/// Values are cut to about 80 characters, so no message echoes megabytes of input.
 fn to_pyerr(e: CoreError) -> PyErr {
-    PyValueError::new_err(e.to_string())
+    let e = match e {
+        CoreError::InvalidParameter {
+            name,
+            value,
+            allowed,
+        } => CoreError::InvalidParameter {
+            name: cut(&name, 80),
+            value: cut(&value, 80),
+            allowed: cut(&allowed, 2000),
+        },
+        e => e,
+    };
+    PyValueError::new_err(cut(&e.to_string(), 2400))
 }
 
 /// A caught panic as an [`InternalError`].
@@ -157,6 +172,135 @@ fn cut(s: &str, n: usize) -> String {
         let head: String = s.chars().take(n.saturating_sub(3)).collect();
         format!("{head}...")
     }
+}
+
+/// An optional dict of str to numbers (`None` is absent).
+fn float_map(
+    obj: Option<&Bound<'_, PyAny>>,
+    name: &str,
+    allowed: &str,
+) -> PyResult<Option<HashMap<String, f64>>> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(None);
+    };
+    precheck(obj, name)?;
+    let Ok(d) = obj.cast::<PyDict>() else {
+        return Err(to_pyerr(CoreError::invalid(name, short_repr(obj), allowed)));
+    };
+    let mut m = HashMap::new();
+    for (k, v) in d.iter() {
+        let k: String = k.extract()?;
+        let v = float_arg(&v, &format!("{name}.{}", cut(&k, 40)))?;
+        m.insert(k, v);
+    }
+    Ok(Some(m))
+}
+
+/// An optional list or tuple of numbers (`None` is absent).
+fn float_seq(
+    obj: Option<&Bound<'_, PyAny>>,
+    name: &str,
+    allowed: &str,
+) -> PyResult<Option<Vec<f64>>> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(None);
+    };
+    precheck(obj, name)?;
+    let obj = if obj.hasattr("tolist")? && !obj.is_instance_of::<PyList>() {
+        obj.call_method0("tolist")?
+    } else {
+        obj.clone()
+    };
+    if !(obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>()) {
+        return Err(to_pyerr(CoreError::invalid(
+            name,
+            short_repr(&obj),
+            allowed,
+        )));
+    }
+    obj.try_iter()?
+        .enumerate()
+        .map(|(i, v)| float_arg(&v?, &format!("{name}[{i}]")))
+        .collect::<PyResult<Vec<f64>>>()
+        .map(Some)
+}
+
+/// Deepest nesting of dicts and sequences an argument may have.
+const MAX_DEPTH: usize = 16;
+/// Most dict entries and sequence items an argument may hold in all.
+const MAX_ITEMS: usize = 100_000;
+
+/// Checks an argument before conversion: nesting at most [`MAX_DEPTH`] levels, no
+/// self-reference, at most [`MAX_ITEMS`] entries, str keys, and no sets where sequences
+/// are expected. Errors are `ValueError`s naming the field path.
+fn precheck(obj: &Bound<'_, PyAny>, path: &str) -> PyResult<()> {
+    let mut stack: Vec<usize> = Vec::new();
+    let mut items = 0usize;
+    walk(obj, path, &mut stack, &mut items)
+}
+
+fn walk(
+    obj: &Bound<'_, PyAny>,
+    path: &str,
+    stack: &mut Vec<usize>,
+    items: &mut usize,
+) -> PyResult<()> {
+    let bad = |allowed: &str| to_pyerr(CoreError::invalid(cut(path, 80), short_repr(obj), allowed));
+    let is_dict = obj.is_instance_of::<PyDict>();
+    let is_seq = obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>();
+    if obj.is_instance_of::<PySet>() || obj.is_instance_of::<PyFrozenSet>() {
+        return Err(bad("a list or tuple (a set has no order)"));
+    }
+    if !is_dict && !is_seq {
+        return Ok(());
+    }
+    let id = obj.as_ptr() as usize;
+    if stack.contains(&id) {
+        return Err(bad("a value that does not contain itself"));
+    }
+    if stack.len() >= MAX_DEPTH {
+        return Err(bad(&format!(
+            "values nested at most {MAX_DEPTH} levels deep"
+        )));
+    }
+    stack.push(id);
+    if let Ok(d) = obj.cast::<PyDict>() {
+        for (k, v) in d.iter() {
+            *items += 1;
+            if *items > MAX_ITEMS {
+                return Err(bad(&format!("at most {MAX_ITEMS} entries in all")));
+            }
+            let Ok(key) = k.cast::<PyString>() else {
+                let at = if path.is_empty() {
+                    "argument name"
+                } else {
+                    path
+                };
+                return Err(to_pyerr(CoreError::invalid(
+                    cut(at, 80),
+                    format!("a key {}", short_repr(&k)),
+                    "str keys",
+                )));
+            };
+            let key = key.to_cow().map(|c| cut(&c, 40)).unwrap_or_default();
+            let sub = if path.is_empty() {
+                key
+            } else {
+                format!("{path}.{key}")
+            };
+            walk(&v, &sub, stack, items)?;
+        }
+    } else {
+        for (i, v) in obj.try_iter()?.enumerate() {
+            *items += 1;
+            if *items > MAX_ITEMS {
+                return Err(bad(&format!("at most {MAX_ITEMS} entries in all")));
+            }
+            walk(&v?, &format!("{path}[{i}]"), stack, items)?;
+        }
+    }
+    stack.pop();
+    Ok(())
 }
 
 /// An integer argument (a Python int or NumPy integer, not a bool) in `[lo, hi]`;
@@ -339,14 +483,23 @@ fn simulate<'py>(
     guidance: &str,
     derivative: &str,
     observer_gains: &str,
-    gains: Option<HashMap<String, f64>>,
-    opsmc_weights: Option<Vec<f64>>,
-    tau_limits: Option<Vec<f64>>,
-    perturbation: Option<HashMap<String, f64>>,
+    gains: Option<&Bound<'py, PyAny>>,
+    opsmc_weights: Option<&Bound<'py, PyAny>>,
+    tau_limits: Option<&Bound<'py, PyAny>>,
+    perturbation: Option<&Bound<'py, PyAny>>,
     disturbance: &str,
-    initial_state: Option<Vec<f64>>,
+    initial_state: Option<&Bound<'py, PyAny>>,
     record: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let gains = float_map(gains, "gains", "a dict of gain names to numbers")?;
+    let perturbation = float_map(
+        perturbation,
+        "perturbation",
+        "a dict of coefficient names to relative deltas",
+    )?;
+    let opsmc_weights = float_seq(opsmc_weights, "opsmc_weights", "a sequence of 3 numbers")?;
+    let tau_limits = float_seq(tau_limits, "tau_limits", "a sequence of 3 numbers")?;
+    let initial_state = float_seq(initial_state, "initial_state", "a sequence of 8 numbers")?;
     let t_final = match t_final {
         Some(t) if !t.is_none() => Some(float_arg(t, "t_final")?),
         _ => None,
@@ -426,10 +579,10 @@ fn to_config(obj: &Bound<'_, PyAny>) -> PyResult<ConfigValue> {
         }
         return Ok(ConfigValue::Seq(v));
     }
-    Err(PyTypeError::new_err(format!(
+    Err(PyValueError::new_err(format!(
         "unsupported value {} of type {}",
-        obj.repr()?,
-        obj.get_type().name()?
+        short_repr(obj),
+        type_name(obj)
     )))
 }
 
@@ -437,7 +590,7 @@ fn to_config_map(d: &Bound<'_, PyDict>) -> PyResult<ConfigMap> {
     let mut m = ConfigMap::new();
     for (k, v) in d.iter() {
         let key: String = k.extract().map_err(|_| {
-            PyTypeError::new_err(format!(
+            PyValueError::new_err(format!(
                 "keys must be str, got {}",
                 k.repr().map(|r| r.to_string()).unwrap_or_default()
             ))
@@ -454,6 +607,9 @@ struct BatchCore {
     inner: Batch,
     /// A step was interrupted (Ctrl-C) half-way: the envs must be reset before stepping.
     interrupted: bool,
+    /// Env 0's track since the last [`BatchCore::take_track`] (t, x, y, z, x_d, y_d, z_d
+    /// per decision of `step_single`), kept only while rendering asks for it.
+    track: Option<Vec<[f64; 7]>>,
 }
 
 /// Estimated cost of resetting or creating one env, in RK4 steps (see [`LONG_CALL`]).
@@ -478,12 +634,6 @@ struct StepResult {
     /// Time of the new sample [s].
     #[pyo3(get)]
     t: f64,
-    /// Vehicle position (x, y, z) at `t` [m].
-    #[pyo3(get)]
-    position: (f64, f64, f64),
-    /// Reference position p_d at `t` [m].
-    #[pyo3(get)]
-    reference: (f64, f64, f64),
     info: StepInfo,
 }
 
@@ -583,6 +733,7 @@ impl BatchCore {
             Some(t) => int_arg(t, "num_threads", 1, 1024)? as usize,
             None => 1,
         };
+        precheck(config.as_any(), "")?;
         let map = to_config_map(config)?;
         let extra: Vec<&str> = extra_args.iter().map(|s| s.as_str()).collect();
         let mode = ActionMode::parse(mode).map_err(to_pyerr)?;
@@ -599,6 +750,7 @@ impl BatchCore {
         Ok(BatchCore {
             inner,
             interrupted: false,
+            track: None,
         })
     }
 
@@ -660,7 +812,10 @@ impl BatchCore {
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let extra: Vec<&str> = extra_options.iter().map(|s| s.as_str()).collect();
         let opts = match options {
-            Some(d) => ResetOptions::from_map(&to_config_map(d)?, &extra).map_err(to_pyerr)?,
+            Some(d) => {
+                precheck(d.as_any(), "")?;
+                ResetOptions::from_map(&to_config_map(d)?, &extra).map_err(to_pyerr)?
+            }
             None => ResetOptions::default(),
         };
         let seeds: Option<Vec<u64>> = match seeds {
@@ -777,19 +932,34 @@ impl BatchCore {
             let e = inner.env(0);
             let x = e.closed_loop().state();
             let p = e.evaluation().sample.reference.p;
-            Ok((obs, out[0].info, (x[0], x[1], x[2]), (p[0], p[1], p[2])))
+            let row = [out[0].info.t, x[0], x[1], x[2], p[0], p[1], p[2]];
+            Ok((obs, out[0].info, row))
         });
-        let (obs, info, position, reference) = self.note_interrupt(py, r)?;
+        let (obs, info, row) = self.note_interrupt(py, r)?;
+        if let Some(track) = &mut self.track {
+            track.push(row);
+        }
         Ok(StepResult {
             obs: PyArray1::from_vec(py, obs).unbind(),
             reward: info.reward,
             terminated: info.terminated,
             truncated: info.truncated,
             t: info.t,
-            position,
-            reference,
             info,
         })
+    }
+
+    /// Starts (`true`, emptying it) or stops keeping env 0's track in `step_single`.
+    fn keep_track(&mut self, on: bool) {
+        self.track = on.then(Vec::new);
+    }
+
+    /// Env 0's track since the last call, (k, 7) float64: t, x, y, z, x_d, y_d, z_d per
+    /// `step_single` (empty when not kept); the kept track is emptied.
+    fn take_track<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let rows = self.track.as_mut().map(std::mem::take).unwrap_or_default();
+        let k = rows.len();
+        PyArray1::from_vec(py, rows.concat()).reshape([k, 7])
     }
 
     /// Plant state, time, sample index and the current sample's errors, references and
@@ -841,6 +1011,7 @@ impl BatchCore {
         Ok(BatchCore {
             inner,
             interrupted: false,
+            track: None,
         })
     }
 }

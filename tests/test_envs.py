@@ -644,8 +644,8 @@ BAD_OPTIONS: list[tuple[dict[Any, Any], type[Exception], str]] = [
     ({"initial_state": [0.0] * 9}, ValueError, "initial_state"),
     ({"initial_state": [0.0] * 4 + [float("nan")] + [0.0] * 3}, ValueError, "initial_state"),
     ({"initial_state": "origin"}, ValueError, "initial_state"),
-    ({"path": object()}, TypeError, "unsupported"),
-    ({1: 2}, TypeError, "str"),
+    ({"path": object()}, ValueError, "unsupported"),
+    ({1: 2}, ValueError, "str"),
 ]
 
 

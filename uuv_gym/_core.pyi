@@ -164,6 +164,10 @@ class BatchCore:
         """Steps every env: (obs, reward, terminated, truncated, info arrays)."""
     def step_single(self, action: NDArray[np.float32]) -> StepResult:
         """Steps a batch of one."""
+    def keep_track(self, on: bool) -> None:
+        """Starts (emptying it) or stops keeping env 0's track in :meth:`step_single`."""
+    def take_track(self) -> NDArray[np.float64]:
+        """Env 0's track since the last call, (k, 7): t, x, y, z, x_d, y_d, z_d."""
     def env_state(self, i: int) -> dict[str, Any]:
         """State, time and the current sample's quantities of env ``i``."""
     def to_bytes(self) -> bytes:
@@ -191,12 +195,6 @@ class StepResult:
     @property
     def t(self) -> float:
         """Time of the new sample [s]."""
-    @property
-    def position(self) -> tuple[float, float, float]:
-        """Vehicle position (x, y, z) at ``t`` [m]."""
-    @property
-    def reference(self) -> tuple[float, float, float]:
-        """Reference position p_d at ``t`` [m]."""
     @property
     def info(self) -> dict[str, Any]:
         """Reward terms, ``t``, ``xe``, ``ye``, ``ze``, ``diverged`` and ``metrics``

@@ -260,7 +260,7 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
     }
     #: Action mode of the class.
     mode: ClassVar[str] = "residual"
-    _transient: ClassVar[tuple[str, ...]] = ("_human", "_pending")
+    _transient: ClassVar[tuple[str, ...]] = ("_human",)
 
     def __init__(self, render_mode: Optional[str] = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -280,8 +280,6 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         )
         self._act_shape: tuple[int, ...] = (self._core.act_dim,)
         self._canvas: Optional[TrackCanvas] = None
-        # Step results since the last frame (their positions feed the canvas).
-        self._pending: list[_core.StepResult] = []
         self._human: Any = None
         self._closed = False
 
@@ -326,8 +324,9 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
             "diverged": st["diverged"],
         }
         if self.render_mode is not None:
+            # The core keeps the track (positions per step) until a frame is drawn.
+            self._core.keep_track(True)
             self._canvas = TrackCanvas()
-            self._pending.clear()
             self._record(st)
             if self.render_mode == "human":
                 self.render()
@@ -360,11 +359,8 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         a = check_action(action, self._act_shape)
         res = self._core.step_single(a)
         info = res.info
-        if self.render_mode is not None:
-            # Only the positions are kept; the canvas takes them when a frame is drawn.
-            self._pending.append(res)
-            if self.render_mode == "human":
-                self.render()
+        if self.render_mode == "human":
+            self.render()
         return res.obs, res.reward, res.terminated, res.truncated, info
 
     def render(self) -> Optional[NDArray[np.uint8]]:  # type: ignore[override]
@@ -416,16 +412,16 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         super().__setstate__(state)
-        self._pending = []
+        if self._core is not None and self.render_mode is not None:
+            self._core.keep_track(True)
 
     # -- helpers -----------------------------------------------------------------------------
 
     def _flush(self) -> None:
-        """Hands the positions of the steps since the last frame to the canvas."""
-        if self._canvas is not None:
-            for r in self._pending:
-                self._canvas.add(r.t, r.position, r.reference)
-        self._pending.clear()
+        """Hands the core's track since the last frame to the canvas."""
+        if self._canvas is not None and self._core is not None:
+            for row in self._core.take_track():
+                self._canvas.add(row[0], row[1:4], row[4:7])
 
     def _record(self, st: dict[str, Any]) -> None:
         if self._canvas is not None:

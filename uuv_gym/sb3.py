@@ -173,7 +173,7 @@ class TrackVecEnv(CorePickle, VecEnv):
             mode,
             n,
             dict(kwargs),
-            fresh_seed() % (_SEED_LIMIT - n) if seed is None else seed,
+            fresh_seed() % max(1, _SEED_LIMIT - n) if seed is None else seed,
             num_threads,
             True,
             extra_args=list(SB3_ARGS),

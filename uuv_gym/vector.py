@@ -203,8 +203,11 @@ check_actions = check_action
 
 
 def check_num_envs(value: Any, name: str) -> int:
-    """``value`` as an env count >= 1; ``ValueError`` naming ``name`` otherwise."""
+    """``value`` as an env count >= 1; ``ValueError`` naming ``name`` otherwise (the
+    core checks the upper limit)."""
     try:
+        if isinstance(value, bool):
+            raise TypeError
         n = operator.index(value)
     except TypeError:
         raise ValueError(
@@ -322,18 +325,6 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
         **kwargs: Any,
     ) -> None:
         n = check_num_envs(num_envs, "num_envs")
-        try:
-            threads = operator.index(num_threads)
-        except TypeError:
-            raise ValueError(
-                f"invalid num_threads: got {num_threads!r}; allowed: an integer from 1 "
-                "to 1024"
-            ) from None
-        if not 1 <= threads <= 1024:
-            raise ValueError(
-                f"invalid num_threads: got {threads}; allowed: an integer from 1 to "
-                "1024"
-            )
         modes = TrackEnv.metadata["render_modes"]
         if render_mode is not None and render_mode not in modes:
             raise ValueError(
@@ -342,19 +333,20 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
             )
         self.autoreset_mode = _parse_autoreset(autoreset_mode)
         self.num_envs = n
-        self.num_threads = threads
         self.render_mode = render_mode
         self._kwargs: dict[str, Any] = dict(kwargs)
         self._core: Optional[_core.BatchCore] = _core.BatchCore(
             self.mode,
             n,
             dict(kwargs),
-            fresh_seed() % (_SEED_LIMIT - n),
-            threads,
+            fresh_seed() % max(1, _SEED_LIMIT - n),
+            num_threads,
             self.autoreset_mode == AutoresetMode.SAME_STEP,
             extra_args=list(VECTOR_ARGS),
         )
         core = self._core
+        #: Threads the core steps on (validated by the core).
+        self.num_threads = int(num_threads)
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         low, high = core.obs_bounds()
         self.single_observation_space = spaces.Box(low=low, high=high, dtype=np.float32)

@@ -1,0 +1,346 @@
+"""Regression tests of the binding's findings in issue 7: crashes, wrong exception types,
+uninterruptible calls and front-end gaps. Crash cases run in a subprocess, so a segfault
+or an abort fails the test instead of killing pytest."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import uuv_gym
+from uuv_gym import _core, envs, vector
+
+ROOT = Path(__file__).resolve().parent.parent
+IDS = list(envs.ENV_IDS)
+
+
+def run_isolated(code: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    """Runs ``code`` in a fresh interpreter importing this checkout's uuv_gym."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+# -- crashes -------------------------------------------------------------------------
+
+
+def test_self_referencing_gains_is_value_error_not_a_crash() -> None:
+    p = run_isolated(
+        """
+        import uuv_gym
+        d = {}
+        d["k_u"] = d
+        try:
+            uuv_gym.simulate("paper-line", "smc", t_final=1.0, gains=d)
+        except ValueError as e:
+            assert "gains" in str(e), e
+            print("OK")
+        """
+    )
+    assert p.returncode == 0 and "OK" in p.stdout, p.stderr
+
+
+def test_self_referencing_reset_option_is_value_error_not_a_crash() -> None:
+    p = run_isolated(
+        """
+        import gymnasium as gym, uuv_gym
+        d = {}
+        d["k_u"] = d
+        v = gym.make_vec("uuv_gym/TrackResidual-v0", num_envs=2)
+        for opts in ({"path": d}, {"path": [d]}):
+            try:
+                v.reset(options=opts)
+            except ValueError as e:
+                assert "path" in str(e), e
+            else:
+                raise AssertionError("accepted a self-referencing option")
+        try:
+            gym.make("uuv_gym/TrackGains-v0", gains=d)
+        except ValueError as e:
+            assert "gains" in str(e), e
+        print("OK")
+        """
+    )
+    assert p.returncode == 0 and "OK" in p.stdout, p.stderr
+
+
+def test_deeply_nested_env_kwargs_is_value_error() -> None:
+    deep: Any = "line"
+    for _ in range(10_000):
+        deep = [deep]
+    with pytest.raises(ValueError, match="nested"):
+        envs.TrackResidualEnv(path=deep)
+    with pytest.raises(ValueError, match="nested"):
+        uuv_gym.simulate("paper-line", "smc", t_final=1.0, tau_limits=deep)
+
+
+def test_huge_num_envs_is_value_error() -> None:
+    for n in (2**64, 2**100):
+        with pytest.raises(ValueError, match="num_envs"):
+            gym.make_vec("uuv_gym/TrackResidual-v0", num_envs=n)
+    with pytest.raises(ValueError, match="num_envs"):
+        vector.TrackResidualVectorEnv(True)
+
+
+# -- exception types -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"gains": [1.0]}, "gains"),
+        ({"tau_limits": 5.0}, "tau_limits"),
+        ({"opsmc_weights": "abc"}, "opsmc_weights"),
+        ({"initial_state": {1, 2, 3, 4, 5, 6, 7, 8}}, "initial_state"),
+        ({"n_sub": 2**70}, "n_sub"),
+        ({"n_sub": True}, "n_sub"),
+        ({"dt": 10**400}, "dt"),
+        ({"dt": True}, "dt"),
+        ({"t_final": "long"}, "t_final"),
+        ({"gains": {"k_u": True}}, "gains.k_u"),
+        ({"perturbation": {"W": 10**400}}, "perturbation.W"),
+    ],
+)
+def test_simulate_errors_name_the_argument(kwargs: dict[str, Any], name: str) -> None:
+    with pytest.raises(ValueError) as e:
+        uuv_gym.simulate("paper-line", "smc", **{"t_final": 1.0, **kwargs})
+    assert name in str(e.value)
+    assert len(str(e.value)) < 400
+
+
+def test_messages_never_echo_megabytes() -> None:
+    big = list(range(1_000_00))
+    with pytest.raises(ValueError) as e:
+        uuv_gym.simulate("paper-line", "smc", t_final=1.0, tau_limits=big)
+    assert "tau_limits" in str(e.value) and len(str(e.value)) < 400
+
+
+def test_internal_error_is_a_runtime_error() -> None:
+    assert issubclass(_core.InternalError, RuntimeError)
+    assert not issubclass(_core.InternalError, BaseException) or issubclass(
+        _core.InternalError, Exception
+    )
+
+
+def test_corrupted_state_never_panics_into_python() -> None:
+    env = envs.TrackResidualEnv(scenario="paper-line")
+    env.reset(seed=0)
+    data = bytearray(env._core.to_bytes())
+    rng = np.random.default_rng(0)
+    for trial in range(40):
+        bad = bytearray(data)
+        if trial % 4 == 0:
+            bad = bad[: rng.integers(0, len(bad))]
+        else:
+            for j in rng.integers(0, len(bad), size=1 + trial % 7):
+                bad[j] = (bad[j] + 1 + int(rng.integers(0, 255))) % 256
+        try:
+            core = _core.BatchCore.from_bytes(bytes(bad))
+        except ValueError:
+            continue
+        # A state that loads must step without anything but ValueError / InternalError.
+        for _ in range(3):
+            try:
+                r = core.step_single(np.zeros(core.act_dim, np.float32))
+            except (ValueError, _core.InternalError):
+                break
+            assert np.isfinite(r.obs).all()
+
+
+# -- interruptibility ----------------------------------------------------------------
+
+
+def assert_interruptible(call: Callable[[], Any], delay: float = 0.3) -> None:
+    """Sends SIGINT to the main thread ``delay`` s into ``call`` and checks that
+    ``KeyboardInterrupt`` arrives within 0.5 s of it."""
+    assert threading.current_thread() is threading.main_thread()
+    main = threading.main_thread().ident
+    assert main is not None
+    sent: list[float] = []
+
+    def fire() -> None:
+        sent.append(time.perf_counter())
+        signal.pthread_kill(main, signal.SIGINT)
+
+    timer = threading.Timer(delay, fire)
+    returned = False
+    start = time.perf_counter()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            call()
+            returned = True
+            time.sleep(5)  # let the signal arrive, then fail below
+    finally:
+        timer.cancel()
+    end = time.perf_counter()
+    assert sent and not returned, "the call ended before the signal"
+    assert end - sent[0] < 0.5, f"KeyboardInterrupt {end - sent[0]:.3f} s after SIGINT"
+    assert end - start > delay * 0.9
+
+
+def test_ctrl_c_stops_long_simulate() -> None:
+    assert_interruptible(
+        lambda: uuv_gym.simulate("paper-line", "opsmc_do", t_final=3000.0, n_sub=20_000)
+    )
+
+
+def test_ctrl_c_stops_simulate_with_huge_n_sub() -> None:
+    assert_interruptible(
+        lambda: uuv_gym.simulate("paper-curve", "smc", t_final=3000.0, n_sub=1_000_000)
+    )
+
+
+def test_ctrl_c_stops_single_env_step_and_requires_reset() -> None:
+    env = envs.TrackResidualEnv(decision_period=1e5, scenario="paper-line")
+    env.reset(seed=0)
+    zero = np.zeros(3, np.float32)
+    assert_interruptible(lambda: env.step(zero))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(zero)
+    env.reset(seed=0)
+    assert not env._core.interrupted
+
+
+def test_ctrl_c_stops_vector_step() -> None:
+    env = vector.TrackResidualVectorEnv(
+        4, num_threads=2, decision_period=3e4, n_sub=4, scenario="paper-line"
+    )
+    env.reset(seed=0)
+    assert_interruptible(lambda: env.step(np.zeros((4, 3), np.float32)))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros((4, 3), np.float32))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.reset(options={"reset_mask": np.array([True, False, False, False])})
+    env.reset(seed=1)
+
+
+def test_single_env_step_releases_the_gil() -> None:
+    env = envs.TrackResidualEnv(decision_period=5000.0, scenario="paper-line")
+    env.reset(seed=0)
+    ticks = []
+    stop = threading.Event()
+
+    def count() -> None:
+        while not stop.is_set():
+            ticks.append(1)
+            time.sleep(0.001)
+
+    t = threading.Thread(target=count)
+    t.start()
+    time.sleep(0.01)
+    before = len(ticks)
+    start = time.perf_counter()
+    env.step(np.zeros(3, np.float32))
+    took = time.perf_counter() - start
+    after = len(ticks)
+    stop.set()
+    t.join()
+    assert took > 0.02
+    assert after - before >= 5, (after - before, took)
+
+
+# -- front ends ----------------------------------------------------------------------
+
+
+def test_stepping_after_close_raises_in_every_front_end() -> None:
+    from uuv_gym.sb3 import make_vec_env
+
+    single = gym.make(IDS[0])
+    single.reset(seed=0)
+    single.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        single.step(np.zeros(3, np.float32))
+    with pytest.raises(RuntimeError, match="closed"):
+        single.reset()
+    vec = gym.make_vec(IDS[1], num_envs=2)
+    vec.reset(seed=0)
+    vec.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        vec.step(np.zeros((2, 9), np.float32))
+    sb = make_vec_env(IDS[2], 2)
+    sb.reset()
+    sb.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        sb.step(np.zeros((2, 3), np.float32))
+    with pytest.raises(RuntimeError, match="closed"):
+        sb.reset()
+
+
+def test_sb3_failed_options_are_not_kept() -> None:
+    from uuv_gym.sb3 import make_vec_env
+
+    env = make_vec_env(IDS[0], 2, seed=0)
+    env.set_options({"path": "no-such-family"})
+    with pytest.raises(ValueError, match="path"):
+        env.reset()
+    obs = env.reset()  # the bad options were dropped
+    assert obs.shape == (2, env.observation_space.shape[0])  # type: ignore[index]
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_metrics_at_time_limit_truncation(env_id: str) -> None:
+    env = gym.make(env_id, max_episode_steps=3)
+    env.reset(seed=0)
+    act = np.zeros(env.action_space.shape, np.float32)  # type: ignore[arg-type]
+    for _ in range(3):
+        _, _, terminated, truncated, info = env.step(act)
+    assert truncated or terminated
+    assert set(info["metrics"]) == set(uuv_gym.METRIC_KEYS)
+    assert all(np.isfinite(v) for v in info["metrics"].values())
+
+
+def test_render_data_recorded_only_when_drawn() -> None:
+    env = envs.TrackResidualEnv(render_mode="rgb_array", scenario="paper-line")
+    env.reset(seed=0)
+    zero = np.zeros(3, np.float32)
+    for _ in range(5):
+        env.step(zero)
+    assert env._canvas is not None and len(env._canvas._t) == 1
+    frame = env.render()
+    assert frame is not None and frame.ndim == 3
+    assert len(env._canvas._t) == 6
+    for _ in range(2):
+        env.step(zero)
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone._canvas is not None and len(clone._canvas._t) == 8
+    clone.step(zero)
+    assert clone.render() is not None and len(clone._canvas._t) == 9
+
+
+def test_rgb_array_step_costs_the_same_as_none() -> None:
+    def per_step(mode: Any) -> float:
+        env = envs.TrackResidualEnv(render_mode=mode)
+        env.reset(seed=0)
+        zero = np.zeros(3, np.float32)
+        best = float("inf")
+        for _ in range(5):
+            start = time.perf_counter()
+            for _ in range(400):
+                _, _, te, tr, _ = env.step(zero)
+                if te or tr:
+                    env.reset()
+            best = min(best, time.perf_counter() - start)
+        return best
+
+    none, rgb = per_step(None), per_step("rgb_array")
+    assert rgb < 1.25 * none, (rgb, none)
