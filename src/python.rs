@@ -174,6 +174,17 @@ fn cut(s: &str, n: usize) -> String {
     }
 }
 
+/// An optional str argument (`None` gives `default`).
+fn str_arg(obj: Option<&Bound<'_, PyAny>>, name: &str, default: &str) -> PyResult<String> {
+    match obj.filter(|o| !o.is_none()) {
+        None => Ok(default.to_string()),
+        Some(o) => match o.cast::<PyString>() {
+            Ok(s) => Ok(s.to_cow()?.into_owned()),
+            Err(_) => Err(to_pyerr(CoreError::invalid(name, short_repr(o), "a str"))),
+        },
+    }
+}
+
 /// An optional dict of str to numbers (`None` is absent).
 fn float_map(
     obj: Option<&Bound<'_, PyAny>>,
@@ -469,28 +480,34 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, 
 
 /// Runs one closed loop and returns its recorded arrays and metrics as a dict.
 #[pyfunction]
-#[pyo3(signature = (scenario, controller, t_final=None, dt=None, n_sub=None, guidance="ppg",
-    derivative="filter", observer_gains="default", gains=None, opsmc_weights=None,
-    tau_limits=None, perturbation=None, disturbance="paper", initial_state=None, record=true))]
+#[pyo3(signature = (scenario, controller, t_final=None, dt=None, n_sub=None, guidance=None,
+    derivative=None, observer_gains=None, gains=None, opsmc_weights=None,
+    tau_limits=None, perturbation=None, disturbance=None, initial_state=None, record=true))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
     py: Python<'py>,
-    scenario: &str,
-    controller: &str,
+    scenario: &Bound<'py, PyAny>,
+    controller: &Bound<'py, PyAny>,
     t_final: Option<&Bound<'py, PyAny>>,
     dt: Option<&Bound<'py, PyAny>>,
     n_sub: Option<&Bound<'py, PyAny>>,
-    guidance: &str,
-    derivative: &str,
-    observer_gains: &str,
+    guidance: Option<&Bound<'py, PyAny>>,
+    derivative: Option<&Bound<'py, PyAny>>,
+    observer_gains: Option<&Bound<'py, PyAny>>,
     gains: Option<&Bound<'py, PyAny>>,
     opsmc_weights: Option<&Bound<'py, PyAny>>,
     tau_limits: Option<&Bound<'py, PyAny>>,
     perturbation: Option<&Bound<'py, PyAny>>,
-    disturbance: &str,
+    disturbance: Option<&Bound<'py, PyAny>>,
     initial_state: Option<&Bound<'py, PyAny>>,
     record: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let scenario = str_arg(Some(scenario), "scenario", "")?;
+    let controller = str_arg(Some(controller), "controller", "")?;
+    let guidance = str_arg(guidance, "guidance", "ppg")?;
+    let derivative = str_arg(derivative, "derivative", "filter")?;
+    let observer_gains = str_arg(observer_gains, "observer_gains", "default")?;
+    let disturbance = str_arg(disturbance, "disturbance", "paper")?;
     let gains = float_map(gains, "gains", "a dict of gain names to numbers")?;
     let perturbation = float_map(
         perturbation,
@@ -513,19 +530,19 @@ fn simulate<'py>(
         _ => 2,
     };
     let (cfg, t_final) = build_config(
-        scenario,
-        controller,
+        &scenario,
+        &controller,
         t_final,
         dt,
         n_sub,
-        guidance,
-        derivative,
-        observer_gains,
+        &guidance,
+        &derivative,
+        &observer_gains,
         gains,
         opsmc_weights,
         tau_limits,
         perturbation,
-        disturbance,
+        &disturbance,
         initial_state,
     )
     .map_err(to_pyerr)?;
@@ -546,7 +563,7 @@ fn paper_gains(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 
 /// Converts a Python value (None, bool, int, float, str, dict with str keys, sequence,
 /// NumPy array or scalar) into a core configuration value.
-fn to_config(obj: &Bound<'_, PyAny>) -> PyResult<ConfigValue> {
+fn to_config(obj: &Bound<'_, PyAny>, path: &str) -> PyResult<ConfigValue> {
     if obj.is_none() {
         return Ok(ConfigValue::Null);
     }
@@ -554,7 +571,14 @@ fn to_config(obj: &Bound<'_, PyAny>) -> PyResult<ConfigValue> {
         return Ok(ConfigValue::Bool(b.is_true()));
     }
     if obj.is_instance_of::<PyInt>() {
-        return Ok(ConfigValue::Int(obj.extract::<i64>()?));
+        return match obj.extract::<i64>() {
+            Ok(v) => Ok(ConfigValue::Int(v)),
+            Err(_) => Err(to_pyerr(CoreError::invalid(
+                path,
+                short_repr(obj),
+                "an integer from -2**63 to 2**63 - 1",
+            ))),
+        };
     }
     if obj.is_instance_of::<PyFloat>() {
         return Ok(ConfigValue::Float(obj.extract::<f64>()?));
@@ -563,30 +587,30 @@ fn to_config(obj: &Bound<'_, PyAny>) -> PyResult<ConfigValue> {
         return Ok(ConfigValue::Str(s.to_str()?.to_owned()));
     }
     if let Ok(d) = obj.cast::<PyDict>() {
-        return Ok(ConfigValue::Map(to_config_map(d)?));
+        return Ok(ConfigValue::Map(to_config_map(d, path)?));
     }
     if obj.hasattr("tolist")? {
         // NumPy arrays and scalars.
         let l = obj.call_method0("tolist")?;
         if !l.is(obj) {
-            return to_config(&l);
+            return to_config(&l, path);
         }
     }
     if let Ok(it) = obj.try_iter() {
         let mut v = Vec::new();
         for x in it {
-            v.push(to_config(&x?)?);
+            v.push(to_config(&x?, path)?);
         }
         return Ok(ConfigValue::Seq(v));
     }
     Err(PyValueError::new_err(format!(
-        "unsupported value {} of type {}",
+        "invalid {path}: got unsupported value {} of type {}",
         short_repr(obj),
         type_name(obj)
     )))
 }
 
-fn to_config_map(d: &Bound<'_, PyDict>) -> PyResult<ConfigMap> {
+fn to_config_map(d: &Bound<'_, PyDict>, path: &str) -> PyResult<ConfigMap> {
     let mut m = ConfigMap::new();
     for (k, v) in d.iter() {
         let key: String = k.extract().map_err(|_| {
@@ -595,7 +619,12 @@ fn to_config_map(d: &Bound<'_, PyDict>) -> PyResult<ConfigMap> {
                 k.repr().map(|r| r.to_string()).unwrap_or_default()
             ))
         })?;
-        m.insert(key, to_config(&v)?);
+        let sub = if path.is_empty() {
+            key.clone()
+        } else {
+            format!("{path}.{key}")
+        };
+        m.insert(key, to_config(&v, &sub)?);
     }
     Ok(m)
 }
@@ -734,7 +763,7 @@ impl BatchCore {
             None => 1,
         };
         precheck(config.as_any(), "")?;
-        let map = to_config_map(config)?;
+        let map = to_config_map(config, "")?;
         let extra: Vec<&str> = extra_args.iter().map(|s| s.as_str()).collect();
         let mode = ActionMode::parse(mode).map_err(to_pyerr)?;
         let params = EnvParams::from_map(mode, &map, &extra).map_err(to_pyerr)?;
@@ -814,7 +843,7 @@ impl BatchCore {
         let opts = match options {
             Some(d) => {
                 precheck(d.as_any(), "")?;
-                ResetOptions::from_map(&to_config_map(d)?, &extra).map_err(to_pyerr)?
+                ResetOptions::from_map(&to_config_map(d, "")?, &extra).map_err(to_pyerr)?
             }
             None => ResetOptions::default(),
         };
