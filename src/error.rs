@@ -19,6 +19,14 @@ pub enum CoreError {
         /// What is allowed.
         allowed: String,
     },
+    /// A configuration has the wrong shape (unknown name, wrong type, missing field),
+    /// found while deserialising it.
+    Config {
+        /// Field path (`path.speed`, `group[1].env.perturbation`).
+        path: String,
+        /// What is wrong (values cut to about 80 characters).
+        message: String,
+    },
     /// An array has the wrong shape.
     Shape {
         /// Name of the argument.
@@ -38,10 +46,98 @@ impl CoreError {
         allowed: impl Into<String>,
     ) -> Self {
         CoreError::InvalidParameter {
-            name: name.into(),
-            value: value.to_string(),
+            name: cut(&name.into()),
+            value: cut(&value.to_string()),
             allowed: allowed.into(),
         }
+    }
+
+    /// Shorthand for [`CoreError::Config`]; quoted values in `message` are cut.
+    pub fn config(path: impl Into<String>, message: impl Into<String>) -> Self {
+        CoreError::Config {
+            path: cut(&path.into()),
+            message: cut_quoted(&message.into()),
+        }
+    }
+
+    /// The same error with `prefix` before its field path (e.g. `group[1].env.`).
+    pub fn prefixed(self, prefix: &str) -> Self {
+        match self {
+            CoreError::InvalidParameter {
+                name,
+                value,
+                allowed,
+            } => CoreError::InvalidParameter {
+                name: format!("{prefix}{name}"),
+                value,
+                allowed,
+            },
+            CoreError::Config { path, message } => CoreError::Config {
+                path: format!("{prefix}{path}"),
+                message,
+            },
+            e => e,
+        }
+    }
+}
+
+/// Longest rendering of a value in a message.
+pub const MAX_VALUE_CHARS: usize = 80;
+
+/// `s` cut to [`MAX_VALUE_CHARS`] characters (with "...").
+pub fn cut(s: &str) -> String {
+    if s.chars().count() <= MAX_VALUE_CHARS {
+        s.to_string()
+    } else {
+        let mut t: String = s.chars().take(MAX_VALUE_CHARS - 3).collect();
+        t.push_str("...");
+        t
+    }
+}
+
+/// `msg` with every quoted (backticks or double quotes) part cut to [`MAX_VALUE_CHARS`].
+pub fn cut_quoted(msg: &str) -> String {
+    let mut out = String::new();
+    let mut quote: Option<char> = None;
+    let mut part = String::new();
+    for c in msg.chars() {
+        match quote {
+            Some(q) if c == q => {
+                out.push_str(&cut(&part));
+                out.push(c);
+                part.clear();
+                quote = None;
+            }
+            Some(_) => part.push(c),
+            None => {
+                out.push(c);
+                if c == '`' || c == '"' {
+                    quote = Some(c);
+                }
+            }
+        }
+    }
+    out.push_str(&cut(&part));
+    cut_long(&out)
+}
+
+fn cut_long(s: &str) -> String {
+    // A message never exceeds a few hundred characters plus its allowed names.
+    if s.chars().count() > 2000 {
+        let mut t: String = s.chars().take(1997).collect();
+        t.push_str("...");
+        t
+    } else {
+        s.to_string()
+    }
+}
+
+/// A number for a message: plain, or in exponent form when very large or small.
+pub fn fmt_num(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && (x.abs() >= 1e7 || x.abs() < 1e-4) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
     }
 }
 
@@ -53,6 +149,7 @@ impl fmt::Display for CoreError {
                 value,
                 allowed,
             } => write!(f, "invalid {name}: got {value}; allowed: {allowed}"),
+            CoreError::Config { path, message } => write!(f, "invalid {path}: {message}"),
             CoreError::Shape {
                 name,
                 expected,

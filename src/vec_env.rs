@@ -7,7 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::{Env, EnvParams, ResetOptions, StepInfo};
+use crate::env::{Env, EnvParams, ResetPlan, StepInfo};
 use crate::error::{CoreError, Result};
 
 /// When a finished episode is reset.
@@ -73,14 +73,13 @@ impl Batch {
         autoreset: Autoreset,
         num_threads: usize,
     ) -> Result<Self> {
-        if n == 0 {
-            return Err(CoreError::invalid("num_envs", n, "an integer >= 1"));
-        }
-        if num_threads == 0 || num_threads > 1024 {
+        // Rejected before anything is allocated, with the estimated memory.
+        crate::config::check_num_envs("num_envs", u64::try_from(n).unwrap_or(u64::MAX))?;
+        if num_threads == 0 || num_threads as u64 > crate::config::MAX_THREADS {
             return Err(CoreError::invalid(
                 "num_threads",
                 num_threads,
-                "an integer from 1 to 1024",
+                format!("an integer from 1 to {}", crate::config::MAX_THREADS),
             ));
         }
         let envs = (0..n)
@@ -158,7 +157,7 @@ impl Batch {
         &mut self,
         seeds: Option<&[u64]>,
         mask: Option<&[bool]>,
-        options: &ResetOptions,
+        options: &ResetPlan,
         obs: &mut [f32],
     ) -> Result<()> {
         let n = self.envs.len();
@@ -255,7 +254,7 @@ impl Batch {
                 .zip(final_obs.chunks_mut(d))
                 .zip(out.iter_mut())
             {
-                step_one(&params, autoreset, env, needs, act, o, fo, res);
+                step_one(&params, autoreset, env, needs, act, o, fo, res)?;
             }
             return Ok(());
         }
@@ -276,7 +275,7 @@ impl Batch {
             .zip(final_obs.chunks_mut(chunk * d))
             .zip(out.chunks_mut(chunk));
         let first = parts.next();
-        let run = move |(((((envs, needs), act), o), fo), res): Part<'_>| {
+        let run = move |(((((envs, needs), act), o), fo), res): Part<'_>| -> Result<()> {
             for (((((env, nr), ac), ob), fob), r) in envs
                 .iter_mut()
                 .zip(needs.iter_mut())
@@ -285,37 +284,129 @@ impl Batch {
                 .zip(fo.chunks_mut(d))
                 .zip(res.iter_mut())
             {
-                step_one(&params, autoreset, env, nr, ac, ob, fob, r);
+                step_one(&params, autoreset, env, nr, ac, ob, fob, r)?;
             }
+            Ok(())
         };
+        // The first error of any chunk (an autoreset that failed) is returned.
+        let error = std::sync::Mutex::new(None);
         pool.in_place_scope(|scope| {
             for part in parts {
-                scope.spawn(move |_| run(part));
+                let error = &error;
+                scope.spawn(move |_| {
+                    if let Err(e) = run(part) {
+                        if let Ok(mut g) = error.lock() {
+                            g.get_or_insert(e);
+                        }
+                    }
+                });
             }
             if let Some(part) = first {
-                run(part);
+                if let Err(e) = run(part) {
+                    if let Ok(mut g) = error.lock() {
+                        g.get_or_insert(e);
+                    }
+                }
             }
         });
-        Ok(())
+        match error.into_inner() {
+            Ok(Some(e)) => Err(e),
+            _ => Ok(()),
+        }
     }
 
-    /// Serialises the whole batch (parameters, every env's state and generator).
+    /// Serialises the whole batch (parameters, every env's state and generator):
+    /// [`STATE_MAGIC`], the format version [`STATE_VERSION`] (u32, little endian), the
+    /// postcard payload, and an FNV-1a 64 checksum of everything before it (u64, little
+    /// endian).
     pub fn to_bytes(&self) -> Vec<u8> {
-        postcard::to_stdvec(self).unwrap_or_default()
+        let mut out = STATE_MAGIC.to_vec();
+        out.extend_from_slice(&STATE_VERSION.to_le_bytes());
+        // Serialising plain data into a Vec cannot fail.
+        out.extend(postcard::to_stdvec(self).unwrap_or_default());
+        let sum = fnv1a(&out);
+        out.extend_from_slice(&sum.to_le_bytes());
+        out
     }
 
-    /// Restores a batch from [`Batch::to_bytes`].
+    /// Restores a batch from [`Batch::to_bytes`]: checks the header, the version and the
+    /// checksum, decodes, then checks the invariants (lengths, env count, finite states,
+    /// parameters) before the batch can be used. Corrupted input is an error, never a
+    /// panic.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        let mut b: Batch = postcard::from_bytes(bytes).map_err(|e| {
+        let bad = |why: &str| {
             CoreError::invalid(
                 "state",
                 format!("{} bytes", bytes.len()),
-                format!("bytes from the same uuv-gym version ({e})"),
+                format!("bytes from Batch.to_bytes of this uuv-gym version ({why})"),
             )
-        })?;
+        };
+        let head = STATE_MAGIC.len() + 4;
+        if bytes.len() < head + 8 || bytes[..STATE_MAGIC.len()] != STATE_MAGIC[..] {
+            return Err(bad("no uuv-gym state header"));
+        }
+        let mut v = [0u8; 4];
+        v.copy_from_slice(&bytes[STATE_MAGIC.len()..head]);
+        let version = u32::from_le_bytes(v);
+        if version != STATE_VERSION {
+            return Err(bad(&format!(
+                "format version {version}, this build reads {STATE_VERSION}"
+            )));
+        }
+        let (body, tail) = bytes.split_at(bytes.len() - 8);
+        let mut c = [0u8; 8];
+        c.copy_from_slice(tail);
+        if u64::from_le_bytes(c) != fnv1a(body) {
+            return Err(bad("checksum mismatch: corrupted or truncated"));
+        }
+        let mut b: Batch =
+            postcard::from_bytes(&body[head..]).map_err(|e| bad(&format!("undecodable: {e}")))?;
+        b.check().map_err(|why| bad(&why))?;
         b.ensure_pool();
         Ok(b)
     }
+
+    /// The invariants of a loaded batch.
+    fn check(&self) -> std::result::Result<(), String> {
+        let n = self.envs.len();
+        if n == 0 || n as u64 > crate::config::MAX_ENVS || self.needs_reset.len() != n {
+            return Err(format!(
+                "{n} envs and {} reset flags",
+                self.needs_reset.len()
+            ));
+        }
+        if self.num_threads == 0 || self.num_threads as u64 > crate::config::MAX_THREADS {
+            return Err(format!("{} threads", self.num_threads));
+        }
+        let p = &self.params;
+        let dims_ok = p.mode.obs_dim() == crate::env::observation::obs_dim(p.mode);
+        let base_ok = p.base.validate().is_ok()
+            && p.hold >= 1
+            && (1..=crate::config::MAX_EPISODE_STEPS).contains(&p.max_episode_steps)
+            && (1..=crate::config::MAX_N_SUB).contains(&p.base.n_sub);
+        if !(dims_ok && base_ok) {
+            return Err("invalid parameters".into());
+        }
+        match self.envs.iter().position(|e| !e.check(p)) {
+            Some(i) => Err(format!("env {i} fails its invariants")),
+            None => Ok(()),
+        }
+    }
+}
+
+/// First bytes of a saved batch.
+pub const STATE_MAGIC: [u8; 4] = *b"UUVG";
+/// Format version of a saved batch (bumped whenever the layout changes).
+pub const STATE_VERSION: u32 = 2;
+
+/// FNV-1a, 64 bits.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -329,14 +420,12 @@ fn step_one(
     obs: &mut [f32],
     final_obs: &mut [f32],
     out: &mut EnvOut,
-) {
-    let defaults = ResetOptions::default();
+) -> Result<()> {
+    let defaults = ResetPlan::default();
     match autoreset {
         Autoreset::NextStep => {
             if *needs_reset {
-                // Drawing from the env's own distribution cannot fail once it has
-                // succeeded for these parameters.
-                let _ = env.reset(params, None, &defaults, Some(obs));
+                env.reset(params, None, &defaults, Some(obs))?;
                 *needs_reset = false;
                 *out = EnvOut {
                     info: StepInfo {
@@ -347,7 +436,7 @@ fn step_one(
                     ended: false,
                     reset_info: env.first_sample(),
                 };
-                return;
+                return Ok(());
             }
             let info = env.step(params, action, obs);
             *needs_reset = info.terminated || info.truncated;
@@ -364,7 +453,7 @@ fn step_one(
             let mut reset_info = Default::default();
             if ended {
                 final_obs.copy_from_slice(obs);
-                let _ = env.reset(params, None, &defaults, Some(obs));
+                env.reset(params, None, &defaults, Some(obs))?;
                 reset_info = env.first_sample();
             }
             *out = EnvOut {
@@ -375,4 +464,5 @@ fn step_one(
             };
         }
     }
+    Ok(())
 }

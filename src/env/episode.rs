@@ -1,0 +1,409 @@
+//! One vehicle's episode: reset (draw or fix a scenario), step (one decision of `hold`
+//! control periods) and episode end: the closed loop's validity envelope
+//! ([`ClosedLoop::state_valid`], SPEC Section 2), a value that would be non-finite, and
+//! the error bounds. Nothing non-finite is ever written to an observation, a reward or an
+//! info: such a value ends the episode as diverged first.
+
+use rand::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use serde::{Deserialize, Serialize};
+
+use super::args::{ActionMode, EnvParams, ScenarioKind, SCHEDULED_GAINS};
+use super::observation::{has_tau_base, put, quantities, BASE, OBS_BASE, TAU_BASE};
+use super::reward::Accum;
+use super::scenario::{
+    draw_disturbance, draw_path, draw_perturbation, uniform, Choice, PerturbationChoice, ResetPlan,
+};
+use crate::config::PAPER_DURATION;
+use crate::disturbance::{Disturbance, Process};
+use crate::error::Result;
+use crate::model::ssa;
+use crate::params::{Gains, Perturbation};
+use crate::reference::PAPER_INITIAL_STATE;
+use crate::sim::{ClosedLoop, Evaluation, Input, Metrics};
+
+/// Outcome of one decision.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepInfo {
+    /// Total reward.
+    pub reward: f64,
+    /// Reward terms: tracking, effort, action, termination.
+    pub terms: [f64; 4],
+    /// Episode ended by divergence or error bounds.
+    pub terminated: bool,
+    /// Episode ended by the time limit.
+    pub truncated: bool,
+    /// Left the validity envelope (SPEC Section 2) or met a non-finite value.
+    pub diverged: bool,
+    /// Time at the new sample [s].
+    pub t: f64,
+    /// Path-frame errors x_e, y_e, z_e at the new sample (the last valid one after
+    /// divergence) [m].
+    pub errors: [f64; 3],
+    /// Episode metrics so far (Eq. 28 over the samples stepped).
+    pub metrics: Metrics,
+    /// Control samples of the episode so far whose applied input was at an actuator
+    /// limit in some channel (0 without limits).
+    pub saturated: u64,
+}
+
+/// One vehicle's episode.
+#[derive(Serialize, Deserialize, Debug, Clone)]
+pub struct Env {
+    cl: ClosedLoop,
+    rng: Xoshiro256PlusPlus,
+    process: Process,
+    ev: Evaluation,
+    steps: u64,
+    limit: u64,
+    prev_action: [f64; 9],
+    done: bool,
+    diverged: bool,
+    saturated: u64,
+}
+
+/// Guidance, controller and observer gain `j` in the order of `GAIN_NAMES`.
+#[inline]
+fn gain(g: &Gains, j: usize) -> f64 {
+    g.as_array()[j]
+}
+
+/// Whether everything an evaluation hands on (errors, baseline input, estimate) is
+/// finite.
+#[inline]
+fn ev_finite(ev: &Evaluation) -> bool {
+    let s = &ev.sample;
+    let g = &s.guidance;
+    [g.xe, g.ye, g.ze].iter().all(|x| x.is_finite())
+        && s.tau_base.iter().chain(&ev.tau_opt).all(|x| x.is_finite())
+        && s.fhat.iter().all(|x| x.is_finite())
+}
+
+fn finite_or_zero<const N: usize>(v: [f64; N]) -> [f64; N] {
+    v.map(|x| if x.is_finite() { x } else { 0.0 })
+}
+
+impl Env {
+    /// A new env, reset with `seed`.
+    pub fn new(p: &EnvParams, seed: u64) -> Result<Self> {
+        let o = ResetPlan::default();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let (cl, process) = Self::draw(p, &o, &mut rng)?;
+        let mut env = Env {
+            ev: cl.evaluate(),
+            cl,
+            rng,
+            process,
+            steps: 0,
+            limit: 1,
+            prev_action: [0.0; 9],
+            done: false,
+            diverged: false,
+            saturated: 0,
+        };
+        env.start(p, &o);
+        Ok(env)
+    }
+
+    fn draw(
+        p: &EnvParams,
+        o: &ResetPlan,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Result<(ClosedLoop, Process)> {
+        let mut cfg = p.base;
+        let mut process = Process::default();
+        match o.scenario.unwrap_or(p.scenario) {
+            ScenarioKind::Paper(sc) => {
+                cfg.path = sc.path();
+                cfg.disturbance = Disturbance::paper(1.0);
+                cfg.initial_state = PAPER_INITIAL_STATE;
+                cfg.perturbation = Perturbation::none();
+            }
+            ScenarioKind::Random => {
+                let r = &p.random;
+                cfg.path = match o.path {
+                    Some(Choice::Fixed(path)) => path,
+                    Some(Choice::Families(m)) => draw_path(m.pick(rng), rng),
+                    None => draw_path(r.paths.pick(rng), rng),
+                };
+                let scale = uniform(rng, r.disturbance_scale[0], r.disturbance_scale[1]);
+                let d = match o.disturbance {
+                    Some(Choice::Fixed(d)) => d,
+                    Some(Choice::Families(m)) => draw_disturbance(m.pick(rng), scale, rng),
+                    None => draw_disturbance(r.disturbances.pick(rng), scale, rng),
+                };
+                cfg.disturbance = d.sines;
+                process = d.process;
+                cfg.perturbation = match o.perturbation {
+                    Some(PerturbationChoice::Fixed(pp)) => pp,
+                    Some(PerturbationChoice::Max(m)) => draw_perturbation(m, rng),
+                    None => draw_perturbation(r.perturbation, rng),
+                };
+                let rp = cfg.path.eval(0.0);
+                let theta = rp.dp[1].atan2(rp.dp[0]);
+                let along = uniform(rng, -r.along_offset, r.along_offset);
+                let cross = uniform(rng, -r.cross_offset, r.cross_offset);
+                let depth = uniform(rng, -r.depth_offset, r.depth_offset);
+                let head = uniform(rng, -r.heading_error, r.heading_error);
+                let speed = uniform(rng, r.speed[0], r.speed[1]);
+                let (st, ct) = theta.sin_cos();
+                cfg.initial_state = [
+                    rp.p[0] + along * ct - cross * st,
+                    rp.p[1] + along * st + cross * ct,
+                    rp.p[2] + depth,
+                    ssa(theta + head),
+                    speed,
+                    0.0,
+                    0.0,
+                    0.0,
+                ];
+            }
+        }
+        if let Some(s) = o.initial_state {
+            cfg.initial_state = s;
+        }
+        process.init(rng);
+        process.prepare(cfg.dt);
+        let mut cl = ClosedLoop::new(&cfg)?;
+        cl.disturbance_mut().bias = process.bias();
+        Ok((cl, process))
+    }
+
+    /// Starts an episode. With `seed`, the env's generator restarts from it; without, the
+    /// episode is the generator's next draw. Invalid options return an error and change
+    /// nothing. Writes the first observation into `obs` when given.
+    pub fn reset(
+        &mut self,
+        p: &EnvParams,
+        seed: Option<u64>,
+        o: &ResetPlan,
+        obs: Option<&mut [f32]>,
+    ) -> Result<()> {
+        let mut rng = match seed {
+            Some(s) => Xoshiro256PlusPlus::seed_from_u64(s),
+            None => self.rng.clone(),
+        };
+        let (cl, process) = Self::draw(p, o, &mut rng)?;
+        self.cl = cl;
+        self.rng = rng;
+        self.process = process;
+        self.start(p, o);
+        if let Some(obs) = obs {
+            self.observe(p, obs);
+        }
+        Ok(())
+    }
+
+    /// Episode counters and the first sample's evaluation of a freshly drawn loop.
+    fn start(&mut self, p: &EnvParams, o: &ResetPlan) {
+        self.steps = 0;
+        self.limit = match o.scenario.unwrap_or(p.scenario) {
+            // Paper scenarios run their full duration.
+            ScenarioKind::Paper(_) => {
+                ((PAPER_DURATION / p.decision_period()).round() as u64).max(1)
+            }
+            ScenarioKind::Random => p.max_episode_steps,
+        };
+        self.prev_action = [0.0; 9];
+        self.done = false;
+        self.saturated = 0;
+        // The initial state is finite (validated), so the first sample can always be
+        // evaluated, also when it starts outside the envelope.
+        self.ev = self.cl.evaluate();
+        self.diverged = !self.cl.state_valid() || !ev_finite(&self.ev);
+    }
+
+    /// Time [s], errors (x_e, y_e, z_e) [m] and envelope flag of the current sample
+    /// (after a reset: the episode's first).
+    pub fn first_sample(&self) -> (f64, [f64; 3], bool) {
+        let g = &self.ev.sample.guidance;
+        (
+            self.cl.t(),
+            finite_or_zero([g.xe, g.ye, g.ze]),
+            self.diverged,
+        )
+    }
+
+    /// Whether the episode has ended (terminated or truncated).
+    pub fn done(&self) -> bool {
+        self.done
+    }
+
+    /// The closed loop.
+    pub fn closed_loop(&self) -> &ClosedLoop {
+        &self.cl
+    }
+
+    /// Decisions taken in this episode.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Decisions in this episode before truncation.
+    pub fn limit(&self) -> u64 {
+        self.limit
+    }
+
+    /// The evaluation at the current sample (the last valid one after divergence).
+    pub fn evaluation(&self) -> &Evaluation {
+        &self.ev
+    }
+
+    /// The invariants of a loaded state: finite generator-independent values, the
+    /// control period of `p`, counters in range. A diverged episode may hold a
+    /// non-finite plant state; it is reset before it is stepped again.
+    pub fn check(&self, p: &EnvParams) -> bool {
+        let finite_state = self.cl.augmented_state().iter().all(|x| x.is_finite());
+        (finite_state || (self.done && self.diverged))
+            && self.cl.dt() == p.base.dt
+            && self.process.is_finite()
+            && self.prev_action.iter().all(|x| (-1.0..=1.0).contains(x))
+            && self.limit >= 1
+            && self.steps <= self.limit
+    }
+
+    /// Takes one decision with `action` (clipped to [-1, 1]; the caller checks it is
+    /// finite and of length `act_dim`) and writes the next observation.
+    pub fn step(&mut self, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
+        let mut a = [0.0f64; 9];
+        for (ai, x) in a.iter_mut().zip(action) {
+            *ai = (*x as f64).clamp(-1.0, 1.0);
+        }
+        let mut reevaluate = false;
+        let input = match p.mode {
+            ActionMode::Residual => Input::Residual([
+                a[0] * p.residual_scale[0],
+                a[1] * p.residual_scale[1],
+                a[2] * p.residual_scale[2],
+            ]),
+            ActionMode::Direct => Input::Direct([
+                a[0] * p.tau_max[0],
+                a[1] * p.tau_max[1],
+                a[2] * p.tau_max[2],
+            ]),
+            ActionMode::Gains => {
+                let mut g = p.base.gains;
+                for (j, name) in SCHEDULED_GAINS.iter().enumerate() {
+                    // Finite and >= 0 inside the validated gain and gain_range ranges.
+                    let ok = g.set(name, gain(&p.base.gains, j) * p.gain_range.powf(a[j]));
+                    debug_assert!(ok.is_ok());
+                }
+                self.cl.set_control_gains(&g);
+                reevaluate = true;
+                Input::Residual([0.0; 3])
+            }
+        };
+        let mut acc = Accum::default();
+        let dt = self.cl.dt();
+        for j in 0..p.hold {
+            if self.diverged || !self.cl.state_valid() {
+                self.diverged = true;
+                break;
+            }
+            if j > 0 || reevaluate {
+                let ev = self.cl.evaluate();
+                if !ev_finite(&ev) {
+                    self.diverged = true;
+                    break;
+                }
+                self.ev = ev;
+            }
+            // The error bounds end the episode at the first control sample beyond them,
+            // like the validity envelope (so the decision period does not matter).
+            if out_of_bounds(&self.ev, p) {
+                break;
+            }
+            let (tau, _) = self.cl.apply(&self.ev, input);
+            if let Some(l) = p.base.tau_limits {
+                if (0..3).any(|i| tau[i].abs() >= l[i]) {
+                    self.saturated += 1;
+                }
+            }
+            if self.process.active() {
+                self.process.update(dt, &mut self.rng);
+                self.cl.disturbance_mut().bias = self.process.bias();
+            }
+            acc.add(&p.reward, &self.ev.sample.guidance, &tau);
+        }
+        self.steps += 1;
+        let mut out_of_bounds = false;
+        if !self.diverged && self.cl.state_valid() {
+            let ev = self.cl.evaluate();
+            if ev_finite(&ev) {
+                self.ev = ev;
+                out_of_bounds = self::out_of_bounds(&self.ev, p);
+            } else {
+                self.diverged = true;
+            }
+        } else {
+            self.diverged = true;
+        }
+        let mut metrics = self.cl.metrics();
+        if !metrics
+            .iae
+            .iter()
+            .chain(&metrics.isv)
+            .all(|x| x.is_finite())
+        {
+            self.diverged = true;
+            metrics.iae = metrics.iae.map(|x| x.min(f64::MAX));
+            metrics.isv = metrics.isv.map(|x| x.min(f64::MAX));
+        }
+        let (terms, finite) = acc.terms(&p.reward, p.mode, &a, self.diverged || out_of_bounds);
+        self.diverged |= !finite;
+        let terminated = self.diverged || out_of_bounds;
+        let truncated = !terminated && self.steps >= self.limit;
+        self.prev_action = a;
+        self.done = terminated || truncated;
+        self.observe(p, obs);
+        let g = &self.ev.sample.guidance;
+        StepInfo {
+            reward: terms.iter().sum(),
+            terms,
+            terminated,
+            truncated,
+            diverged: self.diverged,
+            t: self.cl.t(),
+            errors: finite_or_zero([g.xe, g.ye, g.ze]),
+            metrics,
+            saturated: self.saturated,
+        }
+    }
+
+    /// Writes the observation of the current sample (the table of
+    /// [`observation`](super::observation)); every entry is finite and within the
+    /// bounds of [`EnvParams::obs_bounds`].
+    pub fn observe(&self, p: &EnvParams, obs: &mut [f32]) {
+        let s = &self.ev.sample;
+        let q = quantities(s, self.cl.t());
+        for ((o, r), x) in obs.iter_mut().zip(&BASE).zip(q) {
+            *o = put(r, x);
+        }
+        let mut i = OBS_BASE;
+        if has_tau_base(p.mode) {
+            for (r, x) in TAU_BASE.iter().zip(s.tau_base) {
+                if let Some(o) = obs.get_mut(i) {
+                    *o = put(r, x);
+                }
+                i += 1;
+            }
+        }
+        for x in self.prev_action.iter().take(p.mode.act_dim()) {
+            if let Some(o) = obs.get_mut(i) {
+                *o = if x.is_finite() {
+                    x.clamp(-1.0, 1.0) as f32
+                } else {
+                    0.0
+                };
+            }
+            i += 1;
+        }
+    }
+}
+
+/// Whether a sample is beyond the termination bounds on |y_e| and |z_e|.
+#[inline]
+fn out_of_bounds(ev: &Evaluation, p: &EnvParams) -> bool {
+    let g = &ev.sample.guidance;
+    g.ye.abs() > p.max_cross_track || g.ze.abs() > p.max_depth_error
+}
