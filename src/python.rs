@@ -4,7 +4,6 @@
 //! also keeps Rust panics from crossing into Python.
 
 use std::any::Any;
-use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError};
@@ -19,17 +18,16 @@ use pyo3::prelude::*;
 use pyo3::types::{
     PyBool, PyBytes, PyDict, PyFloat, PyFrozenSet, PyInt, PyList, PySet, PyString, PyTuple,
 };
+use pythonize::Depythonizer;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 
-use crate::config::{ConfigMap, ConfigValue};
-use crate::env::{ActionMode, EnvParams, ResetOptions, StepInfo};
-use crate::vec_env::{Autoreset, Batch, EnvOut};
-
-use crate::control::ControllerKind;
-use crate::disturbance::Disturbance;
+use crate::config;
+use crate::env::{ActionMode, StepInfo};
 use crate::error::CoreError;
-use crate::observer::ObserverGainMode;
-use crate::params::{Gains, Perturbation, COEFFICIENT_NAMES, GAIN_NAMES};
-use crate::sim::{self, LoopConfig, Scenario, Trajectory};
+use crate::params::{Gains, COEFFICIENT_NAMES, GAIN_NAMES};
+use crate::sim::{self, Trajectory};
+use crate::vec_env::{Autoreset, Batch, EnvOut};
 
 create_exception!(
     _core,
@@ -174,144 +172,230 @@ fn cut(s: &str, n: usize) -> String {
     }
 }
 
-/// An optional str argument (`None` gives `default`).
-fn str_arg(obj: Option<&Bound<'_, PyAny>>, name: &str, default: &str) -> PyResult<String> {
-    match obj.filter(|o| !o.is_none()) {
-        None => Ok(default.to_string()),
-        Some(o) => match o.cast::<PyString>() {
-            Ok(s) => Ok(s.to_cow()?.into_owned()),
-            Err(_) => Err(to_pyerr(CoreError::invalid(name, short_repr(o), "a str"))),
-        },
-    }
-}
-
-/// An optional dict of str to numbers (`None` is absent).
-fn float_map(
-    obj: Option<&Bound<'_, PyAny>>,
-    name: &str,
-    allowed: &str,
-) -> PyResult<Option<HashMap<String, f64>>> {
-    let Some(obj) = obj.filter(|o| !o.is_none()) else {
-        return Ok(None);
-    };
-    precheck(obj, name)?;
-    let Ok(d) = obj.cast::<PyDict>() else {
-        return Err(to_pyerr(CoreError::invalid(name, short_repr(obj), allowed)));
-    };
-    let mut m = HashMap::new();
-    for (k, v) in d.iter() {
-        let k: String = k.extract()?;
-        let v = float_arg(&v, &format!("{name}.{}", cut(&k, 40)))?;
-        m.insert(k, v);
-    }
-    Ok(Some(m))
-}
-
-/// An optional list or tuple of numbers (`None` is absent).
-fn float_seq(
-    obj: Option<&Bound<'_, PyAny>>,
-    name: &str,
-    allowed: &str,
-) -> PyResult<Option<Vec<f64>>> {
-    let Some(obj) = obj.filter(|o| !o.is_none()) else {
-        return Ok(None);
-    };
-    precheck(obj, name)?;
-    let obj = if obj.hasattr("tolist")? && !obj.is_instance_of::<PyList>() {
-        obj.call_method0("tolist")?
-    } else {
-        obj.clone()
-    };
-    if !(obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>()) {
-        return Err(to_pyerr(CoreError::invalid(
-            name,
-            short_repr(&obj),
-            allowed,
-        )));
-    }
-    obj.try_iter()?
-        .enumerate()
-        .map(|(i, v)| float_arg(&v?, &format!("{name}[{i}]")))
-        .collect::<PyResult<Vec<f64>>>()
-        .map(Some)
-}
-
 /// Deepest nesting of dicts and sequences an argument may have.
 const MAX_DEPTH: usize = 16;
 /// Most dict entries and sequence items an argument may hold in all.
 const MAX_ITEMS: usize = 100_000;
+/// Fields whose values are bools (everywhere else a bool is rejected: not a number).
+const BOOL_FIELDS: [&str; 2] = ["record", "reset_mask"];
 
-/// Checks an argument before conversion: nesting at most [`MAX_DEPTH`] levels, no
-/// self-reference, at most [`MAX_ITEMS`] entries, str keys, and no sets where sequences
-/// are expected. Errors are `ValueError`s naming the field path.
-fn precheck(obj: &Bound<'_, PyAny>, path: &str) -> PyResult<()> {
-    let mut stack: Vec<usize> = Vec::new();
-    let mut items = 0usize;
-    walk(obj, path, &mut stack, &mut items)
+/// The pre-check of every argument before `pythonize` sees it: nesting at most
+/// [`MAX_DEPTH`] levels, no self-reference, at most [`MAX_ITEMS`] entries, str keys, no
+/// sets where sequences are expected and no bools where numbers are expected (pythonize
+/// would read a set as a sequence and `True` as 1). NumPy arrays and scalars become
+/// lists and Python scalars. Returns the value to convert (`obj` itself when nothing was
+/// replaced). Errors are `ValueError`s naming the field path.
+fn normalise<'py>(obj: &Bound<'py, PyAny>, path: &str) -> PyResult<Bound<'py, PyAny>> {
+    let mut w = Walk {
+        stack: Vec::new(),
+        items: 0,
+    };
+    Ok(w.value(obj, path, false)?.unwrap_or_else(|| obj.clone()))
 }
 
-fn walk(
-    obj: &Bound<'_, PyAny>,
-    path: &str,
-    stack: &mut Vec<usize>,
-    items: &mut usize,
-) -> PyResult<()> {
-    let bad = |allowed: &str| to_pyerr(CoreError::invalid(cut(path, 80), short_repr(obj), allowed));
-    let is_dict = obj.is_instance_of::<PyDict>();
-    let is_seq = obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>();
-    if obj.is_instance_of::<PySet>() || obj.is_instance_of::<PyFrozenSet>() {
-        return Err(bad("a list or tuple (a set has no order)"));
+struct Walk {
+    stack: Vec<usize>,
+    items: usize,
+}
+
+impl Walk {
+    fn bad(&self, obj: &Bound<'_, PyAny>, path: &str, allowed: &str) -> PyErr {
+        let at = if path.is_empty() { "argument" } else { path };
+        to_pyerr(CoreError::invalid(at, short_repr(obj), allowed))
     }
-    if !is_dict && !is_seq {
-        return Ok(());
+
+    fn count(&mut self, obj: &Bound<'_, PyAny>, path: &str) -> PyResult<()> {
+        self.items += 1;
+        if self.items > MAX_ITEMS {
+            return Err(self.bad(obj, path, &format!("at most {MAX_ITEMS} entries in all")));
+        }
+        Ok(())
     }
-    let id = obj.as_ptr() as usize;
-    if stack.contains(&id) {
-        return Err(bad("a value that does not contain itself"));
-    }
-    if stack.len() >= MAX_DEPTH {
-        return Err(bad(&format!(
-            "values nested at most {MAX_DEPTH} levels deep"
-        )));
-    }
-    stack.push(id);
-    if let Ok(d) = obj.cast::<PyDict>() {
-        for (k, v) in d.iter() {
-            *items += 1;
-            if *items > MAX_ITEMS {
-                return Err(bad(&format!("at most {MAX_ITEMS} entries in all")));
+
+    /// `Some(replacement)` when the value (or something inside) was replaced.
+    fn value<'py>(
+        &mut self,
+        obj: &Bound<'py, PyAny>,
+        path: &str,
+        bools: bool,
+    ) -> PyResult<Option<Bound<'py, PyAny>>> {
+        if obj.is_none() {
+            return Ok(None);
+        }
+        if obj.is_instance_of::<PyString>() {
+            if bools {
+                // pythonize would read "all" as the sequence of its (truthy) characters.
+                return Err(self.bad(obj, path, "a bool or a list of bools"));
             }
-            let Ok(key) = k.cast::<PyString>() else {
-                let at = if path.is_empty() {
-                    "argument name"
-                } else {
-                    path
+            return Ok(None);
+        }
+        if obj.is_instance_of::<PyBool>() {
+            if bools {
+                return Ok(None);
+            }
+            return Err(self.bad(obj, path, "a number (a bool is not a number)"));
+        }
+        if obj.is_instance_of::<PyInt>() || obj.is_instance_of::<PyFloat>() {
+            if bools {
+                return Err(self.bad(obj, path, "a bool (True or False)"));
+            }
+            return Ok(None);
+        }
+        if obj.is_instance_of::<PySet>() || obj.is_instance_of::<PyFrozenSet>() {
+            return Err(self.bad(obj, path, "a list or tuple (a set has no order)"));
+        }
+        let is_dict = obj.is_instance_of::<PyDict>();
+        let is_seq = obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>();
+        if !is_dict && !is_seq {
+            // NumPy arrays and scalars: their plain Python form, checked in turn.
+            if obj.hasattr("tolist")? && obj.hasattr("dtype")? {
+                let plain = obj.call_method0("tolist")?;
+                return Ok(Some(self.value(&plain, path, bools)?.unwrap_or(plain)));
+            }
+            return Ok(None); // pythonize reports its type
+        }
+        let id = obj.as_ptr() as usize;
+        if self.stack.contains(&id) {
+            return Err(self.bad(obj, path, "a value that does not contain itself"));
+        }
+        if self.stack.len() >= MAX_DEPTH {
+            return Err(self.bad(
+                obj,
+                path,
+                &format!("values nested at most {MAX_DEPTH} levels deep"),
+            ));
+        }
+        self.stack.push(id);
+        let out = if let Ok(d) = obj.cast::<PyDict>() {
+            let mut new: Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>)> = Vec::new();
+            let mut changed = false;
+            for (k, v) in d.iter() {
+                self.count(obj, path)?;
+                let Ok(key) = k.cast::<PyString>() else {
+                    let at = if path.is_empty() {
+                        "argument name"
+                    } else {
+                        path
+                    };
+                    return Err(to_pyerr(CoreError::invalid(
+                        cut(at, 80),
+                        format!("a key {}", short_repr(&k)),
+                        "str keys",
+                    )));
                 };
-                return Err(to_pyerr(CoreError::invalid(
-                    cut(at, 80),
-                    format!("a key {}", short_repr(&k)),
-                    "str keys",
-                )));
-            };
-            let key = key.to_cow().map(|c| cut(&c, 40)).unwrap_or_default();
-            let sub = if path.is_empty() {
-                key
-            } else {
-                format!("{path}.{key}")
-            };
-            walk(&v, &sub, stack, items)?;
-        }
-    } else {
-        for (i, v) in obj.try_iter()?.enumerate() {
-            *items += 1;
-            if *items > MAX_ITEMS {
-                return Err(bad(&format!("at most {MAX_ITEMS} entries in all")));
+                let key_s = key.to_cow().map(|c| cut(&c, 40)).unwrap_or_default();
+                let sub = if path.is_empty() {
+                    key_s.clone()
+                } else {
+                    format!("{path}.{key_s}")
+                };
+                let b = bools || BOOL_FIELDS.contains(&key_s.as_str());
+                match self.value(&v, &sub, b)? {
+                    Some(r) => {
+                        changed = true;
+                        new.push((k, r));
+                    }
+                    None => new.push((k, v)),
+                }
             }
-            walk(&v?, &format!("{path}[{i}]"), stack, items)?;
+            if changed {
+                let nd = PyDict::new(obj.py());
+                for (k, v) in new {
+                    nd.set_item(k, v)?;
+                }
+                Some(nd.into_any())
+            } else {
+                None
+            }
+        } else {
+            let mut new: Vec<Bound<'py, PyAny>> = Vec::new();
+            let mut changed = false;
+            for (i, v) in obj.try_iter()?.enumerate() {
+                self.count(obj, path)?;
+                let v = v?;
+                match self.value(&v, &format!("{path}[{i}]"), bools)? {
+                    Some(r) => {
+                        changed = true;
+                        new.push(r);
+                    }
+                    None => new.push(v),
+                }
+            }
+            if changed {
+                Some(PyList::new(obj.py(), new)?.into_any())
+            } else {
+                None
+            }
+        };
+        self.stack.pop();
+        Ok(out)
+    }
+}
+
+/// Converts a Python argument set into the core's typed configuration `T` (one of
+/// [`config::SimulateArgs`], [`config::EnvArgs`], [`config::ResetOptions`],
+/// [`config::SuiteSpec`]) with `pythonize`, after [`normalise`]. `what` names the whole
+/// set in messages about its top level.
+fn from_py<T: DeserializeOwned>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<T> {
+    let obj = normalise(obj, "")?;
+    let mut de = Depythonizer::from_object(&obj);
+    config::from_deserializer::<T, _>(what, &mut de).map_err(|e| to_pyerr(with_value(e, &obj)))
+}
+
+/// A shape error whose message does not show the value (e.g. pythonize's
+/// "OverflowError: out of range integral type conversion attempted") gets the value at
+/// its field path, cut, so that every message names the path, the value and what is
+/// wrong.
+fn with_value(e: CoreError, root: &Bound<'_, PyAny>) -> CoreError {
+    match e {
+        CoreError::Config { path, message } if !message.contains("got ") => {
+            match lookup(root, &path) {
+                Some(v) => {
+                    let negative = v.lt(0).unwrap_or(false);
+                    let message = if message.starts_with("OverflowError") {
+                        if negative {
+                            "allowed: a non-negative integer in the field's range".to_string()
+                        } else {
+                            "allowed: a smaller integer (the field's range)".to_string()
+                        }
+                    } else {
+                        // serde's "..., expected X" as this crate's "...; allowed: X".
+                        message.replacen(", expected ", "; allowed: ", 1)
+                    };
+                    CoreError::Config {
+                        message: format!("got {}; {message}", short_repr(&v)),
+                        path,
+                    }
+                }
+                None => CoreError::Config { path, message },
+            }
+        }
+        e => e,
+    }
+}
+
+/// The value at a field path such as `path.waypoints[2]` inside `root`.
+fn lookup<'py>(root: &Bound<'py, PyAny>, path: &str) -> Option<Bound<'py, PyAny>> {
+    let mut cur = root.clone();
+    for part in path.split('.') {
+        let (key, rest) = match part.find('[') {
+            Some(i) => (&part[..i], &part[i..]),
+            None => (part, ""),
+        };
+        if !key.is_empty() {
+            cur = cur.cast::<PyDict>().ok()?.get_item(key).ok()??;
+        }
+        for idx in rest.split('[').filter(|x| !x.is_empty()) {
+            let i: usize = idx.trim_end_matches(']').parse().ok()?;
+            cur = cur.get_item(i).ok()?;
         }
     }
-    stack.pop();
-    Ok(())
+    Some(cur)
+}
+
+/// A core value as a Python object (dicts, lists, floats, str, None).
+fn to_py<'py, T: Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py, PyAny>> {
+    pythonize::pythonize(py, v).map_err(|e| InternalError::new_err(e.to_string()))
 }
 
 /// An integer argument (a Python int or NumPy integer, not a bool) in `[lo, hi]`;
@@ -333,111 +417,9 @@ fn int_arg(obj: &Bound<'_, PyAny>, name: &str, lo: u64, hi: u64) -> PyResult<u64
     }
 }
 
-/// A float argument (a Python int or float or NumPy number, not a bool); anything else
-/// (or an int too large for a float) is a `ValueError` naming `name`. Ranges are the
-/// core's to check.
-fn float_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
-    let bad = || to_pyerr(CoreError::invalid(name, short_repr(obj), "a number"));
-    if obj.is_instance_of::<PyBool>() {
-        return Err(bad());
-    }
-    obj.extract::<f64>().map_err(|_| bad())
-}
-
-/// Arguments of `simulate`, as extracted from Python.
-#[allow(clippy::too_many_arguments)]
-fn build_config(
-    scenario: &str,
-    controller: &str,
-    t_final: Option<f64>,
-    dt: f64,
-    n_sub: i64,
-    guidance: &str,
-    derivative: &str,
-    observer_gains: &str,
-    gains: Option<HashMap<String, f64>>,
-    opsmc_weights: Option<Vec<f64>>,
-    tau_limits: Option<Vec<f64>>,
-    perturbation: Option<HashMap<String, f64>>,
-    disturbance: &str,
-    initial_state: Option<Vec<f64>>,
-) -> Result<(LoopConfig, f64), CoreError> {
-    let sc = Scenario::parse(scenario)?;
-    let mut cfg = LoopConfig::paper(sc, ControllerKind::parse(controller)?);
-    let t_final = t_final.unwrap_or(sc.t_final());
-    cfg.dt = dt;
-    if !(1..=1_000_000).contains(&n_sub) {
-        return Err(CoreError::invalid(
-            "n_sub",
-            n_sub,
-            "an integer from 1 to 1000000",
-        ));
-    }
-    cfg.n_sub = n_sub as u32;
-    cfg.guidance = sim::parse_guidance(guidance)?;
-    cfg.derivative = sim::parse_derivative(derivative)?;
-    cfg.observer_gains = ObserverGainMode::parse(observer_gains)?;
-    let mut g = Gains::paper();
-    if let Some(map) = gains {
-        let mut keys: Vec<_> = map.into_iter().collect();
-        keys.sort_by(|a, b| a.0.cmp(&b.0));
-        for (k, v) in keys {
-            g.set(&k, v)?;
-        }
-    }
-    cfg.gains = g;
-    if let Some(w) = opsmc_weights {
-        cfg.opsmc_weights = three("opsmc_weights", &w, "(w1, w2, w3)")?;
-    }
-    if let Some(l) = tau_limits {
-        cfg.tau_limits = Some(three(
-            "tau_limits",
-            &l,
-            "(tau_u_max, tau_r_max, tau_w_max)",
-        )?);
-    }
-    let mut p = Perturbation::none();
-    if let Some(map) = perturbation {
-        let mut keys: Vec<_> = map.into_iter().collect();
-        keys.sort_by(|a, b| a.0.cmp(&b.0));
-        for (k, v) in keys {
-            p.set(&k, v)?;
-        }
-    }
-    cfg.perturbation = p;
-    cfg.disturbance = Disturbance::parse(disturbance)?;
-    if let Some(s) = initial_state {
-        if s.len() != 8 || s.iter().any(|v| !v.is_finite()) {
-            return Err(CoreError::invalid(
-                "initial_state",
-                format!("{s:?}"),
-                "8 finite numbers x, y, z, psi, u, v, w, r",
-            ));
-        }
-        cfg.initial_state.copy_from_slice(&s);
-    }
-    sim::n_samples(t_final, cfg.dt)?;
-    cfg.validate()?;
-    Ok((cfg, t_final))
-}
-
-fn three(name: &str, v: &[f64], what: &str) -> Result<[f64; 3], CoreError> {
-    if v.len() != 3 {
-        return Err(CoreError::invalid(
-            name,
-            format!("{v:?}"),
-            format!("a sequence of 3 numbers {what}"),
-        ));
-    }
-    Ok([v[0], v[1], v[2]])
-}
-
 fn metrics_dict<'py>(py: Python<'py>, m: &sim::Metrics) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    for (k, v) in ["iae_xe", "iae_ye", "iae_ze"].iter().zip(m.iae) {
-        d.set_item(k, v)?;
-    }
-    for (k, v) in ["isv_tau_u", "isv_tau_r", "isv_tau_w"].iter().zip(m.isv) {
+    for (k, v) in config::METRIC_NAMES.iter().zip(m.iae.iter().chain(&m.isv)) {
         d.set_item(k, v)?;
     }
     Ok(d)
@@ -480,72 +462,21 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, 
 
 /// Runs one closed loop and returns its recorded arrays and metrics as a dict.
 #[pyfunction]
-#[pyo3(signature = (scenario, controller, t_final=None, dt=None, n_sub=None, guidance=None,
-    derivative=None, observer_gains=None, gains=None, opsmc_weights=None,
-    tau_limits=None, perturbation=None, disturbance=None, initial_state=None, record=true))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (scenario, controller, **kwargs))]
 fn simulate<'py>(
     py: Python<'py>,
     scenario: &Bound<'py, PyAny>,
     controller: &Bound<'py, PyAny>,
-    t_final: Option<&Bound<'py, PyAny>>,
-    dt: Option<&Bound<'py, PyAny>>,
-    n_sub: Option<&Bound<'py, PyAny>>,
-    guidance: Option<&Bound<'py, PyAny>>,
-    derivative: Option<&Bound<'py, PyAny>>,
-    observer_gains: Option<&Bound<'py, PyAny>>,
-    gains: Option<&Bound<'py, PyAny>>,
-    opsmc_weights: Option<&Bound<'py, PyAny>>,
-    tau_limits: Option<&Bound<'py, PyAny>>,
-    perturbation: Option<&Bound<'py, PyAny>>,
-    disturbance: Option<&Bound<'py, PyAny>>,
-    initial_state: Option<&Bound<'py, PyAny>>,
-    record: bool,
+    kwargs: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let scenario = str_arg(Some(scenario), "scenario", "")?;
-    let controller = str_arg(Some(controller), "controller", "")?;
-    let guidance = str_arg(guidance, "guidance", "ppg")?;
-    let derivative = str_arg(derivative, "derivative", "filter")?;
-    let observer_gains = str_arg(observer_gains, "observer_gains", "default")?;
-    let disturbance = str_arg(disturbance, "disturbance", "paper")?;
-    let gains = float_map(gains, "gains", "a dict of gain names to numbers")?;
-    let perturbation = float_map(
-        perturbation,
-        "perturbation",
-        "a dict of coefficient names to relative deltas",
-    )?;
-    let opsmc_weights = float_seq(opsmc_weights, "opsmc_weights", "a sequence of 3 numbers")?;
-    let tau_limits = float_seq(tau_limits, "tau_limits", "a sequence of 3 numbers")?;
-    let initial_state = float_seq(initial_state, "initial_state", "a sequence of 8 numbers")?;
-    let t_final = match t_final {
-        Some(t) if !t.is_none() => Some(float_arg(t, "t_final")?),
-        _ => None,
+    let d = match kwargs {
+        Some(k) => k.copy()?,
+        None => PyDict::new(py),
     };
-    let dt = match dt {
-        Some(d) if !d.is_none() => float_arg(d, "dt")?,
-        _ => 0.1,
-    };
-    let n_sub = match n_sub {
-        Some(n) if !n.is_none() => int_arg(n, "n_sub", 1, 1_000_000)? as i64,
-        _ => 2,
-    };
-    let (cfg, t_final) = build_config(
-        &scenario,
-        &controller,
-        t_final,
-        dt,
-        n_sub,
-        &guidance,
-        &derivative,
-        &observer_gains,
-        gains,
-        opsmc_weights,
-        tau_limits,
-        perturbation,
-        &disturbance,
-        initial_state,
-    )
-    .map_err(to_pyerr)?;
+    d.set_item("scenario", scenario)?;
+    d.set_item("controller", controller)?;
+    let args: config::SimulateArgs = from_py(d.as_any(), "simulate")?;
+    let (cfg, t_final, record) = args.loop_config().map_err(to_pyerr)?;
     let cost = (t_final / cfg.dt) * cfg.n_sub as f64;
     let tr = detached(py, cost, move || sim::simulate(&cfg, t_final, record))?;
     trajectory_dict(py, tr)
@@ -559,74 +490,6 @@ fn paper_gains(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         d.set_item(k, v)?;
     }
     Ok(d)
-}
-
-/// Converts a Python value (None, bool, int, float, str, dict with str keys, sequence,
-/// NumPy array or scalar) into a core configuration value.
-fn to_config(obj: &Bound<'_, PyAny>, path: &str) -> PyResult<ConfigValue> {
-    if obj.is_none() {
-        return Ok(ConfigValue::Null);
-    }
-    if let Ok(b) = obj.cast::<PyBool>() {
-        return Ok(ConfigValue::Bool(b.is_true()));
-    }
-    if obj.is_instance_of::<PyInt>() {
-        return match obj.extract::<i64>() {
-            Ok(v) => Ok(ConfigValue::Int(v)),
-            Err(_) => Err(to_pyerr(CoreError::invalid(
-                path,
-                short_repr(obj),
-                "an integer from -2**63 to 2**63 - 1",
-            ))),
-        };
-    }
-    if obj.is_instance_of::<PyFloat>() {
-        return Ok(ConfigValue::Float(obj.extract::<f64>()?));
-    }
-    if let Ok(s) = obj.cast::<PyString>() {
-        return Ok(ConfigValue::Str(s.to_str()?.to_owned()));
-    }
-    if let Ok(d) = obj.cast::<PyDict>() {
-        return Ok(ConfigValue::Map(to_config_map(d, path)?));
-    }
-    if obj.hasattr("tolist")? {
-        // NumPy arrays and scalars.
-        let l = obj.call_method0("tolist")?;
-        if !l.is(obj) {
-            return to_config(&l, path);
-        }
-    }
-    if let Ok(it) = obj.try_iter() {
-        let mut v = Vec::new();
-        for x in it {
-            v.push(to_config(&x?, path)?);
-        }
-        return Ok(ConfigValue::Seq(v));
-    }
-    Err(PyValueError::new_err(format!(
-        "invalid {path}: got unsupported value {} of type {}",
-        short_repr(obj),
-        type_name(obj)
-    )))
-}
-
-fn to_config_map(d: &Bound<'_, PyDict>, path: &str) -> PyResult<ConfigMap> {
-    let mut m = ConfigMap::new();
-    for (k, v) in d.iter() {
-        let key: String = k.extract().map_err(|_| {
-            PyValueError::new_err(format!(
-                "keys must be str, got {}",
-                k.repr().map(|r| r.to_string()).unwrap_or_default()
-            ))
-        })?;
-        let sub = if path.is_empty() {
-            key.clone()
-        } else {
-            format!("{path}.{key}")
-        };
-        m.insert(key, to_config(&v, &sub)?);
-    }
-    Ok(m)
 }
 
 /// A batch of environments in the core (see `uuv_gym.vector`). The single-env classes use
@@ -682,18 +545,13 @@ impl StepResult {
         d.set_item("ye", i.errors[1])?;
         d.set_item("ze", i.errors[2])?;
         d.set_item("diverged", i.diverged)?;
+        d.set_item("saturated", i.saturated)?;
         d.set_item("metrics", metrics_dict(py, &i.metrics)?)?;
         Ok(d)
     }
 }
 
-/// Names of the reward terms, in the core's order.
-const REWARD_TERMS: [&str; 4] = [
-    "reward_tracking",
-    "reward_effort",
-    "reward_action",
-    "reward_termination",
-];
+use config::REWARD_TERMS;
 
 fn out_dict<'py>(
     py: Python<'py>,
@@ -714,11 +572,14 @@ fn out_dict<'py>(
     d.set_item("diverged", bcol(&|o| o.info.diverged))?;
     d.set_item("ended", bcol(&|o| o.ended))?;
     d.set_item("was_reset", bcol(&|o| o.was_reset))?;
+    // int64, as Gymnasium batches the single env's Python int.
     d.set_item(
         "saturated",
         PyArray1::from_vec(
             py,
-            out.iter().map(|o| o.info.saturated).collect::<Vec<u64>>(),
+            out.iter()
+                .map(|o| i64::try_from(o.info.saturated).unwrap_or(i64::MAX))
+                .collect::<Vec<i64>>(),
         ),
     )?;
     // The new episode's first sample where this step reset an env.
@@ -742,9 +603,13 @@ fn out_dict<'py>(
 #[pymethods]
 impl BatchCore {
     /// `num_envs` environments of `mode` ("residual", "gains", "direct") configured by
-    /// `config` (constructor arguments), env i seeded `seed + i`.
+    /// `config` (constructor arguments, validated by the core, including the front-end
+    /// names `render_mode`, `num_envs`, `num_threads` and `autoreset_mode`), env i seeded
+    /// `seed + i`. `num_envs`, `num_threads` and `same_step` (autoreset "same-step" or
+    /// "next-step"), when given, override the config's; `extra_args` is accepted for
+    /// compatibility and ignored.
     #[new]
-    #[pyo3(signature = (mode, num_envs, config, seed, num_threads=None, same_step=false, extra_args=Vec::new()))]
+    #[pyo3(signature = (mode, num_envs, config, seed, num_threads=None, same_step=None, extra_args=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -753,25 +618,26 @@ impl BatchCore {
         config: &Bound<'_, PyDict>,
         seed: &Bound<'_, PyAny>,
         num_threads: Option<&Bound<'_, PyAny>>,
-        same_step: bool,
-        extra_args: Vec<String>,
+        same_step: Option<bool>,
+        extra_args: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let num_envs = int_arg(num_envs, "num_envs", 1, u32::MAX as u64)? as usize;
+        let _ = extra_args;
         let seed = int_arg(seed, "seed", 0, u64::MAX)?;
-        let num_threads = match num_threads {
-            Some(t) => int_arg(t, "num_threads", 1, 1024)? as usize,
-            None => 1,
-        };
-        precheck(config.as_any(), "")?;
-        let map = to_config_map(config, "")?;
-        let extra: Vec<&str> = extra_args.iter().map(|s| s.as_str()).collect();
-        let mode = ActionMode::parse(mode).map_err(to_pyerr)?;
-        let params = EnvParams::from_map(mode, &map, &extra).map_err(to_pyerr)?;
-        let autoreset = if same_step {
-            Autoreset::SameStep
-        } else {
-            Autoreset::NextStep
-        };
+        let mode: ActionMode = config::from_str_name("mode", mode).map_err(to_pyerr)?;
+        let d = config.copy()?;
+        d.set_item("num_envs", num_envs)?;
+        if let Some(t) = num_threads {
+            d.set_item("num_threads", t)?;
+        }
+        if let Some(same) = same_step {
+            d.set_item(
+                "autoreset_mode",
+                if same { "same-step" } else { "next-step" },
+            )?;
+        }
+        let args: config::EnvArgs = from_py(d.as_any(), "argument")?;
+        let params = args.params(mode).map_err(to_pyerr)?;
+        let (num_envs, num_threads, autoreset) = args.batch().map_err(to_pyerr)?;
         let cost = num_envs as f64 * RESET_COST;
         let inner = detached(py, cost, move || {
             Batch::new(params, num_envs, seed, autoreset, num_threads)
@@ -830,41 +696,70 @@ impl BatchCore {
 
     /// Resets the envs selected by `mask` (all when None) with `options`; `seeds` holds
     /// one seed per env. Returns every env's observation (N, obs_dim).
-    #[pyo3(signature = (seeds=None, mask=None, options=None, extra_options=Vec::new()))]
+    #[pyo3(signature = (seeds=None, mask=None, options=None, extra_options=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seeds: Option<&Bound<'py, PyAny>>,
-        mask: Option<PyReadonlyArray1<'py, bool>>,
+        mask: Option<&Bound<'py, PyAny>>,
         options: Option<&Bound<'py, PyDict>>,
-        extra_options: Vec<String>,
+        extra_options: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let extra: Vec<&str> = extra_options.iter().map(|s| s.as_str()).collect();
-        let opts = match options {
-            Some(d) => {
-                precheck(d.as_any(), "")?;
-                ResetOptions::from_map(&to_config_map(d, "")?, &extra).map_err(to_pyerr)?
-            }
-            None => ResetOptions::default(),
-        };
-        let seeds: Option<Vec<u64>> = match seeds {
-            Some(s) if !s.is_none() => Some(
-                s.try_iter()
-                    .map_err(|_| {
-                        to_pyerr(CoreError::invalid(
-                            "seed",
-                            short_repr(s),
-                            "a sequence of integers in [0, 2**64)",
-                        ))
-                    })?
-                    .enumerate()
-                    .map(|(i, x)| int_arg(&x?, &format!("seed[{i}]"), 0, u64::MAX))
-                    .collect::<PyResult<_>>()?,
-            ),
-            _ => None,
-        };
-        let mask: Option<Vec<bool>> = mask.map(|m| m.as_array().iter().copied().collect());
+        let _ = extra_options;
         let (n, d) = (self.inner.len(), self.inner.obs_dim());
+        let o = match options {
+            Some(o) => o.copy()?,
+            None => PyDict::new(py),
+        };
+        if let Some(m) = mask.filter(|m| !m.is_none()) {
+            o.set_item("reset_mask", m)?;
+        }
+        let opts: config::ResetOptions = from_py(o.as_any(), "options")?;
+        let plan = opts.plan().map_err(to_pyerr)?;
+        let mask = opts.reset_mask;
+        if let Some(m) = &mask {
+            if m.len() != n || !m.iter().any(|x| *x) {
+                return Err(to_pyerr(CoreError::invalid(
+                    "options[\"reset_mask\"]",
+                    format!(
+                        "{} entries, {} True",
+                        m.len(),
+                        m.iter().filter(|x| **x).count()
+                    ),
+                    format!("{n} bools (one per env), at least one True"),
+                )));
+            }
+        }
+        // Seeds: None, or one int (or None: draw the next episode) per env.
+        let seeds: Option<Vec<Option<u64>>> = match seeds.filter(|s| !s.is_none()) {
+            None => None,
+            Some(s) => {
+                let bad = || {
+                    to_pyerr(CoreError::invalid(
+                        "seed",
+                        short_repr(s),
+                        format!("a sequence of {n} seeds (int in [0, 2**64) or None)"),
+                    ))
+                };
+                let v: Vec<Option<u64>> = s
+                    .try_iter()
+                    .map_err(|_| bad())?
+                    .enumerate()
+                    .map(|(i, x)| {
+                        let x = x?;
+                        if x.is_none() {
+                            Ok(None)
+                        } else {
+                            int_arg(&x, &format!("seed[{i}]"), 0, u64::MAX).map(Some)
+                        }
+                    })
+                    .collect::<PyResult<_>>()?;
+                if v.len() != n {
+                    return Err(bad());
+                }
+                Some(v)
+            }
+        };
         let all = mask.as_ref().is_none_or(|m| m.iter().all(|x| *x));
         if self.interrupted && !all {
             return Err(interrupted_err());
@@ -875,7 +770,29 @@ impl BatchCore {
         let inner = &mut self.inner;
         let obs = detached(py, selected as f64 * RESET_COST, move || {
             let mut obs = vec![0.0f32; n * d];
-            inner.reset(seeds.as_deref(), mask.as_deref(), &opts, &mut obs)?;
+            let sel = |i: usize| mask.as_ref().is_none_or(|m| m[i]);
+            match seeds {
+                None => inner.reset(None, mask.as_deref(), &plan, &mut obs)?,
+                Some(s) => {
+                    // Seeded envs restart their generator, the others draw their next
+                    // episode: two masked resets, the first undone if the second fails.
+                    let seeded: Vec<bool> = (0..n).map(|i| sel(i) && s[i].is_some()).collect();
+                    let drawn: Vec<bool> = (0..n).map(|i| sel(i) && s[i].is_none()).collect();
+                    let filled: Vec<u64> = s.iter().map(|x| x.unwrap_or(0)).collect();
+                    let backup = drawn.iter().any(|x| *x).then(|| inner.clone());
+                    if seeded.iter().any(|x| *x) {
+                        inner.reset(Some(&filled), Some(&seeded), &plan, &mut obs)?;
+                    }
+                    if drawn.iter().any(|x| *x) {
+                        if let Err(e) = inner.reset(None, Some(&drawn), &plan, &mut obs) {
+                            if let Some(b) = backup {
+                                *inner = b;
+                            }
+                            return Err(e);
+                        }
+                    }
+                }
+            }
             Ok(obs)
         })?;
         self.interrupted = false;
@@ -1070,22 +987,85 @@ fn interrupted_err() -> PyErr {
     )
 }
 
+/// Every argument's default: `{"paper_duration", "simulate", "env", "reset"}`.
+#[pyfunction]
+fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_py(py, &config::defaults())
+}
+
+/// The observation layout of `mode`: one dict per entry (index, name, quantity, scale,
+/// unit, low, high).
+#[pyfunction]
+fn observation_layout<'py>(
+    py: Python<'py>,
+    mode: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let mode: String = from_py(mode, "mode")?;
+    to_py(py, &config::observation_layout(&mode).map_err(to_pyerr)?)
+}
+
+/// Key names: metrics, reward terms, step and reset info, argument and family names.
+#[pyfunction]
+fn keys(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_py(py, &config::keys())
+}
+
+/// The documented resource caps.
+#[pyfunction]
+fn limits(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_py(py, &config::limits())
+}
+
+/// The float range table: one dict per field (field, min, max, unit, note).
+#[pyfunction]
+fn ranges(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_py(py, &config::ranges())
+}
+
+/// Validates a bench suite and returns it resolved (defaults filled).
+#[pyfunction]
+fn parse_suite<'py>(py: Python<'py>, suite: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let obj = normalise(suite, "")?;
+    let mut de = Depythonizer::from_object(&obj);
+    let spec = config::parse_suite(&mut de).map_err(to_pyerr)?;
+    to_py(py, &spec)
+}
+
 /// The native module `uuv_gym._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
     m.add_class::<BatchCore>()?;
     m.add_class::<StepResult>()?;
-    m.add("InternalError", m.py().get_type::<InternalError>())?;
-    m.add("ENV_ARGS", crate::env::ENV_ARGS.to_vec())?;
-    m.add("RESET_OPTIONS", crate::env::RESET_OPTIONS.to_vec())?;
-    m.add("PATH_FAMILIES", crate::env::PATH_FAMILIES.to_vec())?;
-    m.add(
-        "DISTURBANCE_FAMILIES",
-        crate::env::DISTURBANCE_FAMILIES.to_vec(),
-    )?;
-    m.add("SCHEDULED_GAINS", crate::env::SCHEDULED_GAINS.to_vec())?;
+    m.add("InternalError", py.get_type::<InternalError>())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(paper_gains, m)?)?;
+    m.add_function(wrap_pyfunction!(defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(observation_layout, m)?)?;
+    m.add_function(wrap_pyfunction!(keys, m)?)?;
+    m.add_function(wrap_pyfunction!(limits, m)?)?;
+    m.add_function(wrap_pyfunction!(ranges, m)?)?;
+    m.add_function(wrap_pyfunction!(parse_suite, m)?)?;
+    m.add("PAPER_DURATION", config::PAPER_DURATION)?;
+    let k = config::keys();
+    let front: &[&str] = &crate::env::FRONT_END_ARGS;
+    let env_args: Vec<&str> = k
+        .env_args
+        .iter()
+        .copied()
+        .filter(|a| !front.contains(a))
+        .collect();
+    m.add("ENV_ARGS", env_args)?;
+    let reset: Vec<&str> = k
+        .reset_options
+        .iter()
+        .copied()
+        .filter(|a| *a != "reset_mask")
+        .collect();
+    m.add("RESET_OPTIONS", reset)?;
+    m.add("PATH_FAMILIES", k.path_families)?;
+    m.add("DISTURBANCE_FAMILIES", k.disturbance_families)?;
+    m.add("SCHEDULED_GAINS", crate::env::SCHEDULED_GAINS.to_vec())?;
     m.add("GAIN_NAMES", GAIN_NAMES.to_vec())?;
     m.add(
         "PAPER_INITIAL_STATE",

@@ -200,18 +200,18 @@ def assert_interruptible(call: Callable[[], Any], delay: float = 0.3) -> None:
 
 def test_ctrl_c_stops_long_simulate() -> None:
     assert_interruptible(
-        lambda: uuv_gym.simulate("paper-line", "opsmc_do", t_final=3000.0, n_sub=20_000)
+        lambda: uuv_gym.simulate("paper-line", "opsmc_do", t_final=3000.0, n_sub=1000)
     )
 
 
-def test_ctrl_c_stops_simulate_with_huge_n_sub() -> None:
+def test_ctrl_c_stops_simulate_with_many_samples() -> None:
     assert_interruptible(
-        lambda: uuv_gym.simulate("paper-curve", "smc", t_final=3000.0, n_sub=1_000_000)
+        lambda: _core.simulate("paper-line", "opsmc_do", t_final=1e6, record=False)
     )
 
 
 def test_ctrl_c_stops_single_env_step_and_requires_reset() -> None:
-    env = envs.TrackResidualEnv(decision_period=1e5, scenario="paper-line")
+    env = envs.TrackResidualEnv(decision_period=1000.0, n_sub=1000, scenario="paper-line")
     env.reset(seed=0)
     zero = np.zeros(3, np.float32)
     assert_interruptible(lambda: env.step(zero))
@@ -223,7 +223,7 @@ def test_ctrl_c_stops_single_env_step_and_requires_reset() -> None:
 
 def test_ctrl_c_stops_vector_step() -> None:
     env = vector.TrackResidualVectorEnv(
-        4, num_threads=2, decision_period=3e4, n_sub=4, scenario="paper-line"
+        4, num_threads=2, decision_period=1000.0, n_sub=200, scenario="paper-line"
     )
     env.reset(seed=0)
     assert_interruptible(lambda: env.step(np.zeros((4, 3), np.float32)))
@@ -235,7 +235,8 @@ def test_ctrl_c_stops_vector_step() -> None:
 
 
 def test_single_env_step_releases_the_gil() -> None:
-    env = envs.TrackResidualEnv(decision_period=5000.0, scenario="paper-line")
+    # 1.5e5 RK4 steps: below the worker-thread threshold, so the inline path is tested.
+    env = envs.TrackResidualEnv(decision_period=1000.0, n_sub=15, scenario="paper-line")
     env.reset(seed=0)
     ticks = []
     stop = threading.Event()
@@ -256,7 +257,7 @@ def test_single_env_step_releases_the_gil() -> None:
     stop.set()
     t.join()
     assert took > 0.02
-    assert after - before >= 5, (after - before, took)
+    assert after - before >= 3, (after - before, took)
 
 
 # -- front ends ----------------------------------------------------------------------

@@ -188,7 +188,7 @@ def test_unknown_id_or_argument() -> None:
         make_vec_env("CartPole-v1", 2)
     with pytest.raises(ValueError) as e:
         make_vec_env("uuv_gym/TrackResidual-v0", 2, no_such_arg=1)
-    for name in ("no_such_arg", "n_envs", "seed", "num_threads", "max_episode_steps"):
+    for name in ("no_such_arg", "num_envs", "num_threads", "max_episode_steps"):
         assert name in str(e.value)
 
 

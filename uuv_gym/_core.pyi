@@ -23,8 +23,15 @@ __all__ = [
     "RESET_OPTIONS",
     "SCHEDULED_GAINS",
     "StepResult",
+    "PAPER_DURATION",
     "__version__",
+    "defaults",
+    "keys",
+    "limits",
+    "observation_layout",
     "paper_gains",
+    "parse_suite",
+    "ranges",
     "simulate",
 ]
 
@@ -43,32 +50,16 @@ class InternalError(RuntimeError):
     """An internal error of the core (a Rust panic caught at the boundary); please
     report it. Configuration and input errors are always ``ValueError``."""
 
-def simulate(
-    scenario: str,
-    controller: str,
-    t_final: float | None = None,
-    dt: float | None = None,
-    n_sub: int | None = None,
-    guidance: str | None = None,
-    derivative: str | None = None,
-    observer_gains: str | None = None,
-    gains: Mapping[str, float] | None = None,
-    opsmc_weights: Sequence[float] | None = None,
-    tau_limits: Sequence[float] | None = None,
-    perturbation: Mapping[str, float] | None = None,
-    disturbance: str | None = None,
-    initial_state: Sequence[float] | None = None,
-    record: bool = True,
-) -> dict[str, Any]:
+def simulate(scenario: str, controller: str, **kwargs: Any) -> dict[str, Any]:
     """Runs one closed loop and returns its recorded arrays and metrics as a dict.
 
-    ``scenario`` is "paper-line" or "paper-curve"; ``controller`` "smc", "smc_do" or
-    "opsmc_do"; ``t_final=None`` means the scenario's 3000 s; ``guidance`` "ppg" or
-    "ppg-atan2"; ``derivative`` "filter" or "difference"; ``observer_gains`` "default" or
-    "literal-gains"; ``disturbance`` "paper" or "none". ``gains`` and ``perturbation``
-    must be dicts (keys from :data:`GAIN_NAMES` / :data:`COEFFICIENT_NAMES`);
-    ``opsmc_weights`` and ``tau_limits`` take 3 numbers > 0, ``initial_state`` 8 finite
-    numbers.
+    The arguments are :func:`uuv_gym.simulate`'s (``t_final``, ``dt``, ``n_sub``,
+    ``guidance``, ``derivative``, ``observer_gains``, ``gains``, ``opsmc_weights``,
+    ``tau_limits``, ``perturbation``, ``disturbance``, ``initial_state``) plus
+    ``record``; omitted ones take :func:`defaults`'s ``"simulate"`` values. They are
+    converted into the core's typed configuration (unknown names, wrong types, bools
+    for numbers, sets for sequences, cycles and nesting beyond 16 levels are
+    ``ValueError`` naming the field path).
 
     The dict has the float64 NumPy arrays ``t`` (K',), ``state`` (K', 8), ``xe``, ``ye``,
     ``ze``, ``psi_d``, ``u_d``, ``psi_ref``, ``r_ref``, ``rdot_ref``, ``u_ref``,
@@ -77,11 +68,35 @@ def simulate(
     ``t_end`` (float). With ``record=False`` the per-sample arrays are empty (length 0)
     while metrics, ``diverged``, ``t_end`` and ``final_state`` are still reported.
 
-    ``dt`` and ``n_sub`` default (None) to SPEC's 0.1 s and 2.
-
-    Raises ``ValueError`` naming the parameter, the given value and what is allowed.
     Long runs release the GIL and stop with ``KeyboardInterrupt`` on Ctrl-C.
     """
+
+def defaults() -> dict[str, Any]:
+    """Every argument's default: ``{"paper_duration": float, "simulate": {...},
+    "env": {...}, "reset": {...}}`` (tuples as lists, None where optional)."""
+
+def observation_layout(mode: str) -> list[dict[str, Any]]:
+    """The observation of ``mode`` ("residual", "gains", "direct"), one dict per entry
+    with ``index, name, quantity, scale, unit, low, high``."""
+
+def keys() -> dict[str, list[str]]:
+    """Key names: ``metrics``, ``reward_terms``, ``step_info``, ``reset_info``,
+    ``env_args``, ``reset_options``, ``simulate_args``, ``path_families``,
+    ``disturbance_families``."""
+
+def limits() -> dict[str, Any]:
+    """The documented resource caps (``max_envs``, ``max_recorded_samples``, ...)."""
+
+def ranges() -> list[dict[str, Any]]:
+    """The float range table: ``{field, min, max, unit, note}`` per field."""
+
+def parse_suite(suite: Mapping[str, Any]) -> dict[str, Any]:
+    """Validates a bench suite (``name``, ``description``, ``group`` list) and returns
+    it resolved, defaults filled; errors name the field path, e.g.
+    ``group[1].env.perturbation``."""
+
+PAPER_DURATION: float
+"""The paper's run length [s] (SPEC Section 3)."""
 
 def paper_gains() -> dict[str, float]:
     """The paper's gains as a dict keyed by :data:`GAIN_NAMES`."""
@@ -93,7 +108,8 @@ DEFAULT_OPSMC_WEIGHTS: list[float]
 """The default OPSMC weights (w1, w2, w3) of SPEC Section 6."""
 
 ENV_ARGS: list[str]
-"""Environment constructor arguments the core accepts."""
+"""Environment constructor arguments the core accepts (besides the front-end names
+``render_mode``, ``num_envs``, ``num_threads``, ``autoreset_mode``)."""
 
 RESET_OPTIONS: list[str]
 """Reset options the core accepts (``reset_mask`` is handled by the vector env)."""
@@ -112,8 +128,11 @@ class BatchCore:
     """A batch of environments stepped in one call with the GIL released.
 
     ``mode`` is "residual", "gains" or "direct"; ``config`` holds constructor arguments
-    (validated in the core: unknown names raise ``ValueError`` listing the allowed ones,
-    including ``extra_args``); env i is seeded ``seed + i``.
+    (validated in the core, front-end names ``render_mode``, ``num_envs``,
+    ``num_threads``, ``autoreset_mode`` included: unknown names raise ``ValueError``
+    listing the allowed ones); ``num_envs``, ``num_threads`` and ``same_step`` override
+    the config's; ``extra_args`` is ignored (compatibility); env i is seeded
+    ``seed + i``.
     """
 
     def __new__(
@@ -123,8 +142,8 @@ class BatchCore:
         config: dict[str, Any],
         seed: int,
         num_threads: int | None = None,
-        same_step: bool = False,
-        extra_args: list[str] = ...,
+        same_step: bool | None = None,
+        extra_args: Any = None,
     ) -> BatchCore: ...
     @property
     def num_envs(self) -> int: ...
@@ -146,12 +165,14 @@ class BatchCore:
         reset."""
     def reset(
         self,
-        seeds: Sequence[int] | None = None,
-        mask: NDArray[np.bool_] | None = None,
+        seeds: Sequence[int | None] | None = None,
+        mask: Any = None,
         options: dict[str, Any] | None = None,
-        extra_options: list[str] = ...,
+        extra_options: Any = None,
     ) -> NDArray[np.float32]:
-        """Resets the selected envs; returns every env's observation (N, obs_dim)."""
+        """Resets the envs selected by ``mask`` (or ``options["reset_mask"]``; all when
+        None): env i restarts from ``seeds[i]`` when given, else draws its next episode.
+        Returns every env's observation (N, obs_dim); on an error nothing changes."""
     def step(
         self, actions: NDArray[np.float32]
     ) -> tuple[

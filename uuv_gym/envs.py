@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from uuv_gym import _core
 from uuv_gym._pickle import CorePickle
 from uuv_gym.render import TrackCanvas
-from uuv_gym.simulate import METRIC_KEYS
+from uuv_gym.simulate import METRIC_KEYS  # noqa: F401  (re-exported)
 
 __all__ = [
     "ENV_IDS",
@@ -40,14 +40,7 @@ MODES: dict[str, str] = {
 #: Registered ids.
 ENV_IDS: tuple[str, ...] = tuple(MODES)
 #: Names of the reward terms, in the order the core reports them; each is in ``info``.
-REWARD_TERMS: tuple[str, ...] = (
-    "reward_tracking",
-    "reward_effort",
-    "reward_action",
-    "reward_termination",
-)
-#: Constructor arguments handled in Python (everything else goes to the core).
-PYTHON_ARGS: tuple[str, ...] = ("render_mode",)
+REWARD_TERMS: tuple[str, ...] = tuple(_core.keys()["reward_terms"])
 
 ObsType = NDArray[np.float32]
 ActType = NDArray[np.float32]
@@ -263,16 +256,18 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
     _transient: ClassVar[tuple[str, ...]] = ("_human",)
 
     def __init__(self, render_mode: Optional[str] = None, **kwargs: Any) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        num_envs = kwargs.pop("num_envs", 1)
+        if num_envs != 1 or isinstance(num_envs, bool):
             raise ValueError(
-                f"invalid render_mode: got {render_mode!r}; allowed: None, "
-                + ", ".join(repr(m) for m in self.metadata["render_modes"])
+                f"invalid num_envs: got {num_envs!r}; allowed: 1 (a single env; "
+                "gymnasium.make_vec builds a batch)"
             )
-        self.render_mode = render_mode
         self._kwargs: dict[str, Any] = dict(kwargs)
+        # The core validates every argument, render_mode included.
         self._core = _core.BatchCore(
-            self.mode, 1, dict(kwargs), fresh_seed(), extra_args=list(PYTHON_ARGS)
+            self.mode, 1, {**kwargs, "render_mode": render_mode}, fresh_seed()
         )
+        self.render_mode = render_mode
         low, high = self._core.obs_bounds()
         self.observation_space = spaces.Box(low=low, high=high, dtype=np.float32)
         self.action_space = spaces.Box(

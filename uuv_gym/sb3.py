@@ -34,11 +34,10 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 from uuv_gym import _core
 from uuv_gym._pickle import CorePickle
 from uuv_gym.envs import MODES, TrackEnv, fresh_seed
-from uuv_gym.simulate import METRIC_KEYS
 from uuv_gym.vector import (
+    METRIC_KEYS,
     STEP_INFO_KEYS,
     check_actions,
-    check_num_envs,
     reset_batch,
     reset_info_rows,
     seed_list,
@@ -46,8 +45,6 @@ from uuv_gym.vector import (
 
 __all__ = ["TrackVecEnv", "make_vec_env"]
 
-#: make_vec_env arguments handled in Python (the core's error lists them too).
-SB3_ARGS: tuple[str, ...] = ("n_envs", "seed", "num_threads", "render_mode")
 #: Methods :meth:`TrackVecEnv.env_method` supports.
 ENV_METHODS: tuple[str, ...] = ("env_state", "get_wrapper_attr", "render")
 
@@ -154,13 +151,18 @@ class TrackVecEnv(CorePickle, VecEnv):
         render_mode: Optional[str] = None,
         **kwargs: Any,
     ) -> None:
-        n = check_num_envs(num_envs, "n_envs")
-        modes = TrackEnv.metadata["render_modes"]
-        if render_mode is not None and render_mode not in modes:
-            raise ValueError(
-                f"invalid render_mode: got {render_mode!r}; allowed: None, "
-                + ", ".join(repr(m) for m in modes)
-            )
+        self._kwargs: dict[str, Any] = dict(kwargs)
+        # The core validates every argument (num_envs, num_threads and render_mode too).
+        self._core: Optional[_core.BatchCore] = _core.BatchCore(
+            mode,
+            num_envs,
+            {**kwargs, "render_mode": render_mode},
+            fresh_seed() % 2**63,
+            num_threads,
+            True,
+        )
+        core = self._core
+        n = core.num_envs
         if seed is not None:
             seed = seed_list(seed, n)[0]
         self.num_envs = n
@@ -168,17 +170,6 @@ class TrackVecEnv(CorePickle, VecEnv):
         self.mode = mode
         self.num_threads = num_threads
         self.spec: Optional[gymnasium.envs.registration.EnvSpec] = None
-        self._kwargs: dict[str, Any] = dict(kwargs)
-        self._core: Optional[_core.BatchCore] = _core.BatchCore(
-            mode,
-            n,
-            dict(kwargs),
-            fresh_seed() % max(1, _SEED_LIMIT - n) if seed is None else seed,
-            num_threads,
-            True,
-            extra_args=list(SB3_ARGS),
-        )
-        core = self._core
         low, high = core.obs_bounds()
         obs_space = spaces.Box(low=low, high=high, dtype=np.float32)
         act_space = spaces.Box(
@@ -216,15 +207,13 @@ class TrackVecEnv(CorePickle, VecEnv):
             groups = _option_groups(self._options, n)
             if len(groups) == 1:
                 opts, mask = groups[0]
-                obs = reset_batch(core, seeds, None, opts or None, extra_options=())
+                obs = reset_batch(core, seeds, None, opts or None)
             else:
                 # Several option sets: one masked reset each; undo them all on an error.
                 snapshot = core.to_bytes()
                 try:
                     for opts, mask in groups:
-                        obs = reset_batch(
-                            core, seeds, mask, opts or None, extra_options=()
-                        )
+                        obs = reset_batch(core, seeds, mask, opts or None)
                 except Exception:
                     self._core = core = _core.BatchCore.from_bytes(snapshot)
                     raise

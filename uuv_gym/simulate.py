@@ -7,7 +7,7 @@ arguments, documents them and wraps the returned arrays in :class:`SimResult`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,10 +16,12 @@ from uuv_gym import _core
 
 __all__ = [
     "CONTROLLERS",
+    "DEFAULTS",
     "METRIC_KEYS",
     "METRIC_LABELS",
     "METRIC_TITLES",
     "METRIC_UNITS",
+    "PAPER_DURATION",
     "SCENARIOS",
     "SimResult",
     "simulate",
@@ -29,15 +31,12 @@ __all__ = [
 SCENARIOS: tuple[str, ...] = ("paper-line", "paper-curve")
 #: Controllers (SPEC Section 6).
 CONTROLLERS: tuple[str, ...] = ("smc", "smc_do", "opsmc_do")
-#: Keys of :attr:`SimResult.metrics` (Eq. 28, SPEC Section 10).
-METRIC_KEYS: tuple[str, ...] = (
-    "iae_xe",
-    "iae_ye",
-    "iae_ze",
-    "isv_tau_u",
-    "isv_tau_r",
-    "isv_tau_w",
-)
+#: Keys of :attr:`SimResult.metrics` (Eq. 28, SPEC Section 10), from the core.
+METRIC_KEYS: tuple[str, ...] = tuple(_core.keys()["metrics"])
+#: The defaults of :func:`simulate`'s arguments, from the core.
+DEFAULTS: dict[str, Any] = _core.defaults()["simulate"]
+#: The paper's run length [s] (SPEC Section 3), from the core.
+PAPER_DURATION: float = _core.PAPER_DURATION
 
 #: Short labels of the metrics.
 METRIC_LABELS: dict[str, str] = {
@@ -130,18 +129,18 @@ class SimResult:
 def simulate(
     scenario: str,
     controller: str,
-    t_final: Optional[float] = 3000.0,
-    dt: float = 0.1,
-    n_sub: int = 2,
-    guidance: str = "ppg",
-    derivative: str = "filter",
-    observer_gains: str = "default",
-    gains: Optional[Mapping[str, float]] = None,
+    t_final: Optional[float] = DEFAULTS["t_final"],
+    dt: float = DEFAULTS["dt"],
+    n_sub: int = DEFAULTS["n_sub"],
+    guidance: str = DEFAULTS["guidance"],
+    derivative: str = DEFAULTS["derivative"],
+    observer_gains: str = DEFAULTS["observer_gains"],
+    gains: Optional[Mapping[str, float]] = DEFAULTS["gains"],
     opsmc_weights: Optional[Sequence[float]] = None,
-    tau_limits: Optional[Sequence[float]] = None,
-    perturbation: Optional[Mapping[str, float]] = None,
-    disturbance: str = "paper",
-    initial_state: Optional[Sequence[float]] = None,
+    tau_limits: Optional[Sequence[float]] = DEFAULTS["tau_limits"],
+    perturbation: Optional[Mapping[str, float]] = DEFAULTS["perturbation"],
+    disturbance: str = DEFAULTS["disturbance"],
+    initial_state: Optional[Sequence[float]] = DEFAULTS["initial_state"],
 ) -> SimResult:
     """Simulate one closed loop of the paper's method (SPEC.md, default configuration).
 
@@ -152,8 +151,9 @@ def simulate(
     controller : {"smc", "smc_do", "opsmc_do"}
         SMC without observer compensation, SMC with the disturbance observer, or SMC+DO
         followed by the input optimisation (the paper's OPSMC+DO).
-    t_final : float or None, default 3000.0
-        Duration [s]; ``None`` means the scenario's 3000 s. ``K = round(t_final / dt)``.
+    t_final : float or None, default None
+        Duration [s]; ``None`` means the paper's (:data:`PAPER_DURATION`).
+        ``K = round(t_final / dt)``.
     dt : float, default 0.1
         Control period [s] (zero-order hold).
     n_sub : int, default 2
@@ -169,7 +169,8 @@ def simulate(
         Overrides of any of ``k_x1, k_x2, k_y1, k_y2, k_u, k_psi, k_s1, k_z, k_s2, l_u,
         l_v, l_w, l_r, l_fu, l_fv, l_fw, l_fr`` (finite, >= 0).
     opsmc_weights : (w1, w2, w3), optional
-        OPSMC weights (each > 0); default (1.0, 0.2, 0.002).
+        OPSMC weights (each > 0); None means ``DEFAULTS["opsmc_weights"]`` (SPEC
+        Section 6).
     tau_limits : (tau_u_max, tau_r_max, tau_w_max), optional
         Symmetric actuator limits [N, N m, N] applied after the optimisation; none by
         default.
@@ -199,20 +200,21 @@ def simulate(
     >>> r.state.shape, r.diverged
     ((100, 8), False)
     """
-    raw = _core.simulate(
-        scenario,
-        controller,
-        t_final=t_final,
-        dt=dt,
-        n_sub=n_sub,
-        guidance=guidance,
-        derivative=derivative,
-        observer_gains=observer_gains,
-        gains=gains,
-        opsmc_weights=opsmc_weights,
-        tau_limits=tau_limits,
-        perturbation=perturbation,
-        disturbance=disturbance,
-        initial_state=initial_state,
-    )
+    kwargs: dict[str, Any] = {
+        "t_final": t_final,
+        "dt": dt,
+        "n_sub": n_sub,
+        "guidance": guidance,
+        "derivative": derivative,
+        "observer_gains": observer_gains,
+        "gains": gains,
+        "tau_limits": tau_limits,
+        "perturbation": perturbation,
+        "disturbance": disturbance,
+        "initial_state": initial_state,
+    }
+    if opsmc_weights is not None:
+        kwargs["opsmc_weights"] = opsmc_weights
+    # The core converts and validates every argument (errors name the parameter).
+    raw = _core.simulate(scenario, controller, **kwargs)
     return SimResult(**raw)

@@ -48,8 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from uuv_gym import _core
 from uuv_gym._pickle import CorePickle
-from uuv_gym.envs import REWARD_TERMS, TrackEnv, check_action, fresh_seed
-from uuv_gym.simulate import METRIC_KEYS
+from uuv_gym.envs import TrackEnv, check_action, fresh_seed
 
 __all__ = [
     "STEP_INFO_KEYS",
@@ -59,27 +58,25 @@ __all__ = [
     "TrackResidualVectorEnv",
     "TrackVectorEnv",
     "check_actions",
-    "check_num_envs",
     "reset_batch",
     "reset_info_rows",
     "seed_list",
 ]
 
+_KEYS: dict[str, list[str]] = _core.keys()
 #: Keys of a single env's step info (besides ``metrics``, the episode so far).
-STEP_INFO_KEYS: tuple[str, ...] = REWARD_TERMS + ("t", "xe", "ye", "ze", "diverged")
-#: Keys of a single env's reset info.
-RESET_INFO_KEYS: tuple[str, ...] = ("t", "xe", "ye", "ze", "diverged")
-#: Constructor arguments handled in Python (the core's error lists them too).
-VECTOR_ARGS: tuple[str, ...] = (
-    "num_envs",
-    "num_threads",
-    "autoreset_mode",
-    "render_mode",
+STEP_INFO_KEYS: tuple[str, ...] = tuple(_KEYS["reward_terms"]) + tuple(
+    k for k in _KEYS["step_info"] if k != "metrics"
 )
-#: Reset options handled in Python.
-VECTOR_OPTIONS: tuple[str, ...] = ("reset_mask",)
+#: Keys of a single env's reset info.
+RESET_INFO_KEYS: tuple[str, ...] = tuple(_KEYS["reset_info"])
+#: Metric names, in the core's order.
+METRIC_KEYS: tuple[str, ...] = tuple(_KEYS["metrics"])
 
 _SEED_LIMIT = 2**64
+#: Entropy seeds are drawn below this, so that seed + i never wraps (num_envs is capped
+#: far below 2**63 by the core).
+_SEED_HALF = 2**63
 
 ObsArray = NDArray[np.float32]
 ActArray = NDArray[np.float32]
@@ -148,13 +145,12 @@ def reset_batch(
     seeds: Sequence[Optional[int]],
     mask: Optional[NDArray[np.bool_]],
     options: Optional[dict[str, Any]],
-    extra_options: Sequence[str] = VECTOR_OPTIONS,
 ) -> ObsArray:
-    """Resets the envs of ``core`` selected by ``mask`` (all when None).
+    """Resets the envs of ``core`` selected by ``mask`` (all when None), in one call.
 
     Envs with an int seed restart their generator from it, envs with ``None`` draw
     their next episode. ``options`` go to the core, which validates them (an unknown
-    name raises ``ValueError`` listing the allowed ones, including ``extra_options``).
+    name raises ``ValueError`` listing the allowed ones); on an error nothing changes.
 
     Parameters
     ----------
@@ -163,59 +159,22 @@ def reset_batch(
     seeds : sequence of (int or None)
         One entry per env.
     mask : ndarray of bool, optional
-        Envs to reset.
+        Envs to reset (also accepted as ``options["reset_mask"]``).
     options : dict, optional
         Reset options for every selected env.
-    extra_options : sequence of str
-        Option names handled by the caller (listed in the core's error).
 
     Returns
     -------
     ndarray of float32, shape (N, obs_dim)
         Every env's current observation.
     """
-    n = core.num_envs
-    sel = np.ones(n, dtype=np.bool_) if mask is None else mask
-    has_seed = np.array([s is not None for s in seeds], dtype=np.bool_)
-    extra = list(extra_options)
-    seeded = sel & has_seed
-    unseeded = sel & ~has_seed
-    obs: Optional[ObsArray] = None
-    if seeded.any():
-        filled = [0 if s is None else int(s) for s in seeds]
-        obs = core.reset(
-            seeds=filled,
-            mask=None if seeded.all() else seeded,
-            options=options,
-            extra_options=extra,
-        )
-    if unseeded.any() or obs is None:
-        obs = core.reset(
-            seeds=None,
-            mask=None if unseeded.all() else unseeded,
-            options=options,
-            extra_options=extra,
-        )
-    return obs
+    any_seed = any(s is not None for s in seeds)
+    return core.reset(
+        seeds=list(seeds) if any_seed else None, mask=mask, options=options
+    )
 
 
 check_actions = check_action
-
-
-def check_num_envs(value: Any, name: str) -> int:
-    """``value`` as an env count >= 1; ``ValueError`` naming ``name`` otherwise (the
-    core checks the upper limit)."""
-    try:
-        if isinstance(value, bool):
-            raise TypeError
-        n = operator.index(value)
-    except TypeError:
-        raise ValueError(
-            f"invalid {name}: got {value!r}; allowed: an integer >= 1"
-        ) from None
-    if n < 1:
-        raise ValueError(f"invalid {name}: got {n}; allowed: an integer >= 1")
-    return n
 
 
 def reset_info_rows(
@@ -255,20 +214,6 @@ def _parse_autoreset(mode: Union[str, AutoresetMode]) -> AutoresetMode:
     if m not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
         raise ValueError(f"invalid autoreset_mode: got {m}; allowed: {allowed}")
     return m
-
-
-def _check_mask(mask: Any, num_envs: int) -> NDArray[np.bool_]:
-    m = np.asarray(mask)
-    if m.dtype != np.bool_ or m.shape != (num_envs,):
-        raise ValueError(
-            f'invalid options["reset_mask"]: got dtype {m.dtype} and shape {m.shape}; '
-            f"expected a bool array of shape ({num_envs},)"
-        )
-    if not m.any():
-        raise ValueError(
-            'invalid options["reset_mask"]: no env selected; expected at least one True'
-        )
-    return m.copy()
 
 
 # -- the vector env ------------------------------------------------------------------
@@ -324,27 +269,21 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
         render_mode: Optional[str] = None,
         **kwargs: Any,
     ) -> None:
-        n = check_num_envs(num_envs, "num_envs")
-        modes = TrackEnv.metadata["render_modes"]
-        if render_mode is not None and render_mode not in modes:
-            raise ValueError(
-                f"invalid render_mode: got {render_mode!r}; allowed: None, "
-                + ", ".join(repr(m) for m in modes)
-            )
         self.autoreset_mode = _parse_autoreset(autoreset_mode)
-        self.num_envs = n
-        self.render_mode = render_mode
         self._kwargs: dict[str, Any] = dict(kwargs)
+        # The core validates every argument (num_envs, num_threads and render_mode too).
         self._core: Optional[_core.BatchCore] = _core.BatchCore(
             self.mode,
-            n,
-            dict(kwargs),
-            fresh_seed() % max(1, _SEED_LIMIT - n),
+            num_envs,
+            {**kwargs, "render_mode": render_mode},
+            fresh_seed() % _SEED_HALF,
             num_threads,
             self.autoreset_mode == AutoresetMode.SAME_STEP,
-            extra_args=list(VECTOR_ARGS),
         )
         core = self._core
+        n = core.num_envs
+        self.num_envs = n
+        self.render_mode = render_mode
         #: Threads the core steps on (validated by the core).
         self.num_threads = int(num_threads)
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
@@ -397,14 +336,15 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
                 f"invalid options: got {type(options).__name__}; allowed: a dict or "
                 "None"
             )
-        opts = dict(options) if options else {}
-        mask: Optional[NDArray[np.bool_]] = None
-        if "reset_mask" in opts:
-            mask = _check_mask(opts.pop("reset_mask"), self.num_envs)
+        obs = reset_batch(core, seeds, None, options)
         if seed is not None and not isinstance(seed, (list, tuple, np.ndarray)):
             super().reset(seed=seeds[0])
-        obs = reset_batch(core, seeds, mask, opts or None)
-        rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        mask = None if not options else options.get("reset_mask")
+        rows = (
+            np.arange(self.num_envs)
+            if mask is None
+            else np.flatnonzero(np.asarray(mask, dtype=np.bool_))
+        )
         vals = reset_info_rows(core, rows.tolist())
         infos: dict[str, Any] = {}
         sel = np.zeros(self.num_envs, dtype=np.bool_)
