@@ -93,6 +93,28 @@ def test_deeply_nested_env_kwargs_is_value_error() -> None:
         uuv_gym.simulate("paper-line", "smc", t_final=1.0, tau_limits=deep)
 
 
+def test_huge_allocations_are_value_errors_not_aborts() -> None:
+    p = run_isolated(
+        """
+        import gymnasium as gym, uuv_gym
+        for call, name in [
+            (lambda: uuv_gym.simulate("paper-line", "smc", dt=3000 / 9.9e9), "dt"),
+            (lambda: uuv_gym.simulate("paper-line", "smc", t_final=1e9, dt=0.01), "t_final"),
+            (lambda: gym.make_vec("uuv_gym/TrackResidual-v0", num_envs=10**7), "num_envs"),
+            (lambda: gym.make_vec("uuv_gym/TrackResidual-v0", num_envs=10**12), "num_envs"),
+        ]:
+            try:
+                call()
+            except ValueError as e:
+                assert name in str(e), e
+            else:
+                raise AssertionError(name)
+        print("OK")
+        """
+    )
+    assert p.returncode == 0 and "OK" in p.stdout, p.stderr
+
+
 def test_huge_num_envs_is_value_error() -> None:
     for n in (2**64, 2**100):
         with pytest.raises(ValueError, match="num_envs"):
@@ -153,17 +175,48 @@ def test_corrupted_state_never_panics_into_python() -> None:
         else:
             for j in rng.integers(0, len(bad), size=1 + trial % 7):
                 bad[j] = (bad[j] + 1 + int(rng.integers(0, 255))) % 256
-        try:
-            core = _core.BatchCore.from_bytes(bytes(bad))
-        except ValueError:
-            continue
-        # A state that loads must step without anything but ValueError / InternalError.
-        for _ in range(3):
-            try:
-                r = core.step_single(np.zeros(core.act_dim, np.float32))
-            except (ValueError, _core.InternalError):
-                break
-            assert np.isfinite(r.obs).all()
+        # The state carries a version and a checksum: every corruption is rejected.
+        with pytest.raises(ValueError, match="state"):
+            _core.BatchCore.from_bytes(bytes(bad))
+    assert _core.BatchCore.from_bytes(bytes(data)).num_envs == 1
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"path": {"polyline", "helix"}}, "path"),
+        ({"speed_range": {3.0, 7.0}}, "speed_range"),
+        ({"w_xe": True}, "w_xe"),
+        ({"max_episode_steps": True}, "max_episode_steps"),
+        ({"n_sub": 10**6}, "n_sub"),
+        ({"max_episode_steps": 2**64}, "max_episode_steps"),
+        ({"residual_scale": np.array([1.0, 2.0, 3.0])}, None),
+        ({"speed_range": np.array([3.0, 5.0])}, None),
+    ],
+)
+def test_env_kwargs_sets_bools_and_numpy(kwargs: dict[str, Any], name: Any) -> None:
+    if name is None:  # NumPy arrays are accepted as sequences
+        envs.TrackResidualEnv(**kwargs).reset(seed=0)
+        return
+    with pytest.raises(ValueError) as e:
+        envs.TrackResidualEnv(**kwargs)
+    assert name in str(e.value) and len(str(e.value)) < 3000
+
+
+def test_reset_options_reject_sets_bools_and_strings_for_masks() -> None:
+    env = vector.TrackResidualVectorEnv(3)
+    env.reset(seed=0)
+    for opts, name in [
+        ({"initial_state": {1.0, 2.0}}, "initial_state"),
+        ({"perturbation": True}, "perturbation"),
+        ({"reset_mask": "all"}, "reset_mask"),
+        ({"reset_mask": [1, 0, 1]}, "reset_mask"),
+        ({"reset_mask": np.array([True, False])}, "reset_mask"),
+        ({"path": {"type": "helix", "radius": 500, "omega": True}}, "path.omega"),
+    ]:
+        with pytest.raises(ValueError) as e:
+            env.reset(options=opts)
+        assert name in str(e.value), (opts, str(e.value))
 
 
 # -- interruptibility ----------------------------------------------------------------
