@@ -928,3 +928,21 @@ def test_reset_into_invalid_state_reports_the_new_episode() -> None:
     # The vehicle sits on p_d(0) = (0, 0, 20) of the paper line: no errors.
     assert (i2["xe"], i2["ye"], i2["ze"]) == (0.0, 0.0, 0.0)
     assert o1.tobytes() == o2.tobytes()
+
+
+def test_docstring_tables_come_from_the_core() -> None:
+    """The observation and argument tables are the core's layout and defaults."""
+    from uuv_gym.envs import ARG_DOCS
+
+    assert set(ARG_DOCS) == set(_core.keys()["env_args"])
+    for cls in (TrackResidualEnv, TrackGainsEnv, TrackDirectEnv):
+        doc = cls.__doc__ or ""
+        assert "@" not in doc
+        layout = _core.observation_layout(cls.mode)
+        assert f"({len(layout)},)" in doc
+        for e in layout:
+            assert f"| {e['index']} | {e['name']} | {e['quantity']} |" in doc
+    defaults = _core.defaults()["env"]
+    assert f"| max_episode_steps | int | {defaults['max_episode_steps']} |" in (
+        TrackResidualEnv.__doc__ or ""
+    )

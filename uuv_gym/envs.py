@@ -8,6 +8,7 @@ run), builds the spaces from the core's declared bounds, turns the core's output
 
 from __future__ import annotations
 
+import re
 from typing import Any, ClassVar, Optional, SupportsFloat
 
 import gymnasium as gym
@@ -103,8 +104,8 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
     with a disturbance observer (Eq. 25) compute the surge force, yaw moment and heave
     force, and an input optimisation (Eq. 23) smooths them. Everything follows the
     project's ``SPEC.md`` (control period 0.1 s, zero-order hold, RK4). The agent acts
-    once per *decision* (``decision_period``, 1 s by default: ten control periods with
-    the action held) in one of three modes:
+    once per *decision* (``decision_period``, @decision_period@ s by default: whole control
+    periods with the action held) in one of three modes:
 
     - ``TrackResidual-v0``: adds a residual to the baseline's input;
     - ``TrackGains-v0``: schedules the baseline's nine guidance and controller gains;
@@ -129,38 +130,19 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
 
     ## Observation Space
 
-    ``Box(low, high, (d,), float32)`` with d = 28 (residual), 34 (gains), 25 (direct).
+    ``Box(low, high, (@OBS_DIM@,), float32)`` (@OBS_DIMS@; the table below is this
+    class's, from ``uuv_gym._core.observation_layout``).
     Each entry is a scaled physical quantity clipped to its bounds (+-10 unless given),
     evaluated at the decision's sample. The set is what a policy needs to act like (and
     better than) the controller: the path-frame errors the guidance works on, heading and
     speed errors against the references the controller follows, the velocities, the
     sliding variables the SMC drives to zero, the observer's disturbance estimate, the
     path's turn rate and speed (the feed-forward the guidance uses), the elapsed time
-    (saturating at 600 s, so the initial transient is recognisable whatever the episode
+    (saturating, so the initial transient is recognisable whatever the episode
     length; truncation is handled by the learner's bootstrapping), the baseline's input (so
     that a residual is relative to something seen) and the previous action.
 
-    | index | quantity | scale | min | max |
-    |---|---|---|---|---|
-    | 0 | along-track error x_e | 50 m | -10 | 10 |
-    | 1 | cross-track error y_e | 50 m | -10 | 10 |
-    | 2 | depth error z_e = z - z_d | 10 m | -10 | 10 |
-    | 3, 4 | sin, cos of course error psi + beta - theta | 1 | -1 | 1 |
-    | 5, 6 | sin, cos of heading error psi - psi_ref | 1 | -1 | 1 |
-    | 7 | speed error u - u_ref | 1 m/s | -10 | 10 |
-    | 8 | surge speed u | 5 m/s | -10 | 10 |
-    | 9 | sway speed v | 1 m/s | -10 | 10 |
-    | 10 | heave speed w | 1 m/s | -10 | 10 |
-    | 11 | yaw rate r | 0.1 rad/s | -10 | 10 |
-    | 12 | heading sliding variable s_psi | 0.1 rad/s | -10 | 10 |
-    | 13 | depth sliding variable s_z | 1 m/s | -10 | 10 |
-    | 14-17 | observer estimates fhat_u, fhat_v, fhat_w, fhat_r | 4e3 N, 1e3 N, 2e3 N, 3e3 N m | -10 | 10 |
-    | 18 | path tangent rate theta' | 0.01 rad/s | -10 | 10 |
-    | 19 | reference horizontal speed | 5 m/s | -10 | 10 |
-    | 20 | reference depth rate z_d' | 0.5 m/s | -10 | 10 |
-    | 21 | time since the episode start, saturating | 600 s | 0 | 1 |
-    | 22-24 | baseline input tau_base (residual, gains) | 5e3 N, N m, N | -10 | 10 |
-    | last 3 or 9 | previous action | 1 | -1 | 1 |
+    @OBSERVATION_TABLE@
 
     ## Rewards
 
@@ -168,13 +150,13 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
     effort are means over the decision's control samples, in the spirit of the paper's
     IAE and ISV (Eq. 28):
 
-    - ``reward_tracking`` = -(w_xe |x_e| + w_ye |y_e| + w_ze |z_e|), defaults 0.01, 0.05,
-      0.5 per m (depth errors are an order of magnitude smaller than the others under
+    - ``reward_tracking`` = -(w_xe |x_e| + w_ye |y_e| + w_ze |z_e|), defaults @w_xe@,
+      @w_ye@, @w_ze@ per m (depth errors are an order of magnitude smaller than the others under
       the baseline, so they weigh more per metre);
-    - ``reward_effort`` = -w_effort * sum_i (tau_i / 5e3)^2, default 0.05;
+    - ``reward_effort`` = -w_effort * sum_i (tau_i / 5e3)^2, default @w_effort@;
     - ``reward_action`` = -w_action * mean_i a_i^2 (residual and gains modes), default
-      0.05;
-    - ``reward_termination`` = -w_termination (default 100) when the episode terminates.
+      @w_action@;
+    - ``reward_termination`` = -w_termination (default @w_termination@) when the episode terminates.
 
     ## Starting State
 
@@ -182,10 +164,12 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
     path (paper line, paper curve, 3-D polyline of 3-6 segments at 3-6 m/s, sinusoid,
     helix), a disturbance (Eq. 27 with random phases, random Fourier series at
     0.005-0.1 rad/s, first-order Gauss-Markov, random steps, none, or a mixture) scaled by
-    ``disturbance_scale`` in [0.5, 1.5] of the paper's amplitudes, a plant perturbation of
-    every coefficient, W and I_z in [-p, p] (``perturbation``, 0.2; controller and
+    ``disturbance_scale`` in @disturbance_scale@ of the paper's amplitudes, a plant perturbation of
+    every coefficient, W and I_z in [-p, p] (``perturbation``, @perturbation@; controller and
     observer stay nominal), and an initial state offset from the path's start by up to
-    20 m along, 50 m across, 10 m in depth and 45 deg in heading, at 3-7 m/s.
+    @max_along_offset@ m along, @max_cross_offset@ m across, @max_depth_offset@ m in depth
+    and @max_heading_error@ rad in heading, at a surge speed in @speed_range@ m/s (the
+    defaults).
     ``scenario="paper-line"`` or ``"paper-curve"`` runs the paper's case exactly as
     ``simulate`` does. ``reset(options=...)`` can fix any part for one episode:
     ``scenario``, ``path`` (a family name, a list of names, or a dict such as
@@ -196,11 +180,11 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
     ## Episode End
 
     - Termination: the state leaves the validity envelope of the model (u < 0 or a
-      non-finite state; ``info["diverged"]``), or |y_e| > ``max_cross_track`` (500 m) or
-      |z_e| > ``max_depth_error`` (100 m), at the first control sample where it happens
+      non-finite state; ``info["diverged"]``), or |y_e| > ``max_cross_track`` (@max_cross_track@ m) or
+      |z_e| > ``max_depth_error`` (@max_depth_error@ m), at the first control sample where it happens
       (also inside a decision).
-    - Truncation: ``max_episode_steps`` decisions (600) for random scenarios; the paper
-      scenarios run their full 3000 s. (The env truncates itself; ``gym.make(...,
+    - Truncation: ``max_episode_steps`` decisions (@max_episode_steps@) for random
+      scenarios; the paper scenarios run their full @PAPER_DURATION@ s. (The env truncates itself; ``gym.make(...,
       max_episode_steps=N)`` adds Gymnasium's TimeLimit on top, which can only shorten
       episodes.)
 
@@ -212,35 +196,15 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
 
     >>> import gymnasium as gym
     >>> import uuv_gym
-    >>> env = gym.make("uuv_gym/TrackResidual-v0", scenario="paper-line")
+    >>> env = gym.make("@ENV_ID@", scenario="paper-line")
     >>> obs, info = env.reset(seed=0)
     >>> obs.shape
-    (28,)
+    (@OBS_DIM@,)
     >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample() * 0)
     >>> sorted(k for k in info if k.startswith("reward_"))
     ['reward_action', 'reward_effort', 'reward_termination', 'reward_tracking']
 
-    | parameter | type | default | description |
-    |---|---|---|---|
-    | scenario | str | "random" | "random", "paper-line", "paper-curve" |
-    | baseline | str | "opsmc_do" | baseline controller: "opsmc_do", "smc_do", "smc" |
-    | decision_period | float | 1.0 | seconds per decision, a whole multiple of dt |
-    | max_episode_steps | int | 600 | decisions per random episode |
-    | residual_scale | float or 3 floats | 2000 | residual per unit action [N, N m, N] |
-    | gain_range | float | 4.0 | gain factor range [1/gain_range, gain_range] |
-    | tau_max | float or 3 floats | 2e4 | direct-mode input per unit action |
-    | tau_limits | 3 floats or None | None | actuator limits [N, N m, N] |
-    | path | str or list | "mix" | path families of random scenarios |
-    | disturbance | str or list | "mix" | disturbance families of random scenarios |
-    | disturbance_scale | 2 floats | (0.5, 1.5) | amplitude scale range |
-    | perturbation | float | 0.2 | maximum relative plant perturbation |
-    | max_along_offset, max_cross_offset, max_depth_offset | float | 20, 50, 10 | initial offsets [m] |
-    | max_heading_error | float | pi/4 | initial heading error [rad] |
-    | speed_range | 2 floats | (3, 7) | initial surge speed [m/s] |
-    | w_xe, w_ye, w_ze, w_effort, w_action, w_termination | float | 0.01, 0.05, 0.5, 0.05, 0.05, 100 | reward weights |
-    | max_cross_track, max_depth_error | float | 500, 100 | termination bounds [m] |
-    | dt, n_sub, guidance, derivative, observer_gains, gains, opsmc_weights | | SPEC | as in ``simulate`` |
-    | render_mode | str or None | None | "rgb_array" or "human" |
+    @ARGUMENTS_TABLE@
 
     ## Version History
 
@@ -436,20 +400,117 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         plt.pause(1.0 / self.metadata["render_fps"])
 
 
+#: Type and description of every constructor argument (defaults come from the core).
+ARG_DOCS: dict[str, tuple[str, str]] = {
+    "scenario": ("str", '"random", "paper-line", "paper-curve"'),
+    "baseline": ("str", 'baseline controller: "opsmc_do", "smc_do", "smc"'),
+    "decision_period": ("float", "seconds per decision, a whole multiple of dt"),
+    "max_episode_steps": ("int", "decisions per random episode"),
+    "dt": ("float", "control period [s] (as in ``simulate``)"),
+    "n_sub": ("int", "RK4 steps per control period"),
+    "guidance": ("str", '"ppg" or "ppg-atan2"'),
+    "derivative": ("str", '"filter" or "difference"'),
+    "observer_gains": ("str", '"default" or "literal-gains"'),
+    "gains": ("dict or None", "gain overrides by name (as in ``simulate``)"),
+    "opsmc_weights": ("3 floats", "OPSMC weights (w1, w2, w3)"),
+    "tau_limits": ("3 floats or None", "actuator limits [N, N m, N]"),
+    "residual_scale": ("float or 3 floats", "residual per unit action [N, N m, N]"),
+    "gain_range": ("float", "gain factor range [1/gain_range, gain_range]"),
+    "tau_max": ("float or 3 floats", "direct-mode input per unit action"),
+    "path": ("str or list", "path families of random scenarios"),
+    "disturbance": ("str or list", "disturbance families of random scenarios"),
+    "disturbance_scale": ("2 floats", "amplitude scale range"),
+    "perturbation": ("float", "maximum relative plant perturbation"),
+    "max_along_offset": ("float", "initial along-track offset [m]"),
+    "max_cross_offset": ("float", "initial cross-track offset [m]"),
+    "max_depth_offset": ("float", "initial depth offset [m]"),
+    "max_heading_error": ("float", "initial heading error [rad]"),
+    "speed_range": ("2 floats", "initial surge speed [m/s]"),
+    "w_xe": ("float", "reward weight of abs(x_e) [1/m]"),
+    "w_ye": ("float", "reward weight of abs(y_e) [1/m]"),
+    "w_ze": ("float", "reward weight of abs(z_e) [1/m]"),
+    "w_effort": ("float", "reward weight of the effort"),
+    "w_action": ("float", "reward weight of the action"),
+    "w_termination": ("float", "termination penalty"),
+    "max_cross_track": ("float", "termination bound on abs(y_e) [m]"),
+    "max_depth_error": ("float", "termination bound on abs(z_e) [m]"),
+    "render_mode": ("str or None", '"rgb_array" or "human"'),
+    "num_envs": ("int", "1 (vector envs: the batch size)"),
+    "num_threads": ("int", "vector envs: threads of the batch"),
+    "autoreset_mode": ("str", 'vector envs: "next-step" or "same-step"'),
+}
+
+
+def _fmt(v: Any) -> str:
+    """A default value as the docstring tables show it."""
+    if v is None:
+        return "None"
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, (list, tuple)):
+        if len(set(map(repr, v))) == 1 and len(v) == 3:
+            return _fmt(v[0])
+        return "(" + ", ".join(_fmt(x) for x in v) + ")"
+    return str(v)
+
+
+def _observation_table(mode: str) -> str:
+    rows = ["| index | name | quantity | scale | min | max |", "|---|---|---|---|---|---|"]
+    for e in _core.observation_layout(mode):
+        unit = f" {e['unit']}" if e["unit"] else ""
+        rows.append(
+            f"| {e['index']} | {e['name']} | {e['quantity']} | {e['scale']:g}{unit} "
+            f"| {e['low']:g} | {e['high']:g} |"
+        )
+    return "\n    ".join(rows)
+
+
+def _arguments_table() -> str:
+    defaults = _core.defaults()["env"]
+    rows = ["| parameter | type | default | description |", "|---|---|---|---|"]
+    for name, value in defaults.items():
+        kind, what = ARG_DOCS.get(name, ("", ""))
+        rows.append(f"| {name} | {kind} | {_fmt(value)} | {what} |")
+    return "\n    ".join(rows)
+
+
+def _doc(mode: str, env_id: str) -> str:
+    """The class docstring of ``mode``: the template above with the core's observation
+    layout, defaults and paper duration filled in (no copies of them here)."""
+    defaults = _core.defaults()["env"]
+    doc = (_TEMPLATE or "").replace(
+        "@OBSERVATION_TABLE@", _observation_table(mode)
+    )
+    doc = doc.replace("@ARGUMENTS_TABLE@", _arguments_table())
+    doc = doc.replace("@OBS_DIM@", str(len(_core.observation_layout(mode))))
+    doc = doc.replace("@ENV_ID@", env_id)
+    dims = ", ".join(
+        f"{len(_core.observation_layout(m))} in the {m} mode"
+        for m in ("residual", "gains", "direct")
+    )
+    doc = doc.replace("@OBS_DIMS@", dims)
+    doc = doc.replace("@PAPER_DURATION@", f"{_core.PAPER_DURATION:g}")
+    return re.sub(r"@([a-z_]+)@", lambda m: _fmt(defaults[m.group(1)]), doc)
+
+
+_TEMPLATE = TrackEnv.__doc__
+TrackEnv.__doc__ = _doc("residual", "uuv_gym/TrackResidual-v0")
+
+
 class TrackResidualEnv(TrackEnv):
     __doc__ = TrackEnv.__doc__
     mode = "residual"
 
 
 class TrackGainsEnv(TrackEnv):
-    __doc__ = (TrackEnv.__doc__ or "").replace(
-        'gym.make("uuv_gym/TrackResidual-v0"', 'gym.make("uuv_gym/TrackGains-v0"'
-    ).replace("(28,)", "(34,)")
+    __doc__ = _doc("gains", "uuv_gym/TrackGains-v0")
     mode = "gains"
 
 
 class TrackDirectEnv(TrackEnv):
-    __doc__ = (TrackEnv.__doc__ or "").replace(
-        'gym.make("uuv_gym/TrackResidual-v0"', 'gym.make("uuv_gym/TrackDirect-v0"'
-    ).replace("(28,)", "(25,)")
+    __doc__ = _doc("direct", "uuv_gym/TrackDirect-v0")
     mode = "direct"
