@@ -910,14 +910,12 @@ impl BatchCore {
 
     /// Plant state, time, sample index and the current sample's errors, references and
     /// inputs of env `i` (for infos, rendering and tests).
-    fn env_state<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
-        if i >= self.inner.len() {
-            return Err(to_pyerr(CoreError::invalid(
-                "i",
-                i,
-                format!("an env index below {}", self.inner.len()),
-            )));
-        }
+    fn env_state<'py>(
+        &self,
+        py: Python<'py>,
+        i: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let i = int_arg(i, "i", 0, self.inner.len() as u64 - 1)? as usize;
         let e = self.inner.env(i);
         let cl = e.closed_loop();
         let s = &e.evaluation().sample;
