@@ -398,3 +398,47 @@ def test_rgb_array_step_costs_the_same_as_none() -> None:
 
     none, rgb = per_step(None), per_step("rgb_array")
     assert rgb < 1.25 * none, (rgb, none)
+
+
+# -- exports of the core -------------------------------------------------------------
+
+
+def test_exports_describe_the_core() -> None:
+    d = _core.defaults()
+    assert d["paper_duration"] == _core.PAPER_DURATION
+    assert sys.modules["uuv_gym.simulate"].PAPER_DURATION == _core.PAPER_DURATION
+    assert set(d["simulate"]) == set(_core.keys()["simulate_args"])
+    assert set(d["env"]) == set(_core.keys()["env_args"])
+    for mode, cls in (("residual", envs.TrackResidualEnv), ("gains", envs.TrackGainsEnv),
+                      ("direct", envs.TrackDirectEnv)):
+        layout = _core.observation_layout(mode)
+        env = cls()
+        low, high = env.observation_space.low, env.observation_space.high  # type: ignore[attr-defined]
+        assert [e["index"] for e in layout] == list(range(len(layout)))
+        assert np.array_equal(low, [e["low"] for e in layout])
+        assert np.array_equal(high, [e["high"] for e in layout])
+    assert tuple(_core.keys()["metrics"]) == uuv_gym.METRIC_KEYS
+    assert _core.limits()["max_envs"] >= 1024
+    assert all({"field", "min", "max", "unit", "note"} <= set(r) for r in _core.ranges())
+    with pytest.raises(ValueError, match="mode"):
+        _core.observation_layout("nope")
+
+
+def test_parse_suite_resolves_and_names_field_paths() -> None:
+    suite: dict[str, Any] = {
+        "name": "x",
+        "description": "d",
+        "group": [{"name": "g", "episodes": 2, "seed": 0, "duration": 100.0, "env": {}}],
+    }
+    out = _core.parse_suite(suite)
+    assert out["group"][0]["env"]["perturbation"] == _core.defaults()["env"]["perturbation"]
+    for env, path in [({"perturbation": True}, "group[0].env.perturbation"),
+                      ({"perturbation": 5.0}, "group[0].env.perturbation"),
+                      ({"baseline": "smc"}, "group[0].env")]:
+        bad = {**suite, "group": [{**suite["group"][0], "env": env}]}
+        with pytest.raises(ValueError, match=path.replace("[", r"\[").replace("]", r"\]")):
+            _core.parse_suite(bad)
+    d: dict[str, Any] = {}
+    d["x"] = d
+    with pytest.raises(ValueError, match="itself"):
+        _core.parse_suite({"name": "x", "group": [d]})
