@@ -90,70 +90,24 @@ const fn r(
 }
 
 /// The float range table (README table source; exported by [`ranges`]).
+#[rustfmt::skip]
 pub const RANGES: &[Range] = &[
-    r("dt", 1e-4, 10.0, "s", "control period"),
-    r(
-        "t_final",
-        1e-4,
-        1e7,
-        "s",
-        "K = round(t_final / dt) >= 1; recorded: K <= max_recorded_samples",
-    ),
-    r(
-        "gains.*",
-        0.0,
-        100.0,
-        "gain unit",
-        "each named gain of GAIN_NAMES",
-    ),
+    r("dt", 1e-4, 1.0, "s", "control period"),
+    r("t_final", 1e-4, 1e7, "s", "K = round(t_final / dt) >= 1; recorded: K <= max_recorded_samples"),
+    r("gains.k_*", 0.0, 100.0, "gain unit", "guidance and controller gains k_x1 ... k_s2"),
+    r("gains.l_*", 0.0, 20.0, "1/s, 1/s^2", "observer gains l_u ... l_fr (RK4 stability)"),
     r("opsmc_weights", 1e-6, 1e6, "1", "w1, w2, w3"),
-    r(
-        "tau_limits",
-        1.0,
-        1e6,
-        "N, N m, N",
-        "tau_u_max, tau_r_max, tau_w_max",
-    ),
-    r(
-        "perturbation.*",
-        -0.99,
-        10.0,
-        "1",
-        "relative delta of one coefficient (COEFFICIENT_NAMES)",
-    ),
+    r("tau_limits", 1.0, 1e6, "N, N m, N", "tau_u_max, tau_r_max, tau_w_max"),
+    r("perturbation.*", -0.99, 10.0, "1", "relative delta of one coefficient (COEFFICIENT_NAMES)"),
     r("initial_state.position", -1e5, 1e5, "m", "x, y, z"),
     r("initial_state.psi", -1e3, 1e3, "rad", ""),
-    r(
-        "initial_state.velocity",
-        -100.0,
-        100.0,
-        "m/s",
-        "u, v, w (outside the envelope the episode starts diverged)",
-    ),
+    r("initial_state.velocity", -100.0, 100.0, "m/s", "u, v, w (outside the envelope the episode starts diverged)"),
     r("initial_state.r", -50.0, 50.0, "rad/s", ""),
     r("decision_period", 1e-4, 1e3, "s", "a whole multiple of dt"),
-    r(
-        "residual_scale",
-        1e-3,
-        1e6,
-        "N, N m, N",
-        "a number or 3 numbers",
-    ),
-    r(
-        "gain_range",
-        1.01,
-        100.0,
-        "1",
-        "gain = paper gain * gain_range^a",
-    ),
+    r("residual_scale", 1e-3, 1e6, "N, N m, N", "a number or 3 numbers"),
+    r("gain_range", 1.01, 100.0, "1", "gain = paper gain * gain_range^a"),
     r("tau_max", 1e-3, 1e6, "N, N m, N", "a number or 3 numbers"),
-    r(
-        "disturbance_scale",
-        0.0,
-        10.0,
-        "1",
-        "[low, high], low <= high",
-    ),
+    r("disturbance_scale", 0.0, 10.0, "1", "[low, high], low <= high"),
     r("perturbation", 0.0, 0.9, "1", "maximum relative delta p"),
     r("max_along_offset", 0.0, 1e4, "m", ""),
     r("max_cross_offset", 0.0, 1e4, "m", ""),
@@ -168,36 +122,12 @@ pub const RANGES: &[Range] = &[
     r("w_termination", 0.0, 1e6, "1", "the termination penalty"),
     r("max_cross_track", 0.1, 1e5, "m", ""),
     r("max_depth_error", 0.1, 1e4, "m", ""),
-    r(
-        "path.waypoints",
-        -1e5,
-        1e5,
-        "m",
-        "2 to 9 points [x, y, z], consecutive points distinct",
-    ),
-    r(
-        "path.speeds",
-        0.01,
-        25.0,
-        "m/s",
-        "one per segment, or one number for all",
-    ),
+    r("path.waypoints", -1e5, 1e5, "m", "2 to 9 points [x, y, z], consecutive points distinct"),
+    r("path.speeds", 0.01, 25.0, "m/s", "one per segment, or one number for all"),
     r("path.p0", -1e5, 1e5, "m", "[x, y, z]"),
-    r(
-        "path.speed",
-        0.01,
-        25.0,
-        "m/s",
-        "sinusoid: speed > |amp * omega|",
-    ),
+    r("path.speed", 0.01, 25.0, "m/s", "sinusoid: speed > |amp * omega|"),
     r("path.amp", 0.0, 1e4, "m", ""),
-    r(
-        "path.omega",
-        -1.0,
-        1.0,
-        "rad/s",
-        "helix: radius * |omega| in [0.01, 25] m/s",
-    ),
+    r("path.omega", -1.0, 1.0, "rad/s", "helix: radius * |omega| in [0.01, 25] m/s"),
     r("path.amp_z", 0.0, 1e3, "m", ""),
     r("path.omega_z", -1.0, 1.0, "rad/s", ""),
     r("path.angle", -1e3, 1e3, "rad", "chi, phase"),
@@ -205,27 +135,9 @@ pub const RANGES: &[Range] = &[
     r("path.radius", 1.0, 1e5, "m", ""),
     r("path.climb", -10.0, 10.0, "m/s", ""),
     r("disturbance.scale", 0.0, 10.0, "1", "relative to Eq. (27)"),
-    r(
-        "disturbance.phases",
-        -1e3,
-        1e3,
-        "rad",
-        "8: sine and cosine phase per channel",
-    ),
-    r(
-        "disturbance.omega",
-        0.0,
-        10.0,
-        "rad/s",
-        "fourier term [channel 0-3, omega, a, b]",
-    ),
-    r(
-        "disturbance.ab",
-        -1e6,
-        1e6,
-        "N, N m",
-        "fourier term amplitudes a, b",
-    ),
+    r("disturbance.phases", -1e3, 1e3, "rad", "8: sine and cosine phase per channel"),
+    r("disturbance.omega", 0.0, 10.0, "rad/s", "fourier term [channel 0-3, omega, a, b]"),
+    r("disturbance.ab", -1e6, 1e6, "N, N m", "fourier term amplitudes a, b"),
     r("disturbance.sigma", 0.0, 1e6, "N, N m", "4 channels"),
     r("disturbance.tau", 1e-2, 1e6, "s", "4 channels"),
     r("disturbance.amplitude", 0.0, 1e6, "N, N m", "4 channels"),
@@ -340,7 +252,8 @@ fn row(key: &str) -> Range {
         .iter()
         .find(|r| r.field == key)
         .copied()
-        .unwrap_or(r("", f64::MIN, f64::MAX, "", ""))
+        // An unknown key rejects every value (the tests check every key exists).
+        .unwrap_or(r("", f64::NAN, f64::NAN, "", "no range declared"))
 }
 
 fn allowed(r: &Range) -> String {
@@ -720,7 +633,12 @@ fn gains_from(name: &str, map: &Option<BTreeMap<String, f64>>) -> Result<Gains> 
                 format!("gain names {}", GAIN_NAMES.join(", ")),
             ));
         }
-        g.set(k, check(&format!("{name}.{k}"), "gains.*", *v)?)?;
+        let key = if k.starts_with("l_") {
+            "gains.l_*"
+        } else {
+            "gains.k_*"
+        };
+        g.set(k, check(&format!("{name}.{k}"), key, *v)?)?;
     }
     Ok(g)
 }
