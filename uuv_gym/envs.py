@@ -266,14 +266,11 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         """
         if self._closed:
             raise RuntimeError(f"{type(self).__name__} is closed; create a new env")
-        super().reset(seed=seed)
-        if seed is not None:
-            seed = int(seed)
-            if not 0 <= seed < 2**64:
-                raise ValueError(f"invalid seed: got {seed}; allowed: 0 <= seed < 2**64")
+        # The core validates the seed and the options first: on an error nothing changes.
         obs = self._core.reset(
             seeds=None if seed is None else [seed], options=options
         )[0]
+        super().reset(seed=seed)
         st = self._core.env_state(0)
         info = {
             "t": st["t"],

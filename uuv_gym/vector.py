@@ -227,7 +227,8 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
     num_envs : int
         Number of envs (>= 1).
     num_threads : int
-        Threads the core steps the envs on (1 to 1024); results do not depend on it.
+        Threads the core steps the envs on (at most ``_core.limits()["max_threads"]``);
+        results do not depend on it.
     autoreset_mode : str or AutoresetMode
         ``NEXT_STEP`` (default) or ``SAME_STEP``; in ``metadata["autoreset_mode"]``.
     render_mode : str or None
