@@ -718,15 +718,12 @@ impl BatchCore {
         let plan = opts.plan().map_err(to_pyerr)?;
         let mask = opts.reset_mask;
         if let Some(m) = &mask {
-            if m.len() != n || !m.iter().any(|x| *x) {
+            // An all-False mask resets nothing and returns the current observations.
+            if m.len() != n {
                 return Err(to_pyerr(CoreError::invalid(
                     "options[\"reset_mask\"]",
-                    format!(
-                        "{} entries, {} True",
-                        m.len(),
-                        m.iter().filter(|x| **x).count()
-                    ),
-                    format!("{n} bools (one per env), at least one True"),
+                    format!("{} entries", m.len()),
+                    format!("{n} bools, one per env"),
                 )));
             }
         }

@@ -382,22 +382,21 @@ def test_render_data_recorded_only_when_drawn() -> None:
 
 
 def test_rgb_array_step_costs_the_same_as_none() -> None:
-    def per_step(mode: Any) -> float:
-        env = envs.TrackResidualEnv(render_mode=mode)
+    """No per-step render work: the core keeps the track, the canvas takes it on draw.
+    (Interleaved repetitions, best of each, so that machine load cancels out.)"""
+    zero = np.zeros(3, np.float32)
+    made = {m: envs.TrackResidualEnv(render_mode=m, max_episode_steps=10**6)
+            for m in (None, "rgb_array")}
+    for env in made.values():
         env.reset(seed=0)
-        zero = np.zeros(3, np.float32)
-        best = float("inf")
-        for _ in range(5):
+    best = {m: float("inf") for m in made}
+    for _ in range(7):
+        for m, env in made.items():
             start = time.perf_counter()
-            for _ in range(400):
-                _, _, te, tr, _ = env.step(zero)
-                if te or tr:
-                    env.reset()
-            best = min(best, time.perf_counter() - start)
-        return best
-
-    none, rgb = per_step(None), per_step("rgb_array")
-    assert rgb < 1.25 * none, (rgb, none)
+            for _ in range(1500):
+                env.step(zero)
+            best[m] = min(best[m], time.perf_counter() - start)
+    assert best["rgb_array"] < 1.25 * best[None], best
 
 
 # -- exports of the core -------------------------------------------------------------

@@ -337,10 +337,17 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
                 f"invalid options: got {type(options).__name__}; allowed: a dict or "
                 "None"
             )
+        mask = None if not options else options.get("reset_mask")
+        if mask is not None and not np.any(np.asarray(mask) == True):  # noqa: E712
+            # Gymnasium's rule: a partial reset selects at least one env (the core, which
+            # checks the mask's type and length, would reset none).
+            raise ValueError(
+                'invalid options["reset_mask"]: no env selected; allowed: a bool array '
+                f"of shape ({self.num_envs},) with at least one True"
+            )
         obs = reset_batch(core, seeds, None, options)
         if seed is not None and not isinstance(seed, (list, tuple, np.ndarray)):
             super().reset(seed=seeds[0])
-        mask = None if not options else options.get("reset_mask")
         rows = (
             np.arange(self.num_envs)
             if mask is None
