@@ -341,3 +341,46 @@ def test_vector_masks_and_actions(mask: Any, seed: Any, acts: Any, autoreset: st
         for k, v in inf.items():
             if isinstance(v, np.ndarray) and v.dtype.kind == "f":
                 assert np.isfinite(v).all(), k
+
+
+# -- bench suites (the core's parse_suite) -------------------------------------------
+
+SUITE_ENV_KEYS = list(
+    _core.parse_suite(
+        {"name": "x", "group": [{"name": "g", "episodes": 1, "seed": 0, "duration": 10.0}]}
+    )["group"][0]["env"]
+)
+
+
+@settings(max_examples=150, **SETTINGS)  # type: ignore[arg-type]
+@given(
+    groups=st.lists(
+        st.fixed_dictionaries(
+            {"name": mostly(st.sampled_from(["a", "b", "c"]), values)},
+            optional={
+                "episodes": mostly(st.integers(1, 100), nasty_ints),
+                "seed": mostly(st.integers(0, 10**6), nasty_ints),
+                "duration": mostly(st.floats(1.0, 3000.0), nasty_floats),
+                "env": st.dictionaries(
+                    st.sampled_from(SUITE_ENV_KEYS + ["baseline", "wind"]),
+                    typed_values,
+                    max_size=2,
+                ),
+            },
+        ),
+        max_size=3,
+    ),
+    name=mostly(st.just("suite"), values),
+)
+def test_parse_suite_raises_value_error_or_resolves(groups: Any, name: Any) -> None:
+    suite = {"name": name, "description": "fuzz", "group": groups}
+    try:
+        out = _core.parse_suite(suite)
+    except ValueError as e:
+        check_value_error(e, ["name", "group", "suite", "description"])
+        return
+    assert [g["name"] for g in out["group"]] == [g["name"] for g in groups]
+    for g in out["group"]:
+        assert set(g["env"]) == set(SUITE_ENV_KEYS)
+        assert_finite(g["env"], "env")
+        assert math.isfinite(g["duration"]) and g["episodes"] >= 1
