@@ -940,9 +940,13 @@ impl BatchCore {
         self.interrupted
     }
 
-    /// The whole batch as bytes (for pickle and deepcopy).
-    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        PyBytes::new(py, &self.inner.to_bytes())
+    /// The whole batch as bytes (for pickle and deepcopy); refused (`RuntimeError`)
+    /// while a step is interrupted half-way, whose state is not an episode's.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        if self.interrupted {
+            return Err(interrupted_err());
+        }
+        Ok(PyBytes::new(py, &self.inner.to_bytes()))
     }
 
     /// Restores a batch from `to_bytes`.

@@ -121,6 +121,10 @@ def test_huge_num_envs_is_value_error() -> None:
             gym.make_vec("uuv_gym/TrackResidual-v0", num_envs=n)
     with pytest.raises(ValueError, match="num_envs"):
         vector.TrackResidualVectorEnv(True)
+    from uuv_gym.sb3 import make_vec_env
+
+    with pytest.raises(ValueError, match="n_envs"):
+        make_vec_env("uuv_gym/TrackResidual-v0", 2**64)
 
 
 # -- exception types -----------------------------------------------------------------
@@ -270,8 +274,11 @@ def test_ctrl_c_stops_single_env_step_and_requires_reset() -> None:
     assert_interruptible(lambda: env.step(zero))
     with pytest.raises(RuntimeError, match="reset"):
         env.step(zero)
+    with pytest.raises(RuntimeError, match="reset"):
+        pickle.dumps(env)
     env.reset(seed=0)
     assert not env._core.interrupted
+    pickle.loads(pickle.dumps(env))
 
 
 def test_ctrl_c_stops_vector_step() -> None:

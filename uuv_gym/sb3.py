@@ -153,14 +153,20 @@ class TrackVecEnv(CorePickle, VecEnv):
     ) -> None:
         self._kwargs: dict[str, Any] = dict(kwargs)
         # The core validates every argument (num_envs, num_threads and render_mode too).
-        self._core: Optional[_core.BatchCore] = _core.BatchCore(
-            mode,
-            num_envs,
-            {**kwargs, "render_mode": render_mode},
-            fresh_seed() % 2**63,
-            num_threads,
-            True,
-        )
+        try:
+            self._core: Optional[_core.BatchCore] = _core.BatchCore(
+                mode,
+                num_envs,
+                {**kwargs, "render_mode": render_mode},
+                fresh_seed() % 2**63,
+                num_threads,
+                True,
+            )
+        except ValueError as exc:
+            msg = str(exc)
+            if msg.startswith("invalid num_envs"):  # SB3 calls it n_envs
+                raise ValueError("invalid n_envs" + msg[len("invalid num_envs") :]) from None
+            raise
         core = self._core
         n = core.num_envs
         if seed is not None:
