@@ -435,37 +435,29 @@ pub fn from_str_name<T: DeserializeOwned>(field: &str, name: &str) -> Result<T> 
 // ---------------------------------------------------------------------------------------
 
 /// A number or a list of numbers (`residual_scale=2000` or `[2000, 1000, 500]`).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(from = "OneOrMany", into = "Vec<f64>")]
 pub struct Numbers(pub Vec<f64>);
 
-impl Serialize for Numbers {
-    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        self.0.serialize(s)
+#[derive(Deserialize)]
+#[serde(untagged, expecting = "a number or a list of numbers")]
+enum OneOrMany {
+    One(f64),
+    Many(Vec<f64>),
+}
+
+impl From<OneOrMany> for Numbers {
+    fn from(v: OneOrMany) -> Self {
+        match v {
+            OneOrMany::One(x) => Numbers(vec![x]),
+            OneOrMany::Many(v) => Numbers(v),
+        }
     }
 }
 
-impl<'de> Deserialize<'de> for Numbers {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        struct V;
-        impl<'de> Visitor<'de> for V {
-            type Value = Numbers;
-            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-                f.write_str("a number or a list of numbers")
-            }
-            fn visit_f64<E: de::Error>(self, x: f64) -> std::result::Result<Numbers, E> {
-                Ok(Numbers(vec![x]))
-            }
-            fn visit_i64<E: de::Error>(self, x: i64) -> std::result::Result<Numbers, E> {
-                Ok(Numbers(vec![x as f64]))
-            }
-            fn visit_u64<E: de::Error>(self, x: u64) -> std::result::Result<Numbers, E> {
-                Ok(Numbers(vec![x as f64]))
-            }
-            fn visit_seq<A: SeqAccess<'de>>(self, a: A) -> std::result::Result<Numbers, A::Error> {
-                Vec::<f64>::deserialize(de::value::SeqAccessDeserializer::new(a)).map(Numbers)
-            }
-        }
-        d.deserialize_any(V)
+impl From<Numbers> for Vec<f64> {
+    fn from(n: Numbers) -> Self {
+        n.0
     }
 }
 
@@ -492,16 +484,8 @@ pub enum Pick<F, S> {
 }
 
 /// No specification (the env constructor takes families only).
-#[derive(Serialize, Debug, Clone, PartialEq)]
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
 pub enum NoSpec {}
-
-impl<'de> Deserialize<'de> for NoSpec {
-    fn deserialize<D: Deserializer<'de>>(_: D) -> std::result::Result<Self, D::Error> {
-        Err(de::Error::custom(
-            "a family name or list here; a spec dict only in reset options",
-        ))
-    }
-}
 
 fn family_names<F: Family>() -> String {
     let v: Vec<String> = F::ALL.iter().map(|f| format!("{:?}", f.name())).collect();
@@ -535,10 +519,10 @@ impl<F: Family, S: Serialize> Serialize for Pick<F, S> {
     }
 }
 
-impl<'de, F: Family, S: Deserialize<'de>> Deserialize<'de> for Pick<F, S> {
+impl<'de, F: Family, S: Tagged> Deserialize<'de> for Pick<F, S> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
         struct V<F, S>(PhantomData<(F, S)>);
-        impl<'de, F: Family, S: Deserialize<'de>> Visitor<'de> for V<F, S> {
+        impl<'de, F: Family, S: Tagged> Visitor<'de> for V<F, S> {
             type Value = Pick<F, S>;
             fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
                 write!(f, "{} (or a spec dict with \"type\")", family_names::<F>())
@@ -566,7 +550,14 @@ impl<'de, F: Family, S: Deserialize<'de>> Deserialize<'de> for Pick<F, S> {
                 self,
                 a: A,
             ) -> std::result::Result<Self::Value, A::Error> {
-                S::deserialize(de::value::MapAccessDeserializer::new(a)).map(Pick::Spec)
+                let m = serde_json::Map::deserialize(de::value::MapAccessDeserializer::new(a))?;
+                S::from_map(m).map(Pick::Spec).map_err(|(p, msg)| {
+                    de::Error::custom(if p.is_empty() {
+                        msg
+                    } else {
+                        format!("{SUBPATH}{p}{SUBPATH}{msg}")
+                    })
+                })
             }
         }
         d.deserialize_any(V(PhantomData))
@@ -575,52 +566,16 @@ impl<'de, F: Family, S: Deserialize<'de>> Deserialize<'de> for Pick<F, S> {
 
 /// A perturbation: a maximum relative delta p (every delta drawn in [-p, p]) or fixed
 /// deltas by coefficient name.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(
+    untagged,
+    expecting = "a number p in [0, 0.9] or a dict of relative deltas by coefficient name"
+)]
 pub enum PerturbationArg {
     /// Draw in [-p, p].
     Max(f64),
     /// These deltas.
     Deltas(BTreeMap<String, f64>),
-}
-
-impl Serialize for PerturbationArg {
-    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        match self {
-            PerturbationArg::Max(p) => s.serialize_f64(*p),
-            PerturbationArg::Deltas(m) => m.serialize(s),
-        }
-    }
-}
-
-impl<'de> Deserialize<'de> for PerturbationArg {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        struct V;
-        impl<'de> Visitor<'de> for V {
-            type Value = PerturbationArg;
-            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-                f.write_str(
-                    "a number p in [0, 0.9] or a dict of relative deltas by coefficient name",
-                )
-            }
-            fn visit_f64<E: de::Error>(self, x: f64) -> std::result::Result<Self::Value, E> {
-                Ok(PerturbationArg::Max(x))
-            }
-            fn visit_i64<E: de::Error>(self, x: i64) -> std::result::Result<Self::Value, E> {
-                Ok(PerturbationArg::Max(x as f64))
-            }
-            fn visit_u64<E: de::Error>(self, x: u64) -> std::result::Result<Self::Value, E> {
-                Ok(PerturbationArg::Max(x as f64))
-            }
-            fn visit_map<A: MapAccess<'de>>(
-                self,
-                a: A,
-            ) -> std::result::Result<Self::Value, A::Error> {
-                BTreeMap::deserialize(de::value::MapAccessDeserializer::new(a))
-                    .map(PerturbationArg::Deltas)
-            }
-        }
-        d.deserialize_any(V)
-    }
 }
 
 fn gains_from(name: &str, map: &Option<BTreeMap<String, f64>>) -> Result<Gains> {
@@ -1065,83 +1020,194 @@ fn one() -> f64 {
     1.0
 }
 
+/// No further fields (`{"type": "paper-line"}`).
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct NoFields {}
+
+/// Straight segments through `waypoints` at `speeds` (one per segment, or one).
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PolylineSpec {
+    /// 2 to 9 points [x, y, z] [m].
+    pub waypoints: Vec<Vec<f64>>,
+    /// Speed per segment [m/s].
+    pub speeds: Numbers,
+}
+
+/// p0 + speed t along chi, plus amp sin(omega t + phase) across, amp_z sin(omega_z t) in
+/// depth.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct SinusoidSpec {
+    #[serde(default = "default_p0")]
+    pub p0: Vec<f64>,
+    #[serde(default)]
+    pub chi: f64,
+    pub speed: f64,
+    pub amp: f64,
+    pub omega: f64,
+    #[serde(default)]
+    pub phase: f64,
+    #[serde(default)]
+    pub amp_z: f64,
+    #[serde(default)]
+    pub omega_z: f64,
+}
+
+/// A helix around (cx, cy) of `radius` at `omega`, climbing at `climb` from z0.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct HelixSpec {
+    #[serde(default)]
+    pub cx: f64,
+    #[serde(default)]
+    pub cy: f64,
+    pub radius: f64,
+    pub omega: f64,
+    #[serde(default)]
+    pub phase: f64,
+    #[serde(default)]
+    pub z0: f64,
+    #[serde(default)]
+    pub climb: f64,
+}
+
 /// A fixed path (`{"type": ..., ...}`).
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
-#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(tag = "type", rename_all = "kebab-case")]
+#[allow(missing_docs)]
 pub enum PathSpec {
-    /// The paper's Case 1.
-    PaperLine {},
-    /// The paper's Case 2.
-    PaperCurve {},
-    /// Straight segments through `waypoints` at `speeds` (one per segment, or one).
-    Polyline {
-        /// 2 to 9 points [x, y, z] [m].
-        waypoints: Vec<Vec<f64>>,
-        /// Speed per segment [m/s].
-        speeds: Numbers,
-    },
-    /// p0 + speed t along chi, plus amp sin(omega t + phase) across, amp_z sin(omega_z t)
-    /// in depth.
-    #[allow(missing_docs)]
-    Sinusoid {
-        #[serde(default = "default_p0")]
-        p0: Vec<f64>,
-        #[serde(default)]
-        chi: f64,
-        speed: f64,
-        amp: f64,
-        omega: f64,
-        #[serde(default)]
-        phase: f64,
-        #[serde(default)]
-        amp_z: f64,
-        #[serde(default)]
-        omega_z: f64,
-    },
-    /// A helix around (cx, cy) of `radius` at `omega`, climbing at `climb` from z0.
-    #[allow(missing_docs)]
-    Helix {
-        #[serde(default)]
-        cx: f64,
-        #[serde(default)]
-        cy: f64,
-        radius: f64,
-        omega: f64,
-        #[serde(default)]
-        phase: f64,
-        #[serde(default)]
-        z0: f64,
-        #[serde(default)]
-        climb: f64,
-    },
+    PaperLine(NoFields),
+    PaperCurve(NoFields),
+    Polyline(PolylineSpec),
+    Sinusoid(SinusoidSpec),
+    Helix(HelixSpec),
+}
+
+/// Eq. (27) scaled, optionally with phases (sine, cosine per channel u, v, w, r).
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct PaperSpec {
+    #[serde(default = "one")]
+    pub scale: f64,
+    #[serde(default)]
+    pub phases: Option<Vec<f64>>,
+}
+
+/// Terms [channel 0-3, omega, a, b]: a sin(omega t) + b cos(omega t).
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct FourierSpec {
+    pub terms: Vec<Vec<f64>>,
+}
+
+/// Gauss-Markov processes per channel.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct GaussMarkovSpec {
+    pub sigma: Vec<f64>,
+    pub tau: Vec<f64>,
+}
+
+/// Random steps at Poisson times.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct StepsSpec {
+    pub amplitude: Vec<f64>,
+    pub mean_interval: f64,
 }
 
 /// A fixed disturbance (`{"type": ..., ...}`).
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
-#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(tag = "type", rename_all = "kebab-case")]
+#[allow(missing_docs)]
 pub enum DisturbanceSpec {
-    /// Eq. (27) scaled, optionally with phases (sine, cosine per channel u, v, w, r).
-    #[allow(missing_docs)]
-    Paper {
-        #[serde(default = "one")]
-        scale: f64,
-        #[serde(default)]
-        phases: Option<Vec<f64>>,
-    },
-    /// Terms [channel 0-3, omega, a, b]: a sin(omega t) + b cos(omega t).
-    #[allow(missing_docs)]
-    Fourier { terms: Vec<Vec<f64>> },
-    /// Gauss-Markov processes per channel.
-    #[allow(missing_docs)]
-    GaussMarkov { sigma: Vec<f64>, tau: Vec<f64> },
-    /// Random steps at Poisson times.
-    #[allow(missing_docs)]
-    Steps {
-        amplitude: Vec<f64>,
-        mean_interval: f64,
-    },
-    /// No disturbance.
-    None {},
+    Paper(PaperSpec),
+    Fourier(FourierSpec),
+    GaussMarkov(GaussMarkovSpec),
+    Steps(StepsSpec),
+    None(NoFields),
+}
+
+/// A specification dict read from its buffered map: the `type` picks the variant, whose
+/// fields are then read with path tracking (a derived internally tagged enum loses the
+/// field names in its errors). Errors are (field path below the spec, message).
+pub trait Tagged: Sized {
+    /// Reads the spec.
+    fn from_map(
+        m: serde_json::Map<String, serde_json::Value>,
+    ) -> std::result::Result<Self, (String, String)>;
+}
+
+fn tracked<T: DeserializeOwned>(
+    m: serde_json::Map<String, serde_json::Value>,
+) -> std::result::Result<T, (String, String)> {
+    serde_path_to_error::deserialize(serde_json::Value::Object(m)).map_err(|e| {
+        let p = e.path().to_string();
+        (
+            if p == "." { String::new() } else { p },
+            reword(&e.inner().to_string()),
+        )
+    })
+}
+
+macro_rules! tagged {
+    ($ty:ident { $($name:literal => $var:ident),+ $(,)? }) => {
+        impl Tagged for $ty {
+            fn from_map(
+                mut m: serde_json::Map<String, serde_json::Value>,
+            ) -> std::result::Result<Self, (String, String)> {
+                let names = [$($name),+].join(", ");
+                let t = match m.remove("type") {
+                    Some(serde_json::Value::String(t)) => t,
+                    Some(v) => {
+                        return Err(("type".into(), format!("got {v}; allowed: one of {names}")))
+                    }
+                    None => {
+                        return Err((String::new(), format!("got no \"type\"; allowed: one of {names}")))
+                    }
+                };
+                match t.as_str() {
+                    $($name => tracked(m).map($ty::$var),)+
+                    _ => Err(("type".into(), format!("got {t:?}; allowed: one of {names}"))),
+                }
+            }
+        }
+    };
+}
+
+tagged!(PathSpec {
+    "paper-line" => PaperLine,
+    "paper-curve" => PaperCurve,
+    "polyline" => Polyline,
+    "sinusoid" => Sinusoid,
+    "helix" => Helix,
+});
+tagged!(DisturbanceSpec {
+    "paper" => Paper,
+    "fourier" => Fourier,
+    "gauss-markov" => GaussMarkov,
+    "steps" => Steps,
+    "none" => None,
+});
+
+impl Tagged for NoSpec {
+    fn from_map(
+        _: serde_json::Map<String, serde_json::Value>,
+    ) -> std::result::Result<Self, (String, String)> {
+        Err((
+            String::new(),
+            "got a dict; allowed: a family name or list here (a spec dict only in reset options)"
+                .into(),
+        ))
+    }
 }
 
 /// `reset(options=...)`. `reset_mask` is the vector env's (declared here so messages list
@@ -1168,9 +1234,9 @@ impl PathSpec {
     pub fn path(&self, at: &str) -> Result<Path> {
         let f = |k: &str, key: &str, x: f64| check(&format!("{at}.{k}"), key, x);
         let p = match self {
-            PathSpec::PaperLine {} => Path::PaperLine,
-            PathSpec::PaperCurve {} => Path::PaperCurve,
-            PathSpec::Polyline { waypoints, speeds } => {
+            PathSpec::PaperLine(_) => Path::PaperLine,
+            PathSpec::PaperCurve(_) => Path::PaperCurve,
+            PathSpec::Polyline(PolylineSpec { waypoints, speeds }) => {
                 let name = format!("{at}.waypoints");
                 if !(2..=MAX_SEGMENTS + 1).contains(&waypoints.len()) {
                     return Err(CoreError::invalid(
@@ -1195,7 +1261,7 @@ impl PathSpec {
                     CoreError::invalid(&name, "repeated points", "consecutive points distinct")
                 })?
             }
-            PathSpec::Sinusoid {
+            PathSpec::Sinusoid(SinusoidSpec {
                 p0,
                 chi,
                 speed,
@@ -1204,7 +1270,7 @@ impl PathSpec {
                 phase,
                 amp_z,
                 omega_z,
-            } => {
+            }) => {
                 check_all(&format!("{at}.p0"), "path.p0", p0, Some(3))?;
                 Path::Sinusoid {
                     p0: arr(p0),
@@ -1217,7 +1283,7 @@ impl PathSpec {
                     omega_z: f("omega_z", "path.omega_z", *omega_z)?,
                 }
             }
-            PathSpec::Helix {
+            PathSpec::Helix(HelixSpec {
                 cx,
                 cy,
                 radius,
@@ -1225,7 +1291,7 @@ impl PathSpec {
                 phase,
                 z0,
                 climb,
-            } => {
+            }) => {
                 let radius = f("radius", "path.radius", *radius)?;
                 let omega = f("omega", "path.omega", *omega)?;
                 let v = radius * omega.abs();
@@ -1265,8 +1331,8 @@ impl DisturbanceSpec {
         let mut d = EpisodeDisturbance::default();
         let n = |k: &str| format!("{at}.{k}");
         match self {
-            DisturbanceSpec::None {} => {}
-            DisturbanceSpec::Paper { scale, phases } => {
+            DisturbanceSpec::None(_) => {}
+            DisturbanceSpec::Paper(PaperSpec { scale, phases }) => {
                 let scale = check(&n("scale"), "disturbance.scale", *scale)?;
                 let mut ph = [[0.0; 2]; 4];
                 if let Some(p) = phases {
@@ -1277,7 +1343,7 @@ impl DisturbanceSpec {
                 }
                 d.sines = Disturbance::paper_with_phases(scale, ph);
             }
-            DisturbanceSpec::Fourier { terms } => {
+            DisturbanceSpec::Fourier(FourierSpec { terms }) => {
                 for (i, t) in terms.iter().enumerate() {
                     let name = format!("{}[{i}]", n("terms"));
                     let ok = t.len() == 4 && t[0] == t[0].trunc() && (0.0..4.0).contains(&t[0]);
@@ -1299,16 +1365,16 @@ impl DisturbanceSpec {
                     }
                 }
             }
-            DisturbanceSpec::GaussMarkov { sigma, tau } => {
+            DisturbanceSpec::GaussMarkov(GaussMarkovSpec { sigma, tau }) => {
                 check_all(&n("sigma"), "disturbance.sigma", sigma, Some(4))?;
                 check_all(&n("tau"), "disturbance.tau", tau, Some(4))?;
                 d.process.gm_sigma = arr(sigma);
                 d.process.gm_tau = arr(tau);
             }
-            DisturbanceSpec::Steps {
+            DisturbanceSpec::Steps(StepsSpec {
                 amplitude,
                 mean_interval,
-            } => {
+            }) => {
                 check_all(&n("amplitude"), "disturbance.amplitude", amplitude, Some(4))?;
                 d.process.step_amp = arr(amplitude);
                 d.process.step_interval = check(
@@ -1571,8 +1637,66 @@ where
         } else {
             path
         };
-        CoreError::config(path, e.inner().to_string())
+        let msg = e.inner().to_string();
+        // A nested spec reports its own field path (see `Pick`).
+        match msg
+            .strip_prefix(SUBPATH)
+            .and_then(|m| m.split_once(SUBPATH))
+        {
+            Some((sub, inner)) => CoreError::config(format!("{path}.{sub}"), inner),
+            None => CoreError::config(path, reword(&msg)),
+        }
     })
+}
+
+/// Marks the field path of a nested spec inside an error message.
+const SUBPATH: &str = "\u{1}";
+
+/// serde's messages in the core's form "got ...; allowed: ...".
+fn reword(msg: &str) -> String {
+    let names = |l: &str| l.replace('`', "");
+    let quoted = |v: &str| v.replace('`', "\"");
+    let what = |e: &str| match e {
+        "f64" => "a number".to_string(),
+        "u32" => format!("an integer from 0 to {}", u32::MAX),
+        "u64" => format!("an integer from 0 to {}", u64::MAX),
+        "a sequence" => "a list".to_string(),
+        "a map" => "a dict".to_string(),
+        e => e.to_string(),
+    };
+    let split = |rest: &str, sep: &str| {
+        rest.split_once(sep)
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+    };
+    let listed =
+        |rest: &str| split(rest, ", expected one of ").or_else(|| split(rest, ", expected "));
+    if let Some(rest) = msg.strip_prefix("unknown field ") {
+        if let Some((v, l)) = listed(rest) {
+            return format!("got unknown name {}; allowed: {}", quoted(&v), names(&l));
+        }
+        if let Some((v, _)) = split(rest, ", there are no fields") {
+            return format!("got unknown name {}; allowed: no other keys", quoted(&v));
+        }
+    }
+    if let Some((v, l)) = msg.strip_prefix("unknown variant ").and_then(listed) {
+        return format!("got {}; allowed: one of {}", quoted(&v), names(&l));
+    }
+    for prefix in ["invalid type: ", "invalid value: ", "invalid length "] {
+        if let Some((v, l)) = msg
+            .strip_prefix(prefix)
+            .and_then(|r| split(r, ", expected "))
+        {
+            return format!("got {}; allowed: {}", names(&v), what(&l));
+        }
+    }
+    if let Some(rest) = msg.strip_prefix("missing field ") {
+        return format!("got no {}; allowed: a value for it", quoted(rest));
+    }
+    if msg.contains("allowed:") {
+        msg.to_string()
+    } else {
+        format!("got a value of another type; allowed: {msg}")
+    }
 }
 
 /// The defaults of every argument set (exported as `_core.defaults()`).

@@ -165,9 +165,12 @@ fn reset_options_are_rejected_with_their_field_path() {
         (path(json!({"type": "helix", "omega": 0.01})), "path"),
         (
             path(json!({"type": "helix", "radius": 500, "omega": 0.01, "height": 1})),
-            "path",
+            "path.height",
         ),
-        (path(json!({"type": "paper-line", "speed": 1})), "path"),
+        (
+            path(json!({"type": "paper-line", "speed": 1})),
+            "path.speed",
+        ),
         (
             path(json!({"type": "helix", "radius": 500, "omega": 0})),
             "path.omega",
@@ -222,7 +225,10 @@ fn reset_options_are_rejected_with_their_field_path() {
         ),
         (dist(json!({"type": "wind"})), "disturbance.type"),
         (dist(json!({})), "disturbance"),
-        (dist(json!({"type": "none", "scale": 1})), "disturbance"),
+        (
+            dist(json!({"type": "none", "scale": 1})),
+            "disturbance.scale",
+        ),
         (
             dist(json!({"type": "paper", "phases": [0, 0, 0, 0]})),
             "disturbance.phases",
