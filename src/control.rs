@@ -4,8 +4,8 @@
 
 use crate::error::{CoreError, Result};
 use crate::filter::References;
-use crate::model::{ssa, Vehicle, PSI, R, U, V, W, Z};
-use crate::params::Gains;
+use crate::model::{ssa, Tau, Vehicle, PSI, R, U, V, W, Z};
+use crate::params::ControllerGains;
 use crate::reference::RefPoint;
 
 /// Which controller produces tau.
@@ -56,8 +56,8 @@ impl ControllerKind {
 /// Errors and sliding variables of one SMC evaluation, with the resulting nominal input.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct SmcOutput {
-    /// tau_nom = (tau_u, tau_r, tau_w).
-    pub tau: [f64; 3],
+    /// tau_nom.
+    pub tau: Tau,
     /// Surge error u_e = u - u_d [m/s].
     pub u_e: f64,
     /// Heading error psi_e = wrap(psi - psi_d) [rad].
@@ -74,31 +74,33 @@ pub struct SmcOutput {
 #[inline]
 pub fn smc(
     veh: &Vehicle,
-    g: &Gains,
+    g: &ControllerGains,
     s: &[f64; 8],
     refs: &References,
     rp: &RefPoint,
     fhat: &[f64; 4],
 ) -> SmcOutput {
     let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
+    let [fhat_u, _, fhat_w, fhat_r] = *fhat;
+    let ([_, _, z_d], [_, _, z_d_dot], [_, _, z_d_ddot]) = (rp.p, rp.dp, rp.ddp);
     // Speed.
     let u_e = u - refs.u;
-    let tau_u = veh.m11 * (-g.k_u * u_e + refs.u_dot) - veh.f_u(u, v, w, r) - fhat[0];
+    let tau_u = veh.m11 * (-g.k_u * u_e + refs.u_dot) - veh.f_u(u, v, w, r) - fhat_u;
     // Heading.
     let psi_e = ssa(s[PSI] - refs.psi);
     let psi_e_dot = r - refs.r;
     let s_psi = g.k_psi * psi_e + psi_e_dot;
     let tau_r = veh.i11 * (-g.k_s1 * s_psi + refs.r_dot - g.k_psi * psi_e_dot)
         - veh.f_r(u, v, w, r)
-        - fhat[3];
+        - fhat_r;
     // Depth.
-    let z_e = s[Z] - rp.p[2];
-    let z_e_dot = w - rp.dp[2];
+    let z_e = s[Z] - z_d;
+    let z_e_dot = w - z_d_dot;
     let s_z = g.k_z * z_e + z_e_dot;
     let tau_w =
-        veh.m33 * (-g.k_s2 * s_z + rp.ddp[2] - g.k_z * z_e_dot) - veh.f_w(u, v, w, r) - fhat[2];
+        veh.m33 * (-g.k_s2 * s_z + z_d_ddot - g.k_z * z_e_dot) - veh.f_w(u, v, w, r) - fhat_w;
     SmcOutput {
-        tau: [tau_u, tau_r, tau_w],
+        tau: Tau::new(tau_u, tau_r, tau_w),
         u_e,
         psi_e,
         s_psi,
@@ -113,47 +115,42 @@ pub struct Opsmc {
     w1: f64,
     w2: f64,
     sum: f64,
-    prev: Option<[f64; 3]>,
+    prev: Option<Tau>,
 }
 
 impl Opsmc {
     /// A fresh optimiser for weights (w1, w2, w3).
-    pub fn new(w: [f64; 3]) -> Self {
+    pub fn new([w1, w2, w3]: [f64; 3]) -> Self {
         Opsmc {
-            w1: w[0],
-            w2: w[1],
-            sum: w[0] + w[1] + w[2],
+            w1,
+            w2,
+            sum: w1 + w2 + w3,
             prev: None,
         }
     }
 
     /// The optimised input for nominal input `tau_nom` (does not advance the memory).
     #[inline]
-    pub fn apply(&self, tau_nom: &[f64; 3]) -> [f64; 3] {
+    pub fn apply(&self, tau_nom: &Tau) -> Tau {
         let prev = self.prev.unwrap_or(*tau_nom);
-        let mut out = [0.0; 3];
-        for i in 0..3 {
-            out[i] = (self.w1 * tau_nom[i] + self.w2 * prev[i]) / self.sum;
-        }
-        out
+        tau_nom.zip_with(prev, |nom, prev| {
+            (self.w1 * nom + self.w2 * prev) / self.sum
+        })
     }
 
     /// Stores tau(k) as the previous input for the next sample.
     #[inline]
-    pub fn commit(&mut self, tau: [f64; 3]) {
+    pub fn commit(&mut self, tau: Tau) {
         self.prev = Some(tau);
     }
 }
 
-/// Saturates each channel to [-limit, limit].
+/// Saturates each channel to [-limit, limit] (`limits` holds tau_u_max [N], tau_r_max
+/// [N m], tau_w_max [N]).
 #[inline]
-pub fn saturate(tau: [f64; 3], limits: Option<[f64; 3]>) -> [f64; 3] {
+pub fn saturate(tau: Tau, limits: Option<Tau>) -> Tau {
     match limits {
         None => tau,
-        Some(l) => [
-            tau[0].clamp(-l[0], l[0]),
-            tau[1].clamp(-l[1], l[1]),
-            tau[2].clamp(-l[2], l[2]),
-        ],
+        Some(l) => tau.zip_with(l, |t, l| t.clamp(-l, l)),
     }
 }

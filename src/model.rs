@@ -1,12 +1,79 @@
 //! The simplified 4-DOF NPS AUV II plant of the paper's Eq. (2) (SPEC Section 2).
 //!
 //! State `eta = (x, y, z, psi)` (north, east, depth positive down, heading) and
-//! `nu = (u, v, w, r)` (surge, sway, heave, yaw rate); input `tau = (tau_u, tau_r, tau_w)`;
-//! disturbance `f = (f_u, f_v, f_w, f_r)`. The hydrodynamic terms `F_u, F_v, F_w, F_r` are
-//! shared with the controller (Eqs. 12, 16, 20) and the observer (Eq. 25), which evaluate
-//! them on the nominal [`Vehicle`].
+//! `nu = (u, v, w, r)` (surge, sway, heave, yaw rate); input [`Tau`] (tau_u, tau_r, tau_w,
+//! by name); disturbance `f = (f_u, f_v, f_w, f_r)`. The hydrodynamic terms
+//! `F_u, F_v, F_w, F_r` are shared with the controller (Eqs. 12, 16, 20) and the observer
+//! (Eq. 25), which evaluate them on the nominal [`Vehicle`]. Also the validity envelope of
+//! SPEC Section 2 (revision 2), [`in_envelope`].
 
 use crate::params::{Coefficients, GRAVITY, LENGTH, RHO};
+
+/// The control input tau of Eq. (2), by channel. The underactuated vehicle has no sway
+/// input. Outputs that store it as three numbers (the `tau`, `tau_nom` columns, the
+/// ISV metrics) use the order of [`Tau::to_array`]: tau_u, tau_r, tau_w.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub struct Tau {
+    /// Surge force tau_u [N].
+    pub u: f64,
+    /// Yaw moment tau_r [N m].
+    pub r: f64,
+    /// Heave force tau_w [N].
+    pub w: f64,
+}
+
+impl Tau {
+    /// No input.
+    pub const ZERO: Tau = Tau::new(0.0, 0.0, 0.0);
+
+    /// An input from surge force `u` [N], yaw moment `r` [N m] and heave force `w` [N].
+    #[inline]
+    pub const fn new(u: f64, r: f64, w: f64) -> Self {
+        Tau { u, r, w }
+    }
+
+    /// From `[tau_u, tau_r, tau_w]` (the output column order).
+    #[inline]
+    pub const fn from_array([u, r, w]: [f64; 3]) -> Self {
+        Tau { u, r, w }
+    }
+
+    /// As `[tau_u, tau_r, tau_w]` (the output column order).
+    #[inline]
+    pub const fn to_array(self) -> [f64; 3] {
+        [self.u, self.r, self.w]
+    }
+
+    /// Each channel mapped by `f`.
+    #[inline]
+    pub fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        Tau::new(f(self.u), f(self.r), f(self.w))
+    }
+
+    /// Channel by channel `f(self, other)`.
+    #[inline]
+    pub fn zip_with(self, other: Tau, f: impl Fn(f64, f64) -> f64) -> Self {
+        Tau::new(f(self.u, other.u), f(self.r, other.r), f(self.w, other.w))
+    }
+
+    /// Whether every channel is finite.
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        self.u.is_finite() && self.r.is_finite() && self.w.is_finite()
+    }
+}
+
+impl From<[f64; 3]> for Tau {
+    fn from(a: [f64; 3]) -> Self {
+        Tau::from_array(a)
+    }
+}
+
+impl From<Tau> for [f64; 3] {
+    fn from(t: Tau) -> Self {
+        t.to_array()
+    }
+}
 
 /// Index of x in the 8-element plant state.
 pub const X: usize = 0;
@@ -40,8 +107,14 @@ pub struct Vehicle {
     pub m33: f64,
     /// Yaw inertia I11 = I_z - r5 N_rdot [kg m^2].
     pub i11: f64,
-    /// Reciprocals 1/m11, 1/m22, 1/m33, 1/I11 (divisions folded into multiplications).
-    pub inv: [f64; 4],
+    /// 1/m11 [1/kg] (divisions folded into multiplications).
+    pub inv_m11: f64,
+    /// 1/m22 [1/kg].
+    pub inv_m22: f64,
+    /// 1/m33 [1/kg].
+    pub inv_m33: f64,
+    /// 1/I11 [1/(kg m^2)].
+    pub inv_i11: f64,
     // Folded products (r_n * coefficient).
     xrr: f64,
     xvr: f64,
@@ -80,13 +153,12 @@ impl Vehicle {
     /// Builds a vehicle from a coefficient set (nominal or perturbed).
     pub fn new(c: &Coefficients) -> Self {
         let [r2, r3, r4, r5] = scale_factors();
-        let v = &c.values;
-        let m = v[23] / GRAVITY;
+        let m = c.w / GRAVITY;
         let (m11, m22, m33, i11) = (
-            m - r3 * v[0],
-            m - r3 * v[6],
-            m - r3 * v[11],
-            v[24] - r5 * v[17],
+            m - r3 * c.x_udot,
+            m - r3 * c.y_vdot,
+            m - r3 * c.z_wdot,
+            c.i_z - r5 * c.n_rdot,
         );
         Vehicle {
             m,
@@ -94,25 +166,28 @@ impl Vehicle {
             m22,
             m33,
             i11,
-            inv: [1.0 / m11, 1.0 / m22, 1.0 / m33, 1.0 / i11],
-            xrr: r4 * v[1],
-            xvr: r3 * v[2],
-            xvv: r2 * v[3],
-            xww: r2 * v[4],
-            cd: r2 * v[5],
-            yr: r3 * v[7],
-            ywr: r3 * v[8],
-            yv: r2 * v[9],
-            yvw: r2 * v[10],
-            zrr: r4 * v[12],
-            zvr: r3 * v[13],
-            zw_wn: r2 * v[14] + r2 * v[16],
-            zvv: r2 * v[15],
-            nr: r4 * v[18],
-            nwr: r4 * v[19],
-            nv: r3 * v[20],
-            nvw: r3 * v[21],
-            nprop: r3 * v[22],
+            inv_m11: 1.0 / m11,
+            inv_m22: 1.0 / m22,
+            inv_m33: 1.0 / m33,
+            inv_i11: 1.0 / i11,
+            xrr: r4 * c.x_rr,
+            xvr: r3 * c.x_vr,
+            xvv: r2 * c.x_vv,
+            xww: r2 * c.x_ww,
+            cd: r2 * c.c_d0,
+            yr: r3 * c.y_r,
+            ywr: r3 * c.y_wr,
+            yv: r2 * c.y_v,
+            yvw: r2 * c.y_vw,
+            zrr: r4 * c.z_rr,
+            zvr: r3 * c.z_vr,
+            zw_wn: r2 * c.z_w + r2 * c.z_wn,
+            zvv: r2 * c.z_vv,
+            nr: r4 * c.n_r,
+            nwr: r4 * c.n_wr,
+            nv: r3 * c.n_v,
+            nvw: r3 * c.n_vw,
+            nprop: r3 * c.n_prop,
         }
     }
 
@@ -148,9 +223,9 @@ impl Vehicle {
     }
 
     /// Plant derivative of Eq. (2): writes `ds/dt` for state `s`, input
-    /// `tau = (tau_u, tau_r, tau_w)` and disturbance `f = (f_u, f_v, f_w, f_r)`.
+    /// `tau` and disturbance `f = (f_u, f_v, f_w, f_r)`.
     #[inline(always)]
-    pub fn derivative(&self, s: &[f64; 8], tau: &[f64; 3], f: &[f64; 4], ds: &mut [f64; 8]) {
+    pub fn derivative(&self, s: &[f64; 8], tau: &Tau, f: &[f64; 4], ds: &mut [f64; 8]) {
         let (sp, cp) = s[PSI].sin_cos();
         self.derivative_sc(s, sp, cp, tau, f, ds);
     }
@@ -162,20 +237,45 @@ impl Vehicle {
         s: &[f64; 8],
         sp: f64,
         cp: f64,
-        tau: &[f64; 3],
+        tau: &Tau,
         f: &[f64; 4],
         ds: &mut [f64; 8],
     ) {
         let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
+        let [f_u, f_v, f_w, f_r] = *f;
         ds[X] = u * cp - v * sp;
         ds[Y] = u * sp + v * cp;
         ds[Z] = w;
         ds[PSI] = r;
-        ds[U] = (self.f_u(u, v, w, r) + tau[0] + f[0]) * self.inv[0];
-        ds[V] = (self.f_v(u, v, w, r) + f[1]) * self.inv[1];
-        ds[W] = (self.f_w(u, v, w, r) + tau[2] + f[2]) * self.inv[2];
-        ds[R] = (self.f_r(u, v, w, r) + tau[1] + f[3]) * self.inv[3];
+        ds[U] = (self.f_u(u, v, w, r) + tau.u + f_u) * self.inv_m11;
+        ds[V] = (self.f_v(u, v, w, r) + f_v) * self.inv_m22;
+        ds[W] = (self.f_w(u, v, w, r) + tau.w + f_w) * self.inv_m33;
+        ds[R] = (self.f_r(u, v, w, r) + tau.r + f_r) * self.inv_i11;
     }
+}
+
+/// Validity envelope of Eq. (2) (SPEC Section 2, revision 2): lowest surge speed u [m/s].
+/// The model is a forward-speed model (anti-damped in reverse, undamped at u = 0).
+pub const ENVELOPE_U_MIN: f64 = 0.0;
+/// Validity envelope: highest surge speed u [m/s].
+pub const ENVELOPE_U_MAX: f64 = 25.0;
+/// Validity envelope: largest |v| (sway speed) [m/s].
+pub const ENVELOPE_V_MAX: f64 = 10.0;
+/// Validity envelope: largest |w| (heave speed) [m/s].
+pub const ENVELOPE_W_MAX: f64 = 10.0;
+/// Validity envelope: largest |r| (yaw rate) [rad/s].
+pub const ENVELOPE_R_MAX: f64 = 5.0;
+
+/// Whether the plant state `s = (x, y, z, psi, u, v, w, r)` is inside the validity
+/// envelope (SPEC Section 2, revision 2): every entry finite, `0 <= u <= 25`,
+/// `|v| <= 10`, `|w| <= 10` [m/s] and `|r| <= 5` [rad/s].
+#[inline]
+pub fn in_envelope(s: &[f64; 8]) -> bool {
+    s.iter().all(|q| q.is_finite())
+        && (ENVELOPE_U_MIN..=ENVELOPE_U_MAX).contains(&s[U])
+        && s[V].abs() <= ENVELOPE_V_MAX
+        && s[W].abs() <= ENVELOPE_W_MAX
+        && s[R].abs() <= ENVELOPE_R_MAX
 }
 
 /// Smallest signed angle: wraps `a` to (-pi, pi] (Fossen's `ssa`, SPEC's `wrap`).
