@@ -347,30 +347,34 @@ fn from_py<T: DeserializeOwned>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<
 /// its field path, cut, so that every message names the path, the value and what is
 /// wrong.
 fn with_value(e: CoreError, root: &Bound<'_, PyAny>) -> CoreError {
-    match e {
-        CoreError::Config { path, message } if !message.contains("got ") => {
-            match lookup(root, &path) {
-                Some(v) => {
-                    let negative = v.lt(0).unwrap_or(false);
-                    let message = if message.starts_with("OverflowError") {
-                        if negative {
-                            "allowed: a non-negative integer in the field's range".to_string()
-                        } else {
-                            "allowed: a smaller integer (the field's range)".to_string()
-                        }
-                    } else {
-                        // serde's "..., expected X" as this crate's "...; allowed: X".
-                        message.replacen(", expected ", "; allowed: ", 1)
-                    };
-                    CoreError::Config {
-                        message: format!("got {}; {message}", short_repr(&v)),
-                        path,
-                    }
-                }
-                None => CoreError::Config { path, message },
-            }
+    const OTHER: &str = "got a value of another type; ";
+    let CoreError::Config { path, message } = e else {
+        return e;
+    };
+    let rest = if let Some(r) = message.strip_prefix(OTHER) {
+        r.to_string()
+    } else if !message.contains("got ") {
+        // serde's "..., expected X" as this crate's "...; allowed: X".
+        message.replacen(", expected ", "; allowed: ", 1)
+    } else {
+        return CoreError::Config { path, message };
+    };
+    let Some(v) = lookup(root, &path) else {
+        return CoreError::Config { path, message };
+    };
+    let rest = if rest.contains("OverflowError") {
+        // pythonize's conversion error of an int out of the field's integer type.
+        if v.lt(0).unwrap_or(false) {
+            "allowed: a non-negative integer in the field's range".to_string()
+        } else {
+            "allowed: a smaller integer (the field's range)".to_string()
         }
-        e => e,
+    } else {
+        rest
+    };
+    CoreError::Config {
+        message: format!("got {}; {rest}", short_repr(&v)),
+        path,
     }
 }
 
@@ -927,7 +931,10 @@ impl BatchCore {
         d.set_item("xe", s.guidance.xe)?;
         d.set_item("ye", s.guidance.ye)?;
         d.set_item("ze", s.guidance.ze)?;
-        d.set_item("tau_base", PyArray1::from_vec(py, s.tau_base.to_vec()))?;
+        d.set_item(
+            "tau_base",
+            PyArray1::from_vec(py, s.tau_base.to_array().to_vec()),
+        )?;
         d.set_item("fhat", PyArray1::from_vec(py, s.fhat.to_vec()))?;
         d.set_item("metrics", metrics_dict(py, &cl.metrics())?)?;
         Ok(d)

@@ -4,7 +4,13 @@
 //! the input optimisation (Eq. 23) and optional saturation; then it integrates plant
 //! (Eq. 2), observer (Eq. 25) and command filters as one ODE over [t_k, t_k + dt] with
 //! n_sub classical RK4 steps under zero-order hold, the disturbance (Eq. 27) evaluated at
-//! each stage's own time. Metrics follow Eq. (28) as SPEC Section 10 fixes it.
+//! each stage's own time. Metrics follow Eq. (28) as SPEC Section 10 fixes it. A run
+//! ends, flagged diverged, at the first sample outside the validity envelope of SPEC
+//! Section 2 (revision 2, [`crate::model::in_envelope`]) or with a non-finite input, and
+//! the state at t_final is checked too (SPEC Sections 2, 11).
+//!
+//! The augmented state is a fixed-size nalgebra vector ([`AugmentedState`]), so the RK4
+//! stages read as the method's vector formulas.
 //!
 //! [`ClosedLoop`] is a `Copy` value that steps one control period without allocating, so
 //! the RL environments and the batch step many of them with the same code as
@@ -15,12 +21,13 @@ use crate::disturbance::Disturbance;
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
-use crate::model::{sin_cos_near, ssa, Vehicle, PSI, U};
-use crate::observer::{observer_derivative, ObserverGainMode, ObserverGains};
+use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, PSI, U};
+use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
 };
 use crate::reference::{Path, RefPoint, PAPER_INITIAL_STATE};
+use nalgebra::SVector;
 
 /// Cooperative interruption of long calls (Ctrl-C in Python): the binding raises this
 /// flag when a signal arrives while a long call runs on a worker thread; [`simulate`],
@@ -45,6 +52,11 @@ pub const N_AUG: usize = 20;
 pub const OBS: usize = 8;
 /// Offset of the filter states (psi_f, psi_f', u_f, u_f').
 pub const FIL: usize = 16;
+
+/// The augmented state integrated as one ODE (SPEC Section 8): plant
+/// (x, y, z, psi, u, v, w, r), observer (uhat, vhat, what, rhat, fhat_u, fhat_v, fhat_w,
+/// fhat_r) from [`OBS`], command filters (psi_f, psi_f', u_f, u_f') from [`FIL`].
+pub type AugmentedState = SVector<f64, N_AUG>;
 
 /// A named paper scenario (SPEC Section 3).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
@@ -131,7 +143,8 @@ pub struct LoopConfig {
     pub gains: Gains,
     /// OPSMC weights (w1, w2, w3).
     pub opsmc_weights: [f64; 3],
-    /// Actuator limits (tau_u_max, tau_r_max, tau_w_max), none by default.
+    /// Actuator limits [tau_u_max [N], tau_r_max [N m], tau_w_max [N]] (the order of
+    /// [`Tau::to_array`]), none by default.
     pub tau_limits: Option<[f64; 3]>,
     /// Plant-only coefficient perturbation (none).
     pub perturbation: Perturbation,
@@ -188,10 +201,7 @@ impl LoopConfig {
                 "8 finite numbers x, y, z, psi, u, v, w, r",
             ));
         }
-        for (name, d) in crate::params::COEFFICIENT_NAMES
-            .iter()
-            .zip(self.perturbation.deltas)
-        {
+        for (name, d) in self.perturbation.iter() {
             if !(d.is_finite() && d > -1.0) {
                 return Err(CoreError::invalid(
                     format!("perturbation[{name:?}]"),
@@ -207,7 +217,7 @@ impl LoopConfig {
                 "4 finite numbers",
             ));
         }
-        for (name, v) in crate::params::GAIN_NAMES.iter().zip(self.gains.as_array()) {
+        for (name, v) in self.gains.iter() {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(CoreError::invalid(
                     format!("gains[{name:?}]"),
@@ -232,24 +242,30 @@ pub struct Metrics {
 impl Metrics {
     /// Adds one sample.
     #[inline]
-    pub fn add(&mut self, g: &GuidanceOutput, tau: &[f64; 3], dt: f64) {
-        self.iae[0] += g.xe.abs() * dt;
-        self.iae[1] += g.ye.abs() * dt;
-        self.iae[2] += g.ze.abs() * dt;
-        for (acc, t) in self.isv.iter_mut().zip(tau) {
+    pub fn add(&mut self, g: &GuidanceOutput, tau: &Tau, dt: f64) {
+        for (acc, e) in self.iae.iter_mut().zip([g.xe, g.ye, g.ze]) {
+            *acc += e.abs() * dt;
+        }
+        for (acc, t) in self.isv.iter_mut().zip(tau.to_array()) {
             *acc += t * t * dt;
         }
+    }
+
+    /// Whether every metric is finite.
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        self.iae.iter().chain(&self.isv).all(|m| m.is_finite())
     }
 }
 
 /// How the applied input is formed at a sample.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub enum Input {
-    /// The baseline controller's output plus this residual (N, N m, N), then saturation.
-    Residual([f64; 3]),
+    /// The baseline controller's output plus this residual, then saturation.
+    Residual(Tau),
     /// This input directly (then saturation); the baseline is still evaluated for
     /// reporting and its OPSMC memory advances.
-    Direct([f64; 3]),
+    Direct(Tau),
 }
 
 /// What one control sample saw and did (SPEC Section 11).
@@ -269,9 +285,9 @@ pub struct Sample {
     pub smc: SmcOutput,
     /// The baseline's output after OPSMC and saturation (equal to the applied input for a
     /// zero residual).
-    pub tau_base: [f64; 3],
+    pub tau_base: Tau,
     /// Applied input.
-    pub tau: [f64; 3],
+    pub tau: Tau,
     /// True disturbance f(t_k).
     pub f: [f64; 4],
     /// Observer estimate fhat at t_k.
@@ -285,7 +301,7 @@ pub struct Evaluation {
     /// The sample as far as it is known before integration (`tau` = `tau_base`, `f` = 0).
     pub sample: Sample,
     /// The baseline's output after OPSMC, before saturation.
-    pub tau_opt: [f64; 3],
+    pub tau_opt: Tau,
     psi_cmd: f64,
     diff_next: DifferenceState,
 }
@@ -296,18 +312,18 @@ pub struct ClosedLoop {
     plant: Vehicle,
     nominal: Vehicle,
     gains: Gains,
-    og: ObserverGains,
+    og: ScaledGains,
     controller: ControllerKind,
     guidance: GuidanceLaw,
     derivative: DerivativeMode,
     opsmc: Opsmc,
-    limits: Option<[f64; 3]>,
+    limits: Option<Tau>,
     path: Path,
     dist: Disturbance,
     dt: f64,
     h: f64,
     n_sub: u32,
-    x: [f64; N_AUG],
+    x: AugmentedState,
     k: u64,
     diff: DifferenceState,
     metrics: Metrics,
@@ -323,20 +339,21 @@ impl ClosedLoop {
         let h = cfg.dt / cfg.n_sub as f64;
         let mut dist = cfg.disturbance;
         dist.prepare(h);
-        let mut x = [0.0; N_AUG];
-        x[..8].copy_from_slice(&cfg.initial_state);
+        let mut x = AugmentedState::zeros();
+        x.fixed_rows_mut::<8>(0).copy_from_slice(&cfg.initial_state);
         // Observer starts at the measured velocities with fhat = 0 (SPEC Section 7).
-        x[OBS..OBS + 4].copy_from_slice(&cfg.initial_state[4..8]);
+        x.fixed_rows_mut::<4>(OBS)
+            .copy_from_slice(&cfg.initial_state[U..]);
         Ok(ClosedLoop {
             plant,
             nominal,
             gains: cfg.gains,
-            og: ObserverGains::new(&cfg.gains, &nominal, cfg.observer_gains),
+            og: ScaledGains::new(&cfg.gains.observer, &nominal, cfg.observer_gains),
             controller: cfg.controller,
             guidance: cfg.guidance,
             derivative: cfg.derivative,
             opsmc: Opsmc::new(cfg.opsmc_weights),
-            limits: cfg.tau_limits,
+            limits: cfg.tau_limits.map(Tau::from_array),
             path: cfg.path,
             dist,
             dt: cfg.dt,
@@ -370,14 +387,12 @@ impl ClosedLoop {
     /// Plant state x, y, z, psi, u, v, w, r at the next sample.
     #[inline]
     pub fn state(&self) -> [f64; 8] {
-        let mut s = [0.0; 8];
-        s.copy_from_slice(&self.x[..8]);
-        s
+        block(&self.x, 0)
     }
 
     /// The whole augmented state (plant, observer, filters).
     pub fn augmented_state(&self) -> &[f64; N_AUG] {
-        &self.x
+        self.x.as_slice().try_into().unwrap()
     }
 
     /// Metrics accumulated over the samples stepped so far.
@@ -397,27 +412,8 @@ impl ClosedLoop {
 
     /// Replaces the guidance and controller gains (the observer's keep their values).
     pub fn set_control_gains(&mut self, g: &Gains) {
-        let obs = (
-            self.gains.l_u,
-            self.gains.l_v,
-            self.gains.l_w,
-            self.gains.l_r,
-            self.gains.l_fu,
-            self.gains.l_fv,
-            self.gains.l_fw,
-            self.gains.l_fr,
-        );
-        self.gains = *g;
-        (
-            self.gains.l_u,
-            self.gains.l_v,
-            self.gains.l_w,
-            self.gains.l_r,
-            self.gains.l_fu,
-            self.gains.l_fv,
-            self.gains.l_fw,
-            self.gains.l_fr,
-        ) = obs;
+        self.gains.guidance = g.guidance;
+        self.gains.controller = g.controller;
     }
 
     /// The reference path.
@@ -442,27 +438,39 @@ impl ClosedLoop {
 
     /// Actuator limits, if any.
     pub fn tau_limits(&self) -> Option<[f64; 3]> {
-        self.limits
+        self.limits.map(Tau::to_array)
     }
 
-    /// Whether the state at the next sample is inside the validity envelope (all finite,
-    /// u >= 0; SPEC Section 2).
+    /// Whether the state at the next sample is valid (SPEC Section 2, revision 2): the
+    /// whole augmented state (plant, observer, filters) finite and the plant inside the
+    /// validity envelope of [`in_envelope`].
     #[inline]
     pub fn state_valid(&self) -> bool {
-        self.x.iter().all(|v| v.is_finite()) && self.x[U] >= 0.0
+        self.x.iter().skip(OBS).all(|v| v.is_finite()) && in_envelope(&self.state())
+    }
+
+    /// Checks the state at the current time against the validity envelope and marks the
+    /// loop diverged when it is outside; returns whether the loop is diverged. [`simulate`]
+    /// calls it at t_final = K dt, where no sample is run (SPEC Section 2, revision 2).
+    #[inline]
+    pub fn check_envelope(&mut self) -> bool {
+        if !self.state_valid() {
+            self.diverged = true;
+        }
+        self.diverged
     }
 
     /// Runs sample k and integrates to t_{k+1}. Returns `None` (and marks the loop
     /// diverged, leaving the state untouched) when the state at t_k is outside the
-    /// validity envelope.
+    /// validity envelope or the input computed at t_k is non-finite (see
+    /// [`ClosedLoop::apply`]).
     #[inline]
     pub fn step(&mut self, input: Input) -> Option<Sample> {
-        if self.diverged || !self.state_valid() {
-            self.diverged = true;
+        if self.check_envelope() {
             return None;
         }
         let ev = self.evaluate();
-        Some(self.advance(&ev, input))
+        self.advance(&ev, input)
     }
 
     /// Everything the controller computes at the current sample t_k (guidance,
@@ -473,20 +481,15 @@ impl ClosedLoop {
         let t = self.t();
         let s = self.state();
         let rp = self.path.eval(t);
-        let g = ppg(self.guidance, &self.gains, &s, &rp);
+        let g = ppg(self.guidance, &self.gains.guidance, &s, &rp);
         let mut diff_next = self.diff;
         let (refs, psi_cmd) = match self.derivative {
             DerivativeMode::Filter => {
                 // The filters start at the first sample's raw guidance, with zero rates.
-                let (psi_f, psi_f_dot, u_f, u_f_dot) = if self.k == 0 {
-                    (g.psi_d, 0.0, g.u_d, 0.0)
+                let [psi_f, psi_f_dot, u_f, u_f_dot] = if self.k == 0 {
+                    [g.psi_d, 0.0, g.u_d, 0.0]
                 } else {
-                    (
-                        self.x[FIL],
-                        self.x[FIL + 1],
-                        self.x[FIL + 2],
-                        self.x[FIL + 3],
-                    )
+                    block(&self.x, FIL)
                 };
                 let psi_cmd = psi_f + ssa(g.psi_d - psi_f);
                 let refs = References {
@@ -504,14 +507,13 @@ impl ClosedLoop {
                 (refs, 0.0)
             }
         };
-        let mut fhat = [0.0; 4];
-        fhat.copy_from_slice(&self.x[OBS + 4..OBS + 8]);
+        let fhat: [f64; 4] = block(&self.x, OBS + 4);
         let used = if self.controller.uses_observer() {
             fhat
         } else {
             [0.0; 4]
         };
-        let out = smc(&self.nominal, &self.gains, &s, &refs, &rp, &used);
+        let out = smc(&self.nominal, &self.gains.controller, &s, &refs, &rp, &used);
         let tau_opt = match self.controller {
             ControllerKind::OpsmcDo => self.opsmc.apply(&out.tau),
             _ => out.tau,
@@ -538,54 +540,61 @@ impl ClosedLoop {
 
     /// Applies an evaluation of the current sample (from [`ClosedLoop::evaluate`], with
     /// the loop unchanged since) with `input`, records the metrics and integrates to
-    /// t_{k+1}. Returns the completed sample.
+    /// t_{k+1}. Returns the completed sample, or `None` as [`ClosedLoop::apply`] does.
     #[inline]
-    pub fn advance(&mut self, ev: &Evaluation, input: Input) -> Sample {
+    pub fn advance(&mut self, ev: &Evaluation, input: Input) -> Option<Sample> {
         let mut smp = ev.sample;
-        (smp.tau, smp.f) = self.apply(ev, input);
-        smp
+        (smp.tau, smp.f) = self.apply(ev, input)?;
+        Some(smp)
     }
 
     /// [`ClosedLoop::advance`] without building the sample: returns the applied input
     /// and the true disturbance at t_k (the rest is in `ev.sample`).
+    ///
+    /// Returns `None`, marks the loop diverged at t_k and leaves it otherwise unchanged
+    /// (SPEC Section 2, revision 2) when the nominal input `tau_nom` or the applied input
+    /// is non-finite, or when adding the sample would make a metric non-finite (the
+    /// project's reading of SPEC Section 11: nothing reported by a run that is not
+    /// flagged diverged is non-finite).
     #[inline]
-    pub fn apply(&mut self, ev: &Evaluation, input: Input) -> ([f64; 3], [f64; 4]) {
+    pub fn apply(&mut self, ev: &Evaluation, input: Input) -> Option<(Tau, [f64; 4])> {
         let smp = &ev.sample;
+        let tau = match input {
+            Input::Residual(d) => saturate(ev.tau_opt.zip_with(d, |o, d| o + d), self.limits),
+            Input::Direct(tau) => saturate(tau, self.limits),
+        };
+        let mut metrics = self.metrics;
+        metrics.add(&smp.guidance, &tau, self.dt);
+        if !(smp.smc.tau.is_finite() && tau.is_finite() && metrics.is_finite()) {
+            self.diverged = true;
+            return None;
+        }
+        self.metrics = metrics;
         if self.derivative == DerivativeMode::Filter && self.k == 0 {
-            self.x[FIL] = smp.refs.psi;
-            self.x[FIL + 1] = 0.0;
-            self.x[FIL + 2] = smp.refs.u;
-            self.x[FIL + 3] = 0.0;
+            self.x
+                .fixed_rows_mut::<4>(FIL)
+                .copy_from_slice(&[smp.refs.psi, 0.0, smp.refs.u, 0.0]);
         }
         self.diff = ev.diff_next;
         self.opsmc.commit(smp.tau_base);
-        let o = ev.tau_opt;
-        let tau = match input {
-            Input::Residual(d) => saturate([o[0] + d[0], o[1] + d[1], o[2] + d[2]], self.limits),
-            Input::Direct(tau) => saturate(tau, self.limits),
-        };
-        self.metrics.add(&smp.guidance, &tau, self.dt);
         let f = self.integrate(smp.t, &tau, ev.psi_cmd, smp.guidance.u_d);
         self.k += 1;
-        (tau, f)
+        Some((tau, f))
     }
 
-    /// Integrates the augmented ODE over [t, t + dt] under zero-order hold; returns f(t).
+    /// Integrates the augmented ODE over [t, t + dt] under zero-order hold with n_sub
+    /// classical RK4 steps (SPEC Section 8); returns f(t).
     #[inline]
-    fn integrate(&mut self, t: f64, tau: &[f64; 3], psi_cmd: f64, u_cmd: f64) -> [f64; 4] {
+    fn integrate(&mut self, t: f64, tau: &Tau, psi_cmd: f64, u_cmd: f64) -> [f64; 4] {
         let h = self.h;
         let mut cur = self.dist.cursor(t);
         let f0 = cur.value(&self.dist);
         let mut f_start = f0;
         let mut x = self.x;
-        let mut k1 = [0.0; N_AUG];
-        let mut k2 = [0.0; N_AUG];
-        let mut k3 = [0.0; N_AUG];
-        let mut k4 = [0.0; N_AUG];
-        let mut xs = [0.0; N_AUG];
         let psi_k = x[PSI];
         let (s_k, c_k) = psi_k.sin_cos();
         for _ in 0..self.n_sub {
+            // The disturbance at the stage times t_j + {0, h/2, h/2, h}.
             cur.advance(&self.dist);
             let f_mid = cur.value(&self.dist);
             cur.advance(&self.dist);
@@ -597,67 +606,59 @@ impl ClosedLoop {
             } else {
                 sin_cos_near(psi0, psi_k, s_k, c_k)
             };
-            self.deriv(&x, (s0, c0), tau, psi_cmd, u_cmd, &f_start, &mut k1);
-            for i in 0..N_AUG {
-                xs[i] = x[i] + 0.5 * h * k1[i];
-            }
-            let sc = sin_cos_near(xs[PSI], psi0, s0, c0);
-            self.deriv(&xs, sc, tau, psi_cmd, u_cmd, &f_mid, &mut k2);
-            for i in 0..N_AUG {
-                xs[i] = x[i] + 0.5 * h * k2[i];
-            }
-            let sc = sin_cos_near(xs[PSI], psi0, s0, c0);
-            self.deriv(&xs, sc, tau, psi_cmd, u_cmd, &f_mid, &mut k3);
-            for i in 0..N_AUG {
-                xs[i] = x[i] + h * k3[i];
-            }
-            let sc = sin_cos_near(xs[PSI], psi0, s0, c0);
-            self.deriv(&xs, sc, tau, psi_cmd, u_cmd, &f_end, &mut k4);
-            for i in 0..N_AUG {
-                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            }
+            let sc = |xs: &AugmentedState| sin_cos_near(xs[PSI], psi0, s0, c0);
+            let k1 = self.deriv(&x, (s0, c0), tau, psi_cmd, u_cmd, &f_start);
+            let x2 = x + k1 * (0.5 * h);
+            let k2 = self.deriv(&x2, sc(&x2), tau, psi_cmd, u_cmd, &f_mid);
+            let x3 = x + k2 * (0.5 * h);
+            let k3 = self.deriv(&x3, sc(&x3), tau, psi_cmd, u_cmd, &f_mid);
+            let x4 = x + k3 * h;
+            let k4 = self.deriv(&x4, sc(&x4), tau, psi_cmd, u_cmd, &f_end);
+            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
             f_start = f_end;
         }
         self.x = x;
         f0
     }
 
-    /// Derivative of the augmented state.
+    /// Derivative of the augmented state: plant (Eq. 2), observer (Eq. 25) and command
+    /// filters (SPEC Section 5), with sin/cos of the state's heading given.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn deriv(
         &self,
-        x: &[f64; N_AUG],
+        x: &AugmentedState,
         (sp, cp): (f64, f64),
-        tau: &[f64; 3],
+        tau: &Tau,
         psi_cmd: f64,
         u_cmd: f64,
         f: &[f64; 4],
-        dx: &mut [f64; N_AUG],
-    ) {
-        let (plant, rest) = dx.split_at_mut(8);
-        let (obs, fil) = rest.split_at_mut(8);
-        let s: &[f64; 8] = x[..8].try_into().unwrap();
+    ) -> AugmentedState {
+        let mut dx = AugmentedState::zeros();
+        let (plant, rest) = dx.as_mut_slice().split_at_mut(OBS);
+        let (obs, fil) = rest.split_at_mut(FIL - OBS);
+        let s: [f64; 8] = block(x, 0);
         self.plant
-            .derivative_sc(s, sp, cp, tau, f, plant.try_into().unwrap());
-        let o: &[f64; 8] = x[OBS..OBS + 8].try_into().unwrap();
-        let nu = [x[4], x[5], x[6], x[7]];
+            .derivative_sc(&s, sp, cp, tau, f, plant.try_into().unwrap());
+        let nu: [f64; 4] = block(x, U);
         observer_derivative(
             &self.nominal,
             &self.og,
-            o,
+            &block(x, OBS),
             &nu,
             tau,
             obs.try_into().unwrap(),
         );
-        match self.derivative {
-            DerivativeMode::Filter => {
-                let q: &[f64; 4] = x[FIL..].try_into().unwrap();
-                filter_derivative(q, psi_cmd, u_cmd, fil.try_into().unwrap());
-            }
-            DerivativeMode::Difference => fil.fill(0.0),
+        if self.derivative == DerivativeMode::Filter {
+            filter_derivative(&block(x, FIL), psi_cmd, u_cmd, fil.try_into().unwrap());
         }
+        dx
     }
+}
+
+/// `N` consecutive entries of the augmented state, from index `at`.
+#[inline(always)]
+fn block<const N: usize>(x: &AugmentedState, at: usize) -> [f64; N] {
+    std::array::from_fn(|i| x[at + i])
 }
 
 /// A recorded run: arrays over the control samples k = 0 .. K'-1 (SPEC Section 11), each
@@ -700,12 +701,13 @@ pub struct Trajectory {
     pub fhat: Vec<f64>,
     /// Metrics over the recorded samples.
     pub metrics: Metrics,
-    /// Whether the run left the validity envelope.
+    /// Whether the run left the validity envelope (or met a non-finite input) at a
+    /// control sample, or ended outside the envelope at K dt (SPEC Section 2, rev. 2).
     pub diverged: bool,
-    /// The divergence time, or K dt (the end of the last control period).
+    /// The divergence sample's time t_k, or K dt (the end of the last control period,
+    /// also when only the state there is outside the envelope).
     pub t_end: f64,
-    /// The plant state at t_end (at divergence: that sample's state if finite, else the
-    /// last recorded sample's).
+    /// The plant state s(t_end) (non-finite only in a run flagged diverged).
     pub final_state: [f64; 8],
 }
 
@@ -748,8 +750,8 @@ impl Trajectory {
         self.u_ref.push(s.refs.u);
         self.udot_ref.push(s.refs.u_dot);
         self.p_d.extend_from_slice(&s.reference.p);
-        self.tau_nom.extend_from_slice(&s.smc.tau);
-        self.tau.extend_from_slice(&s.tau);
+        self.tau_nom.extend_from_slice(&s.smc.tau.to_array());
+        self.tau.extend_from_slice(&s.tau.to_array());
         self.f.extend_from_slice(&s.f);
         self.fhat.extend_from_slice(&s.fhat);
     }
@@ -785,14 +787,12 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
     let n = n_samples(t_final, cfg.dt)?;
     let mut cl = ClosedLoop::new(cfg)?;
     let mut tr = Trajectory::with_capacity(if record { n as usize } else { 0 });
-    let mut last_state = cl.state();
     while cl.k() < n {
         if interrupt_requested() {
             break;
         }
-        match cl.step(Input::Residual([0.0; 3])) {
+        match cl.step(Input::Residual(Tau::ZERO)) {
             Some(s) => {
-                last_state = s.state;
                 if record {
                     tr.push(&s);
                 }
@@ -800,14 +800,10 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
             None => break,
         }
     }
+    // The state at t_final = K dt is checked too (SPEC Section 2, revision 2).
+    tr.diverged = cl.check_envelope();
     tr.metrics = cl.metrics();
-    tr.diverged = cl.diverged();
     tr.t_end = cl.t();
-    let s = cl.state();
-    tr.final_state = if s.iter().all(|v| v.is_finite()) {
-        s
-    } else {
-        last_state
-    };
+    tr.final_state = cl.state();
     Ok(tr)
 }

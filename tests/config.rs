@@ -9,6 +9,7 @@ use uuv_gym::model::Vehicle;
 use uuv_gym::observer::ObserverGainMode;
 use uuv_gym::params::{Coefficients, Gains, Perturbation, GAIN_NAMES};
 use uuv_gym::sim::{n_samples, parse_derivative, parse_guidance};
+use uuv_gym::Tau;
 use uuv_gym::{simulate, ClosedLoop, CoreError, Input, LoopConfig, Scenario};
 
 /// Asserts that `r` is an `InvalidParameter` error named `name`, whose message names it.
@@ -109,11 +110,16 @@ fn tau_limits_saturate_the_applied_input() {
     let mut cl = ClosedLoop::new(&cfg).unwrap();
     let mut saturated = 0;
     for _ in 0..100 {
-        let s = cl.step(Input::Residual([0.0; 3])).unwrap();
+        let s = cl.step(Input::Residual(Tau::ZERO)).unwrap();
+        let (tau, base, nom) = (
+            s.tau.to_array(),
+            s.tau_base.to_array(),
+            s.smc.tau.to_array(),
+        );
         for (i, l) in lim.iter().enumerate() {
-            assert!(s.tau[i].abs() <= *l);
-            assert_eq!(s.tau[i], s.tau_base[i]);
-            if s.smc.tau[i].abs() > *l {
+            assert!(tau[i].abs() <= *l);
+            assert_eq!(tau[i], base[i]);
+            if nom[i].abs() > *l {
                 saturated += 1;
             }
         }
@@ -130,7 +136,7 @@ fn gains_are_validated_by_name() {
     assert_invalid(g.set("l_fr", f64::NAN), "gains[\"l_fr\"]");
     assert_eq!(g, Gains::paper(), "a rejected value must not be stored");
     g.set("k_u", 0.3).unwrap();
-    assert_eq!(g.k_u, 0.3);
+    assert_eq!(g.controller.k_u, 0.3);
     g.set("k_u", 0.0).unwrap();
     // Every gain field of a config is validated under its own name.
     for (i, name) in GAIN_NAMES.iter().enumerate() {
@@ -161,11 +167,11 @@ fn perturbation_is_validated_by_name() {
 
 #[test]
 fn config_with_a_bad_perturbation_delta_is_rejected() {
-    // `Perturbation::deltas` is a public field, so a config can carry a delta <= -1 that
+    // `Perturbation`'s deltas are public fields, so a config can carry a delta <= -1 that
     // `Perturbation::set` would refuse; SPEC Section 2's perturbation c (1 + delta) then
     // flips or zeroes a coefficient (here W, hence the mass).
     let mut cfg = LoopConfig::default();
-    cfg.perturbation.deltas[23] = -1.0;
+    cfg.perturbation.w = -1.0;
     assert_config_invalid(&cfg, "perturbation[\"W\"]");
 }
 
@@ -226,8 +232,8 @@ fn perturbation_leaves_the_nominal_vehicle_alone() {
     assert_ne!(plant, Vehicle::default());
     // The controller evaluates its laws on the nominal vehicle at every sample.
     for _ in 0..50 {
-        let s = cl.step(Input::Residual([0.0; 3])).unwrap();
-        let g = cl.gains();
+        let s = cl.step(Input::Residual(Tau::ZERO)).unwrap();
+        let g = &cl.gains().controller;
         let nominal = smc(
             &Vehicle::default(),
             g,
@@ -258,8 +264,8 @@ fn perturbation_changes_the_results_through_the_plant() {
     // Sample 0 sees the same state, so guidance, controller and observer (all nominal)
     // produce exactly the same outputs.
     let (sa, sb) = (
-        a.step(Input::Residual([0.0; 3])).unwrap(),
-        b.step(Input::Residual([0.0; 3])).unwrap(),
+        a.step(Input::Residual(Tau::ZERO)).unwrap(),
+        b.step(Input::Residual(Tau::ZERO)).unwrap(),
     );
     assert_eq!(sa, sb);
     // Then the plants part.
@@ -267,8 +273,8 @@ fn perturbation_changes_the_results_through_the_plant() {
     let mut max_fhat_a: f64 = 0.0;
     let mut max_fhat_b: f64 = 0.0;
     for _ in 0..300 {
-        let sa = a.step(Input::Residual([0.0; 3])).unwrap();
-        let sb = b.step(Input::Residual([0.0; 3])).unwrap();
+        let sa = a.step(Input::Residual(Tau::ZERO)).unwrap();
+        let sb = b.step(Input::Residual(Tau::ZERO)).unwrap();
         max_fhat_a = sa.fhat.iter().fold(max_fhat_a, |m, f| m.max(f.abs()));
         max_fhat_b = sb.fhat.iter().fold(max_fhat_b, |m, f| m.max(f.abs()));
     }

@@ -15,6 +15,7 @@ use uuv_gym::env::observation::layout;
 use uuv_gym::env::{
     ActionMode, Choice, Env, EnvParams, ResetPlan, ScenarioKind, StepInfo, OBS_BASE,
 };
+use uuv_gym::model::Tau;
 use uuv_gym::params::{Gains, COEFFICIENT_NAMES};
 use uuv_gym::reference::{Path, PAPER_INITIAL_STATE};
 use uuv_gym::vec_env::{Autoreset, Batch, EnvOut};
@@ -45,6 +46,11 @@ fn plan(v: Value) -> ResetPlan {
     from_deserializer::<ResetOptions, _>("options", v)
         .and_then(|o| o.plan())
         .unwrap()
+}
+
+/// A gain by name.
+fn g(gains: &Gains, name: &str) -> f64 {
+    gains.get(name).unwrap()
 }
 
 fn none() -> ResetPlan {
@@ -202,7 +208,11 @@ fn defaults_and_arguments_reach_the_runtime_parameters() {
         (ControllerKind::SmcDo, 3, 10)
     );
     assert_eq!(
-        (p.base.gains.k_u, p.base.gains.l_fu, p.base.gains.k_x1),
+        (
+            g(&p.base.gains, "k_u"),
+            g(&p.base.gains, "l_fu"),
+            g(&p.base.gains, "k_x1")
+        ),
         (0.3, 2.0, 1.2)
     );
     assert_eq!(p.base.tau_limits, Some([1e4, 8e3, 6e3]));
@@ -281,7 +291,7 @@ fn check_zero_action(mode: ActionMode, sc: &str, controller: ControllerKind, dp:
             );
             let tb = env.evaluation().sample.tau_base;
             assert_eq!(
-                bits64(&tb),
+                bits64(&tb.to_array()),
                 bits64(&tr.tau[3 * k..3 * k + 3]),
                 "{what}: {j}"
             );
@@ -1164,16 +1174,20 @@ fn check_action(p: &EnvParams, env: &mut Env, cl: &mut uuv_gym::ClosedLoop, acti
         .map(|x| (*x as f64).clamp(-1.0, 1.0))
         .collect();
     let input = match p.mode {
-        ActionMode::Residual => Input::Residual([0, 1, 2].map(|i| a[i] * p.residual_scale[i])),
-        ActionMode::Direct => Input::Direct([0, 1, 2].map(|i| a[i] * p.tau_max[i])),
+        ActionMode::Residual => Input::Residual(Tau::from_array(
+            [0, 1, 2].map(|i| a[i] * p.residual_scale[i]),
+        )),
+        ActionMode::Direct => {
+            Input::Direct(Tau::from_array([0, 1, 2].map(|i| a[i] * p.tau_max[i])))
+        }
         ActionMode::Gains => {
-            let base = p.base.gains.as_array();
-            let mut g = p.base.gains;
+            let mut gs = p.base.gains;
             for (j, name) in uuv_gym::env::SCHEDULED_GAINS.iter().enumerate() {
-                g.set(name, base[j] * p.gain_range.powf(a[j])).unwrap();
+                gs.set(name, g(&p.base.gains, name) * p.gain_range.powf(a[j]))
+                    .unwrap();
             }
-            cl.set_control_gains(&g);
-            Input::Residual([0.0; 3])
+            cl.set_control_gains(&gs);
+            Input::Residual(Tau::ZERO)
         }
     };
     for _ in 0..p.hold {
@@ -1231,10 +1245,10 @@ fn actions_apply_as_documented() {
     );
     let mut env = Env::new(&p, 0).unwrap();
     env.step(&p, &[1.0; 9], &mut [0.0f32; 34]);
-    let g = env.closed_loop().gains();
-    assert_eq!((g.l_fu, g.l_v, g.l_u), (2.5, 0.7, 1.0));
-    assert_eq!((g.k_u, g.k_x1), (0.15 * 4.0, 1.2 * 4.0));
-    assert_eq!(Gains::paper().k_u, 0.15);
+    let gs = env.closed_loop().gains();
+    assert_eq!((g(gs, "l_fu"), g(gs, "l_v"), g(gs, "l_u")), (2.5, 0.7, 1.0));
+    assert_eq!((g(gs, "k_u"), g(gs, "k_x1")), (0.15 * 4.0, 1.2 * 4.0));
+    assert_eq!(g(&Gains::paper(), "k_u"), 0.15);
 }
 
 #[test]

@@ -1,4 +1,5 @@
-//! Plant model (SPEC Sections 1-2) and the angle wrap `ssa` (SPEC Section 4, "wrap").
+//! Plant model (SPEC Sections 1-2), its coefficients by SPEC name, and the angle wrap
+//! `ssa` (SPEC Section 4, "wrap").
 
 mod common;
 
@@ -6,6 +7,7 @@ use common::{assert_rel, SpecCoeffs};
 use std::f64::consts::{PI, TAU};
 use uuv_gym::model::{scale_factors, ssa, Vehicle};
 use uuv_gym::params::{Coefficients, Perturbation, COEFFICIENT_NAMES};
+use uuv_gym::Tau;
 
 /// A state away from every symmetry: all velocities nonzero, heading not a multiple of
 /// pi/2, so that every term of F_u .. F_r contributes.
@@ -32,7 +34,7 @@ fn scales(c: &SpecCoeffs, s: &[f64; 8], tau: &[f64; 3], f: &[f64; 4]) -> [f64; 8
 
 fn check_derivative(veh: &Vehicle, c: &SpecCoeffs, s: &[f64; 8], what: &str) {
     let mut ds = [0.0; 8];
-    veh.derivative(s, &TAU_IN, &F_IN, &mut ds);
+    veh.derivative(s, &Tau::from_array(TAU_IN), &F_IN, &mut ds);
     let expected = c.derivative(s, &TAU_IN, &F_IN);
     let sc = scales(c, s, &TAU_IN, &F_IN);
     for i in 0..8 {
@@ -113,7 +115,7 @@ fn derivative_uses_u_abs_u_drag_and_input_channels() {
     let mut ds = [0.0; 8];
     veh.derivative(
         &[0.0, 0.0, 0.0, 0.0, -2.0, 0.0, 0.0, 0.0],
-        &[0.0; 3],
+        &Tau::ZERO,
         &[0.0; 4],
         &mut ds,
     );
@@ -121,16 +123,40 @@ fn derivative_uses_u_abs_u_drag_and_input_channels() {
     assert_rel(ds[4], drag, 1e-13, 1.0, "pure reverse-surge drag");
     assert!(ds[4] > 0.0);
 
-    // Input order: tau = (tau_u, tau_r, tau_w) drives (u', r', w'); f = (f_u, f_v, f_w, f_r).
+    // Input by name: tau.u, tau.r, tau.w drive u', r', w'; f = (f_u, f_v, f_w, f_r).
     let zero = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     for (tau, f, idx, inertia) in [
-        ([1.0, 0.0, 0.0], [0.0; 4], 4, c.m11()),
-        ([0.0, 1.0, 0.0], [0.0; 4], 7, c.i11()),
-        ([0.0, 0.0, 1.0], [0.0; 4], 6, c.m33()),
-        ([0.0; 3], [1.0, 0.0, 0.0, 0.0], 4, c.m11()),
-        ([0.0; 3], [0.0, 1.0, 0.0, 0.0], 5, c.m22()),
-        ([0.0; 3], [0.0, 0.0, 1.0, 0.0], 6, c.m33()),
-        ([0.0; 3], [0.0, 0.0, 0.0, 1.0], 7, c.i11()),
+        (
+            Tau {
+                u: 1.0,
+                ..Tau::ZERO
+            },
+            [0.0; 4],
+            4,
+            c.m11(),
+        ),
+        (
+            Tau {
+                r: 1.0,
+                ..Tau::ZERO
+            },
+            [0.0; 4],
+            7,
+            c.i11(),
+        ),
+        (
+            Tau {
+                w: 1.0,
+                ..Tau::ZERO
+            },
+            [0.0; 4],
+            6,
+            c.m33(),
+        ),
+        (Tau::ZERO, [1.0, 0.0, 0.0, 0.0], 4, c.m11()),
+        (Tau::ZERO, [0.0, 1.0, 0.0, 0.0], 5, c.m22()),
+        (Tau::ZERO, [0.0, 0.0, 1.0, 0.0], 6, c.m33()),
+        (Tau::ZERO, [0.0, 0.0, 0.0, 1.0], 7, c.i11()),
     ] {
         let mut ds = [0.0; 8];
         veh.derivative(&zero, &tau, &f, &mut ds);
@@ -151,7 +177,7 @@ fn perturbed_vehicle_recomputes_inertias_and_terms() {
     // mapping), and (but for N_prop = 0) a different derivative from the nominal one.
     let nominal = SpecCoeffs::nominal();
     let mut ds0 = [0.0; 8];
-    Vehicle::default().derivative(&S, &TAU_IN, &F_IN, &mut ds0);
+    Vehicle::default().derivative(&S, &Tau::from_array(TAU_IN), &F_IN, &mut ds0);
     for name in COEFFICIENT_NAMES {
         let mut p = Perturbation::none();
         p.set(name, 0.25).unwrap();
@@ -163,7 +189,7 @@ fn perturbed_vehicle_recomputes_inertias_and_terms() {
         assert_rel(veh.m33, c.m33(), 1e-14, 1.0, "perturbed m33");
         assert_rel(veh.i11, c.i11(), 1e-14, 1.0, "perturbed I11");
         let mut ds = [0.0; 8];
-        veh.derivative(&S, &TAU_IN, &F_IN, &mut ds);
+        veh.derivative(&S, &Tau::from_array(TAU_IN), &F_IN, &mut ds);
         if name == "N_prop" {
             assert_eq!(ds, ds0, "N_prop is 0: a relative delta cannot change it");
         } else {
@@ -261,4 +287,45 @@ fn ssa_large_multiples() {
     }
     assert!((ssa(-1.5 * PI) - 0.5 * PI).abs() < 1e-15);
     assert!((ssa(1.5 * PI) + 0.5 * PI).abs() < 1e-15);
+}
+
+#[test]
+fn coefficients_are_named_by_their_spec_spelling() {
+    // Each SPEC name reads the field of that name, with the SPEC Section 1 value (the
+    // independent table in `common` scaled by 2 at that name only changes that field).
+    let c = Coefficients::nps_auv_ii();
+    let spec = SpecCoeffs::nominal();
+    let fields = |s: &SpecCoeffs| {
+        [
+            s.x_udot, s.x_rr, s.x_vr, s.x_vv, s.x_ww, s.c_d0, s.y_vdot, s.y_r, s.y_wr, s.y_v,
+            s.y_vw, s.z_wdot, s.z_rr, s.z_vr, s.z_w, s.z_vv, s.z_wn, s.n_rdot, s.n_r, s.n_wr,
+            s.n_v, s.n_vw, s.n_prop, s.w, s.i_z,
+        ]
+    };
+    for name in COEFFICIENT_NAMES {
+        let value = c.get(name).unwrap();
+        // Scaling `name` in the independent table changes exactly the field holding
+        // the value the core reads under that name (N_prop = 0: scale by adding instead).
+        let (a, b) = (fields(&spec), fields(&spec.scaled(name, 2.0)));
+        let changed: Vec<usize> = (0..25).filter(|i| a[*i] != b[*i]).collect();
+        if name == "N_prop" {
+            assert_eq!(value, spec.n_prop);
+        } else {
+            assert_eq!(changed.len(), 1, "{name}");
+            assert_eq!(a[changed[0]], value, "{name}");
+        }
+        // Perturbation::set and get use the same name.
+        let mut p = Perturbation::none();
+        p.set(name, 0.5).unwrap();
+        assert_eq!(p.get(name), Some(0.5));
+        assert_eq!(p.iter().filter(|(_, d)| *d != 0.0).count(), 1);
+        assert_eq!(
+            Coefficients::nps_auv_ii().perturbed(&p).get(name),
+            Some(value * 1.5)
+        );
+    }
+    assert_eq!(c.get("x_udot"), None);
+    assert!(Perturbation::none().set("nope", 0.1).is_err());
+    let names: Vec<&str> = Perturbation::none().iter().map(|(n, _)| n).collect();
+    assert_eq!(names, COEFFICIENT_NAMES);
 }

@@ -17,7 +17,7 @@ use super::scenario::{
 use crate::config::PAPER_DURATION;
 use crate::disturbance::{Disturbance, Process};
 use crate::error::Result;
-use crate::model::ssa;
+use crate::model::{ssa, Tau};
 use crate::params::{Gains, Perturbation};
 use crate::reference::PAPER_INITIAL_STATE;
 use crate::sim::{ClosedLoop, Evaluation, Input, Metrics};
@@ -65,7 +65,7 @@ pub struct Env {
 /// Guidance, controller and observer gain `j` in the order of `GAIN_NAMES`.
 #[inline]
 fn gain(g: &Gains, j: usize) -> f64 {
-    g.as_array()[j]
+    g.get(SCHEDULED_GAINS[j]).unwrap_or(0.0)
 }
 
 /// Whether everything an evaluation hands on (errors, baseline input, estimate) is
@@ -75,7 +75,8 @@ fn ev_finite(ev: &Evaluation) -> bool {
     let s = &ev.sample;
     let g = &s.guidance;
     [g.xe, g.ye, g.ze].iter().all(|x| x.is_finite())
-        && s.tau_base.iter().chain(&ev.tau_opt).all(|x| x.is_finite())
+        && s.tau_base.is_finite()
+        && ev.tau_opt.is_finite()
         && s.fhat.iter().all(|x| x.is_finite())
 }
 
@@ -271,16 +272,16 @@ impl Env {
         }
         let mut reevaluate = false;
         let input = match p.mode {
-            ActionMode::Residual => Input::Residual([
+            ActionMode::Residual => Input::Residual(Tau::from_array([
                 a[0] * p.residual_scale[0],
                 a[1] * p.residual_scale[1],
                 a[2] * p.residual_scale[2],
-            ]),
-            ActionMode::Direct => Input::Direct([
+            ])),
+            ActionMode::Direct => Input::Direct(Tau::from_array([
                 a[0] * p.tau_max[0],
                 a[1] * p.tau_max[1],
                 a[2] * p.tau_max[2],
-            ]),
+            ])),
             ActionMode::Gains => {
                 let mut g = p.base.gains;
                 for (j, name) in SCHEDULED_GAINS.iter().enumerate() {
@@ -290,7 +291,7 @@ impl Env {
                 }
                 self.cl.set_control_gains(&g);
                 reevaluate = true;
-                Input::Residual([0.0; 3])
+                Input::Residual(Tau::ZERO)
             }
         };
         let mut acc = Accum::default();
@@ -317,7 +318,12 @@ impl Env {
             if out_of_bounds(&self.ev, p) {
                 break;
             }
-            let (tau, _) = self.cl.apply(&self.ev, input);
+            let Some((tau, _)) = self.cl.apply(&self.ev, input) else {
+                // A non-finite input ends the episode as diverged (SPEC revision 2).
+                self.diverged = true;
+                break;
+            };
+            let tau = tau.to_array();
             if let Some(l) = p.base.tau_limits {
                 if (0..3).any(|i| tau[i].abs() >= l[i]) {
                     self.saturated += 1;
@@ -385,7 +391,7 @@ impl Env {
         }
         let mut i = OBS_BASE;
         if has_tau_base(p.mode) {
-            for (r, x) in TAU_BASE.iter().zip(s.tau_base) {
+            for (r, x) in TAU_BASE.iter().zip(s.tau_base.to_array()) {
                 if let Some(o) = obs.get_mut(i) {
                     *o = put(r, x);
                 }
