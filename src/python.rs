@@ -536,7 +536,7 @@ struct StepResult {
 #[pymethods]
 impl StepResult {
     /// The single env's step info: reward terms, ``t``, ``xe``, ``ye``, ``ze``,
-    /// ``diverged`` and ``metrics`` (the episode so far).
+    /// ``diverged``, ``saturated`` and ``metrics`` (the episode so far).
     #[getter]
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let i = &self.info;

@@ -218,5 +218,5 @@ class StepResult:
         """Time of the new sample [s]."""
     @property
     def info(self) -> dict[str, Any]:
-        """Reward terms, ``t``, ``xe``, ``ye``, ``ze``, ``diverged`` and ``metrics``
+        """Reward terms, ``t``, ``xe``, ``ye``, ``ze``, ``diverged``, ``saturated``, ``metrics``
         (the episode so far)."""

@@ -302,7 +302,8 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         -------
         obs, reward, terminated, truncated, info
             ``info`` holds every reward term, ``t``, ``xe``, ``ye``, ``ze``,
-            ``diverged`` and ``metrics`` (the episode so far).
+            ``diverged``, ``saturated`` (control samples at an actuator limit so far) and
+            ``metrics`` (the episode so far).
 
         Raises
         ------
