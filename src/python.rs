@@ -3,148 +3,427 @@
 //! arrays without copying. Work runs with the GIL released through [`detached`], which
 //! also keeps Rust panics from crossing into Python.
 
-use std::collections::HashMap;
+use std::any::Any;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::time::Duration;
 
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
-use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
+use pyo3::types::{
+    PyBool, PyBytes, PyDict, PyFloat, PyFrozenSet, PyInt, PyList, PySet, PyString, PyTuple,
+};
+use pythonize::Depythonizer;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 
-use crate::config::{ConfigMap, ConfigValue};
-use crate::env::{ActionMode, EnvParams, ResetOptions};
+use crate::config;
+use crate::env::{ActionMode, StepInfo};
+use crate::error::CoreError;
+use crate::params::{Gains, COEFFICIENT_NAMES, GAIN_NAMES};
+use crate::sim::{self, Trajectory};
 use crate::vec_env::{Autoreset, Batch, EnvOut};
 
-use crate::control::ControllerKind;
-use crate::disturbance::Disturbance;
-use crate::error::CoreError;
-use crate::observer::ObserverGainMode;
-use crate::params::{Gains, Perturbation, COEFFICIENT_NAMES, GAIN_NAMES};
-use crate::sim::{self, LoopConfig, Scenario, Trajectory};
+create_exception!(
+    _core,
+    InternalError,
+    PyRuntimeError,
+    "An internal error of the uuv-gym core (a Rust panic caught at the boundary); please \
+     report it. Never a configuration error: those are ValueError."
+);
 
 /// The one conversion of core errors into Python exceptions: every configuration or
 /// input error is a `ValueError`.
+/// Values are cut to about 80 characters, so no message echoes megabytes of input.
 fn to_pyerr(e: CoreError) -> PyErr {
-    PyValueError::new_err(e.to_string())
+    let e = match e {
+        CoreError::InvalidParameter {
+            name,
+            value,
+            allowed,
+        } => CoreError::InvalidParameter {
+            name: cut(&name, 80),
+            value: cut(&value, 80),
+            allowed: cut(&allowed, 2000),
+        },
+        e => e,
+    };
+    PyValueError::new_err(cut(&e.to_string(), 2400))
 }
 
-/// Runs `f` with the GIL released; a panic becomes a `RuntimeError`.
-fn detached<T, F>(py: Python<'_>, f: F) -> PyResult<T>
+/// A caught panic as an [`InternalError`].
+fn panic_err(p: Box<dyn Any + Send>) -> PyErr {
+    let msg = p
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    InternalError::new_err(format!("uuv_gym internal error (please report): {msg}"))
+}
+
+/// Estimated work, in RK4 steps of the augmented ODE (about 130 ns each), from which a
+/// call runs on a worker thread while the calling thread watches for signals.
+const LONG_CALL: f64 = 2e5;
+/// How often a long call's caller re-attaches to check for signals.
+const SIGNAL_POLL: Duration = Duration::from_millis(20);
+/// Incremented at every interruption: a call that overlapped one discards its result.
+static INTERRUPTS: AtomicU64 = AtomicU64::new(0);
+
+/// The one way into the core: runs `f` with the GIL released and turns its error into a
+/// `ValueError` and a panic into an [`InternalError`]. A call whose estimated `cost`
+/// (RK4 steps, see [`LONG_CALL`]) is large runs on a scoped worker thread while the
+/// calling thread re-attaches every [`SIGNAL_POLL`] to run `check_signals`: on Ctrl-C it
+/// asks the core to stop ([`sim::set_interrupt`]), waits for the worker (at most one
+/// control sample) and raises `KeyboardInterrupt`. Calls in other threads that overlap
+/// an interruption raise `KeyboardInterrupt` too (the core stopped them early).
+fn detached<T, F>(py: Python<'_>, cost: f64, f: F) -> PyResult<T>
 where
     T: Send,
     F: FnOnce() -> Result<T, CoreError> + Send,
 {
-    match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
+    let epoch = INTERRUPTS.load(Ordering::SeqCst);
+    let r = if cost < LONG_CALL {
+        py.detach(|| catch_unwind(AssertUnwindSafe(f)))
+    } else {
+        interruptible(py, f)?
+    };
+    if INTERRUPTS.load(Ordering::SeqCst) != epoch {
+        return Err(PyKeyboardInterrupt::new_err(
+            "a long uuv_gym call was interrupted (Ctrl-C) while this one ran",
+        ));
+    }
+    match r {
         Ok(r) => r.map_err(to_pyerr),
-        Err(p) => {
-            let msg = p
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| p.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".into());
-            Err(PyRuntimeError::new_err(format!(
-                "uuv_gym internal error (please report): {msg}"
-            )))
-        }
+        Err(p) => Err(panic_err(p)),
     }
 }
 
-/// Arguments of `simulate`, as extracted from Python.
-#[allow(clippy::too_many_arguments)]
-fn build_config(
-    scenario: &str,
-    controller: &str,
-    t_final: Option<f64>,
-    dt: f64,
-    n_sub: i64,
-    guidance: &str,
-    derivative: &str,
-    observer_gains: &str,
-    gains: Option<HashMap<String, f64>>,
-    opsmc_weights: Option<Vec<f64>>,
-    tau_limits: Option<Vec<f64>>,
-    perturbation: Option<HashMap<String, f64>>,
-    disturbance: &str,
-    initial_state: Option<Vec<f64>>,
-) -> Result<(LoopConfig, f64), CoreError> {
-    let sc = Scenario::parse(scenario)?;
-    let mut cfg = LoopConfig::paper(sc, ControllerKind::parse(controller)?);
-    let t_final = t_final.unwrap_or(sc.t_final());
-    cfg.dt = dt;
-    if !(1..=1_000_000).contains(&n_sub) {
-        return Err(CoreError::invalid(
-            "n_sub",
-            n_sub,
-            "an integer from 1 to 1000000",
-        ));
-    }
-    cfg.n_sub = n_sub as u32;
-    cfg.guidance = sim::parse_guidance(guidance)?;
-    cfg.derivative = sim::parse_derivative(derivative)?;
-    cfg.observer_gains = ObserverGainMode::parse(observer_gains)?;
-    let mut g = Gains::paper();
-    if let Some(map) = gains {
-        let mut keys: Vec<_> = map.into_iter().collect();
-        keys.sort_by(|a, b| a.0.cmp(&b.0));
-        for (k, v) in keys {
-            g.set(&k, v)?;
+type Caught<T> = std::thread::Result<Result<T, CoreError>>;
+
+fn interruptible<T, F>(py: Python<'_>, f: F) -> PyResult<Caught<T>>
+where
+    T: Send,
+    F: FnOnce() -> Result<T, CoreError> + Send,
+{
+    std::thread::scope(|s| {
+        let (tx, rx) = mpsc::sync_channel::<Caught<T>>(1);
+        std::thread::Builder::new()
+            .name("uuv-gym-call".into())
+            .spawn_scoped(s, move || {
+                let _ = tx.send(catch_unwind(AssertUnwindSafe(f)));
+            })
+            .map_err(|e| InternalError::new_err(format!("cannot start a worker thread: {e}")))?;
+        let mut rx = rx;
+        loop {
+            let (back, got) = py.detach(move || {
+                let got = rx.recv_timeout(SIGNAL_POLL);
+                (rx, got)
+            });
+            rx = back;
+            match got {
+                Ok(r) => return Ok(r),
+                Err(RecvTimeoutError::Timeout) => {
+                    if let Err(e) = py.check_signals() {
+                        INTERRUPTS.fetch_add(1, Ordering::SeqCst);
+                        sim::set_interrupt(true);
+                        let _ = py.detach(move || rx.recv());
+                        sim::set_interrupt(false);
+                        return Err(e);
+                    }
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(InternalError::new_err(
+                        "uuv_gym internal error (please report): worker ended without a result",
+                    ))
+                }
+            }
         }
+    })
+}
+
+/// A cut `repr` of a Python value for messages (never megabytes, never failing).
+fn short_repr(obj: &Bound<'_, PyAny>) -> String {
+    let r = obj
+        .repr()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|_| format!("<{}>", type_name(obj)));
+    cut(&r, 80)
+}
+
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "object".into())
+}
+
+/// `s` cut to at most `n` characters (with "...").
+fn cut(s: &str, n: usize) -> String {
+    if s.chars().count() <= n {
+        s.to_string()
+    } else {
+        let head: String = s.chars().take(n.saturating_sub(3)).collect();
+        format!("{head}...")
     }
-    cfg.gains = g;
-    if let Some(w) = opsmc_weights {
-        cfg.opsmc_weights = three("opsmc_weights", &w, "(w1, w2, w3)")?;
+}
+
+/// Deepest nesting of dicts and sequences an argument may have.
+const MAX_DEPTH: usize = 16;
+/// Most dict entries and sequence items an argument may hold in all.
+const MAX_ITEMS: usize = 100_000;
+/// Fields whose values are bools (everywhere else a bool is rejected: not a number).
+const BOOL_FIELDS: [&str; 2] = ["record", "reset_mask"];
+
+/// The pre-check of every argument before `pythonize` sees it: nesting at most
+/// [`MAX_DEPTH`] levels, no self-reference, at most [`MAX_ITEMS`] entries, str keys, no
+/// sets where sequences are expected and no bools where numbers are expected (pythonize
+/// would read a set as a sequence and `True` as 1). NumPy arrays and scalars become
+/// lists and Python scalars. Returns the value to convert (`obj` itself when nothing was
+/// replaced). Errors are `ValueError`s naming the field path.
+fn normalise<'py>(obj: &Bound<'py, PyAny>, path: &str) -> PyResult<Bound<'py, PyAny>> {
+    let mut w = Walk {
+        stack: Vec::new(),
+        items: 0,
+    };
+    Ok(w.value(obj, path, false)?.unwrap_or_else(|| obj.clone()))
+}
+
+struct Walk {
+    stack: Vec<usize>,
+    items: usize,
+}
+
+impl Walk {
+    fn bad(&self, obj: &Bound<'_, PyAny>, path: &str, allowed: &str) -> PyErr {
+        let at = if path.is_empty() { "argument" } else { path };
+        to_pyerr(CoreError::invalid(at, short_repr(obj), allowed))
     }
-    if let Some(l) = tau_limits {
-        cfg.tau_limits = Some(three(
-            "tau_limits",
-            &l,
-            "(tau_u_max, tau_r_max, tau_w_max)",
-        )?);
-    }
-    let mut p = Perturbation::none();
-    if let Some(map) = perturbation {
-        let mut keys: Vec<_> = map.into_iter().collect();
-        keys.sort_by(|a, b| a.0.cmp(&b.0));
-        for (k, v) in keys {
-            p.set(&k, v)?;
+
+    fn count(&mut self, obj: &Bound<'_, PyAny>, path: &str) -> PyResult<()> {
+        self.items += 1;
+        if self.items > MAX_ITEMS {
+            return Err(self.bad(obj, path, &format!("at most {MAX_ITEMS} entries in all")));
         }
+        Ok(())
     }
-    cfg.perturbation = p;
-    cfg.disturbance = Disturbance::parse(disturbance)?;
-    if let Some(s) = initial_state {
-        if s.len() != 8 || s.iter().any(|v| !v.is_finite()) {
-            return Err(CoreError::invalid(
-                "initial_state",
-                format!("{s:?}"),
-                "8 finite numbers x, y, z, psi, u, v, w, r",
+
+    /// `Some(replacement)` when the value (or something inside) was replaced.
+    fn value<'py>(
+        &mut self,
+        obj: &Bound<'py, PyAny>,
+        path: &str,
+        bools: bool,
+    ) -> PyResult<Option<Bound<'py, PyAny>>> {
+        if obj.is_none() {
+            return Ok(None);
+        }
+        if obj.is_instance_of::<PyString>() {
+            if bools {
+                // pythonize would read "all" as the sequence of its (truthy) characters.
+                return Err(self.bad(obj, path, "a bool or a list of bools"));
+            }
+            return Ok(None);
+        }
+        if obj.is_instance_of::<PyBool>() {
+            if bools {
+                return Ok(None);
+            }
+            return Err(self.bad(obj, path, "a number (a bool is not a number)"));
+        }
+        if obj.is_instance_of::<PyInt>() || obj.is_instance_of::<PyFloat>() {
+            if bools {
+                return Err(self.bad(obj, path, "a bool (True or False)"));
+            }
+            return Ok(None);
+        }
+        if obj.is_instance_of::<PySet>() || obj.is_instance_of::<PyFrozenSet>() {
+            return Err(self.bad(obj, path, "a list or tuple (a set has no order)"));
+        }
+        let is_dict = obj.is_instance_of::<PyDict>();
+        let is_seq = obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>();
+        if !is_dict && !is_seq {
+            // NumPy arrays and scalars: their plain Python form, checked in turn.
+            if obj.hasattr("tolist")? && obj.hasattr("dtype")? {
+                let plain = obj.call_method0("tolist")?;
+                return Ok(Some(self.value(&plain, path, bools)?.unwrap_or(plain)));
+            }
+            return Ok(None); // pythonize reports its type
+        }
+        let id = obj.as_ptr() as usize;
+        if self.stack.contains(&id) {
+            return Err(self.bad(obj, path, "a value that does not contain itself"));
+        }
+        if self.stack.len() >= MAX_DEPTH {
+            return Err(self.bad(
+                obj,
+                path,
+                &format!("values nested at most {MAX_DEPTH} levels deep"),
             ));
         }
-        cfg.initial_state.copy_from_slice(&s);
+        self.stack.push(id);
+        let out = if let Ok(d) = obj.cast::<PyDict>() {
+            let mut new: Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>)> = Vec::new();
+            let mut changed = false;
+            for (k, v) in d.iter() {
+                self.count(obj, path)?;
+                let Ok(key) = k.cast::<PyString>() else {
+                    let at = if path.is_empty() {
+                        "argument name"
+                    } else {
+                        path
+                    };
+                    return Err(to_pyerr(CoreError::invalid(
+                        cut(at, 80),
+                        format!("a key {}", short_repr(&k)),
+                        "str keys",
+                    )));
+                };
+                let key_s = key.to_cow().map(|c| cut(&c, 40)).unwrap_or_default();
+                let sub = if path.is_empty() {
+                    key_s.clone()
+                } else {
+                    format!("{path}.{key_s}")
+                };
+                let b = bools || BOOL_FIELDS.contains(&key_s.as_str());
+                match self.value(&v, &sub, b)? {
+                    Some(r) => {
+                        changed = true;
+                        new.push((k, r));
+                    }
+                    None => new.push((k, v)),
+                }
+            }
+            if changed {
+                let nd = PyDict::new(obj.py());
+                for (k, v) in new {
+                    nd.set_item(k, v)?;
+                }
+                Some(nd.into_any())
+            } else {
+                None
+            }
+        } else {
+            let mut new: Vec<Bound<'py, PyAny>> = Vec::new();
+            let mut changed = false;
+            for (i, v) in obj.try_iter()?.enumerate() {
+                self.count(obj, path)?;
+                let v = v?;
+                match self.value(&v, &format!("{path}[{i}]"), bools)? {
+                    Some(r) => {
+                        changed = true;
+                        new.push(r);
+                    }
+                    None => new.push(v),
+                }
+            }
+            if changed {
+                Some(PyList::new(obj.py(), new)?.into_any())
+            } else {
+                None
+            }
+        };
+        self.stack.pop();
+        Ok(out)
     }
-    sim::n_samples(t_final, cfg.dt)?;
-    cfg.validate()?;
-    Ok((cfg, t_final))
 }
 
-fn three(name: &str, v: &[f64], what: &str) -> Result<[f64; 3], CoreError> {
-    if v.len() != 3 {
-        return Err(CoreError::invalid(
-            name,
-            format!("{v:?}"),
-            format!("a sequence of 3 numbers {what}"),
-        ));
+/// Converts a Python argument set into the core's typed configuration `T` (one of
+/// [`config::SimulateArgs`], [`config::EnvArgs`], [`config::ResetOptions`],
+/// [`config::SuiteSpec`]) with `pythonize`, after [`normalise`]. `what` names the whole
+/// set in messages about its top level.
+fn from_py<T: DeserializeOwned>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<T> {
+    let obj = normalise(obj, "")?;
+    let mut de = Depythonizer::from_object(&obj);
+    config::from_deserializer::<T, _>(what, &mut de).map_err(|e| to_pyerr(with_value(e, &obj)))
+}
+
+/// A shape error whose message does not show the value (e.g. pythonize's
+/// "OverflowError: out of range integral type conversion attempted") gets the value at
+/// its field path, cut, so that every message names the path, the value and what is
+/// wrong.
+fn with_value(e: CoreError, root: &Bound<'_, PyAny>) -> CoreError {
+    const OTHER: &str = "got a value of another type; ";
+    let CoreError::Config { path, message } = e else {
+        return e;
+    };
+    let rest = if let Some(r) = message.strip_prefix(OTHER) {
+        r.to_string()
+    } else if !message.contains("got ") {
+        // serde's "..., expected X" as this crate's "...; allowed: X".
+        message.replacen(", expected ", "; allowed: ", 1)
+    } else {
+        return CoreError::Config { path, message };
+    };
+    let Some(v) = lookup(root, &path) else {
+        return CoreError::Config { path, message };
+    };
+    let rest = if rest.contains("OverflowError") {
+        // pythonize's conversion error of an int out of the field's integer type.
+        if v.lt(0).unwrap_or(false) {
+            "allowed: a non-negative integer in the field's range".to_string()
+        } else {
+            "allowed: a smaller integer (the field's range)".to_string()
+        }
+    } else {
+        rest
+    };
+    CoreError::Config {
+        message: format!("got {}; {rest}", short_repr(&v)),
+        path,
     }
-    Ok([v[0], v[1], v[2]])
+}
+
+/// The value at a field path such as `path.waypoints[2]` inside `root`.
+fn lookup<'py>(root: &Bound<'py, PyAny>, path: &str) -> Option<Bound<'py, PyAny>> {
+    let mut cur = root.clone();
+    for part in path.split('.') {
+        let (key, rest) = match part.find('[') {
+            Some(i) => (&part[..i], &part[i..]),
+            None => (part, ""),
+        };
+        if !key.is_empty() {
+            cur = cur.cast::<PyDict>().ok()?.get_item(key).ok()??;
+        }
+        for idx in rest.split('[').filter(|x| !x.is_empty()) {
+            let i: usize = idx.trim_end_matches(']').parse().ok()?;
+            cur = cur.get_item(i).ok()?;
+        }
+    }
+    Some(cur)
+}
+
+/// A core value as a Python object (dicts, lists, floats, str, None).
+fn to_py<'py, T: Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py, PyAny>> {
+    pythonize::pythonize(py, v).map_err(|e| InternalError::new_err(e.to_string()))
+}
+
+/// An integer argument (a Python int or NumPy integer, not a bool) in `[lo, hi]`;
+/// anything else is a `ValueError` naming `name`.
+fn int_arg(obj: &Bound<'_, PyAny>, name: &str, lo: u64, hi: u64) -> PyResult<u64> {
+    let bad = || {
+        to_pyerr(CoreError::invalid(
+            name,
+            short_repr(obj),
+            format!("an integer from {lo} to {hi}"),
+        ))
+    };
+    if obj.is_instance_of::<PyBool>() {
+        return Err(bad());
+    }
+    match obj.extract::<u64>() {
+        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+        _ => Err(bad()),
+    }
 }
 
 fn metrics_dict<'py>(py: Python<'py>, m: &sim::Metrics) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    for (k, v) in ["iae_xe", "iae_ye", "iae_ze"].iter().zip(m.iae) {
-        d.set_item(k, v)?;
-    }
-    for (k, v) in ["isv_tau_u", "isv_tau_r", "isv_tau_w"].iter().zip(m.isv) {
+    for (k, v) in config::METRIC_NAMES.iter().zip(m.iae.iter().chain(&m.isv)) {
         d.set_item(k, v)?;
     }
     Ok(d)
@@ -187,46 +466,23 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, 
 
 /// Runs one closed loop and returns its recorded arrays and metrics as a dict.
 #[pyfunction]
-#[pyo3(signature = (scenario, controller, t_final=None, dt=0.1, n_sub=2, guidance="ppg",
-    derivative="filter", observer_gains="default", gains=None, opsmc_weights=None,
-    tau_limits=None, perturbation=None, disturbance="paper", initial_state=None, record=true))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (scenario, controller, **kwargs))]
 fn simulate<'py>(
     py: Python<'py>,
-    scenario: &str,
-    controller: &str,
-    t_final: Option<f64>,
-    dt: f64,
-    n_sub: i64,
-    guidance: &str,
-    derivative: &str,
-    observer_gains: &str,
-    gains: Option<HashMap<String, f64>>,
-    opsmc_weights: Option<Vec<f64>>,
-    tau_limits: Option<Vec<f64>>,
-    perturbation: Option<HashMap<String, f64>>,
-    disturbance: &str,
-    initial_state: Option<Vec<f64>>,
-    record: bool,
+    scenario: &Bound<'py, PyAny>,
+    controller: &Bound<'py, PyAny>,
+    kwargs: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let (cfg, t_final) = build_config(
-        scenario,
-        controller,
-        t_final,
-        dt,
-        n_sub,
-        guidance,
-        derivative,
-        observer_gains,
-        gains,
-        opsmc_weights,
-        tau_limits,
-        perturbation,
-        disturbance,
-        initial_state,
-    )
-    .map_err(to_pyerr)?;
-    let tr = detached(py, move || sim::simulate(&cfg, t_final, record))?;
+    let d = match kwargs {
+        Some(k) => k.copy()?,
+        None => PyDict::new(py),
+    };
+    d.set_item("scenario", scenario)?;
+    d.set_item("controller", controller)?;
+    let args: config::SimulateArgs = from_py(d.as_any(), "simulate")?;
+    let (cfg, t_final, record) = args.loop_config().map_err(to_pyerr)?;
+    let cost = (t_final / cfg.dt) * cfg.n_sub as f64;
+    let tr = detached(py, cost, move || sim::simulate(&cfg, t_final, record))?;
     trajectory_dict(py, tr)
 }
 
@@ -240,68 +496,66 @@ fn paper_gains(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(d)
 }
 
-/// Converts a Python value (None, bool, int, float, str, dict with str keys, sequence,
-/// NumPy array or scalar) into a core configuration value.
-fn to_config(obj: &Bound<'_, PyAny>) -> PyResult<ConfigValue> {
-    if obj.is_none() {
-        return Ok(ConfigValue::Null);
-    }
-    if let Ok(b) = obj.cast::<PyBool>() {
-        return Ok(ConfigValue::Bool(b.is_true()));
-    }
-    if obj.is_instance_of::<PyInt>() {
-        return Ok(ConfigValue::Int(obj.extract::<i64>()?));
-    }
-    if obj.is_instance_of::<PyFloat>() {
-        return Ok(ConfigValue::Float(obj.extract::<f64>()?));
-    }
-    if let Ok(s) = obj.cast::<PyString>() {
-        return Ok(ConfigValue::Str(s.to_str()?.to_owned()));
-    }
-    if let Ok(d) = obj.cast::<PyDict>() {
-        return Ok(ConfigValue::Map(to_config_map(d)?));
-    }
-    if obj.hasattr("tolist")? {
-        // NumPy arrays and scalars.
-        let l = obj.call_method0("tolist")?;
-        if !l.is(obj) {
-            return to_config(&l);
-        }
-    }
-    if let Ok(it) = obj.try_iter() {
-        let mut v = Vec::new();
-        for x in it {
-            v.push(to_config(&x?)?);
-        }
-        return Ok(ConfigValue::Seq(v));
-    }
-    Err(PyTypeError::new_err(format!(
-        "unsupported value {} of type {}",
-        obj.repr()?,
-        obj.get_type().name()?
-    )))
-}
-
-fn to_config_map(d: &Bound<'_, PyDict>) -> PyResult<ConfigMap> {
-    let mut m = ConfigMap::new();
-    for (k, v) in d.iter() {
-        let key: String = k.extract().map_err(|_| {
-            PyTypeError::new_err(format!(
-                "keys must be str, got {}",
-                k.repr().map(|r| r.to_string()).unwrap_or_default()
-            ))
-        })?;
-        m.insert(key, to_config(&v)?);
-    }
-    Ok(m)
-}
-
 /// A batch of environments in the core (see `uuv_gym.vector`). The single-env classes use
 /// a batch of one.
 #[pyclass(module = "uuv_gym._core")]
 struct BatchCore {
     inner: Batch,
+    /// A step was interrupted (Ctrl-C) half-way: the envs must be reset before stepping.
+    interrupted: bool,
+    /// Env 0's track since the last [`BatchCore::take_track`] (t, x, y, z, x_d, y_d, z_d
+    /// per decision of `step_single`), kept only while rendering asks for it.
+    track: Option<Vec<[f64; 7]>>,
 }
+
+/// Estimated cost of resetting or creating one env, in RK4 steps (see [`LONG_CALL`]).
+const RESET_COST: f64 = 50.0;
+
+/// Outcome of [`BatchCore::step_single`]: observation, reward, flags and the info dict,
+/// with the position and reference position kept for rendering.
+#[pyclass(module = "uuv_gym._core", frozen)]
+struct StepResult {
+    /// Observation (obs_dim,) float32.
+    #[pyo3(get)]
+    obs: Py<PyArray1<f32>>,
+    /// Reward of the decision.
+    #[pyo3(get)]
+    reward: f64,
+    /// The episode ended inside the decision (envelope or error bounds).
+    #[pyo3(get)]
+    terminated: bool,
+    /// The episode reached its decision limit.
+    #[pyo3(get)]
+    truncated: bool,
+    /// Time of the new sample [s].
+    #[pyo3(get)]
+    t: f64,
+    info: StepInfo,
+}
+
+#[pymethods]
+impl StepResult {
+    /// The single env's step info: reward terms, ``t``, ``xe``, ``ye``, ``ze``,
+    /// ``diverged``, ``saturated`` and ``metrics`` (the episode so far).
+    #[getter]
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let i = &self.info;
+        let d = PyDict::new(py);
+        for (k, v) in REWARD_TERMS.iter().zip(i.terms) {
+            d.set_item(k, v)?;
+        }
+        d.set_item("t", i.t)?;
+        d.set_item("xe", i.errors[0])?;
+        d.set_item("ye", i.errors[1])?;
+        d.set_item("ze", i.errors[2])?;
+        d.set_item("diverged", i.diverged)?;
+        d.set_item("saturated", i.saturated)?;
+        d.set_item("metrics", metrics_dict(py, &i.metrics)?)?;
+        Ok(d)
+    }
+}
+
+use config::REWARD_TERMS;
 
 fn out_dict<'py>(
     py: Python<'py>,
@@ -312,10 +566,9 @@ fn out_dict<'py>(
     let d = PyDict::new(py);
     let col = |f: &dyn Fn(&EnvOut) -> f64| PyArray1::from_vec(py, out.iter().map(f).collect());
     let bcol = |f: &dyn Fn(&EnvOut) -> bool| PyArray1::from_vec(py, out.iter().map(f).collect());
-    d.set_item("reward_tracking", col(&|o| o.info.terms[0]))?;
-    d.set_item("reward_effort", col(&|o| o.info.terms[1]))?;
-    d.set_item("reward_action", col(&|o| o.info.terms[2]))?;
-    d.set_item("reward_termination", col(&|o| o.info.terms[3]))?;
+    for (j, k) in REWARD_TERMS.iter().enumerate() {
+        d.set_item(k, col(&|o| o.info.terms[j]))?;
+    }
     d.set_item("t", col(&|o| o.info.t))?;
     d.set_item("xe", col(&|o| o.info.errors[0]))?;
     d.set_item("ye", col(&|o| o.info.errors[1]))?;
@@ -323,11 +576,14 @@ fn out_dict<'py>(
     d.set_item("diverged", bcol(&|o| o.info.diverged))?;
     d.set_item("ended", bcol(&|o| o.ended))?;
     d.set_item("was_reset", bcol(&|o| o.was_reset))?;
+    // int64, as Gymnasium batches the single env's Python int.
     d.set_item(
         "saturated",
         PyArray1::from_vec(
             py,
-            out.iter().map(|o| o.info.saturated).collect::<Vec<u64>>(),
+            out.iter()
+                .map(|o| i64::try_from(o.info.saturated).unwrap_or(i64::MAX))
+                .collect::<Vec<i64>>(),
         ),
     )?;
     // The new episode's first sample where this step reset an env.
@@ -351,33 +607,50 @@ fn out_dict<'py>(
 #[pymethods]
 impl BatchCore {
     /// `num_envs` environments of `mode` ("residual", "gains", "direct") configured by
-    /// `config` (constructor arguments), env i seeded `seed + i`.
+    /// `config` (constructor arguments, validated by the core, including the front-end
+    /// names `render_mode`, `num_envs`, `num_threads` and `autoreset_mode`), env i seeded
+    /// `seed + i`. `num_envs`, `num_threads` and `same_step` (autoreset "same-step" or
+    /// "next-step"), when given, override the config's; `extra_args` is accepted for
+    /// compatibility and ignored.
     #[new]
-    #[pyo3(signature = (mode, num_envs, config, seed, num_threads=1, same_step=false, extra_args=Vec::new()))]
+    #[pyo3(signature = (mode, num_envs, config, seed, num_threads=None, same_step=None, extra_args=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         mode: &str,
-        num_envs: usize,
+        num_envs: &Bound<'_, PyAny>,
         config: &Bound<'_, PyDict>,
-        seed: u64,
-        num_threads: usize,
-        same_step: bool,
-        extra_args: Vec<String>,
+        seed: &Bound<'_, PyAny>,
+        num_threads: Option<&Bound<'_, PyAny>>,
+        same_step: Option<bool>,
+        extra_args: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let map = to_config_map(config)?;
-        let extra: Vec<&str> = extra_args.iter().map(|s| s.as_str()).collect();
-        let mode = ActionMode::parse(mode).map_err(to_pyerr)?;
-        let params = EnvParams::from_map(mode, &map, &extra).map_err(to_pyerr)?;
-        let autoreset = if same_step {
-            Autoreset::SameStep
-        } else {
-            Autoreset::NextStep
-        };
-        let inner = detached(py, move || {
+        let _ = extra_args;
+        let seed = int_arg(seed, "seed", 0, u64::MAX)?;
+        let mode: ActionMode = config::from_str_name("mode", mode).map_err(to_pyerr)?;
+        let d = config.copy()?;
+        d.set_item("num_envs", num_envs)?;
+        if let Some(t) = num_threads {
+            d.set_item("num_threads", t)?;
+        }
+        if let Some(same) = same_step {
+            d.set_item(
+                "autoreset_mode",
+                if same { "same-step" } else { "next-step" },
+            )?;
+        }
+        let args: config::EnvArgs = from_py(d.as_any(), "argument")?;
+        let params = args.params(mode).map_err(to_pyerr)?;
+        let (num_envs, num_threads, autoreset) = args.batch().map_err(to_pyerr)?;
+        let cost = num_envs as f64 * RESET_COST;
+        let inner = detached(py, cost, move || {
             Batch::new(params, num_envs, seed, autoreset, num_threads)
         })?;
-        Ok(BatchCore { inner })
+        Ok(BatchCore {
+            inner,
+            interrupted: false,
+            track: None,
+        })
     }
 
     /// Number of environments.
@@ -427,31 +700,103 @@ impl BatchCore {
 
     /// Resets the envs selected by `mask` (all when None) with `options`; `seeds` holds
     /// one seed per env. Returns every env's observation (N, obs_dim).
-    #[pyo3(signature = (seeds=None, mask=None, options=None, extra_options=Vec::new()))]
+    #[pyo3(signature = (seeds=None, mask=None, options=None, extra_options=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        seeds: Option<Vec<u64>>,
-        mask: Option<PyReadonlyArray1<'py, bool>>,
+        seeds: Option<&Bound<'py, PyAny>>,
+        mask: Option<&Bound<'py, PyAny>>,
         options: Option<&Bound<'py, PyDict>>,
-        extra_options: Vec<String>,
+        extra_options: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let extra: Vec<&str> = extra_options.iter().map(|s| s.as_str()).collect();
-        let opts = match options {
-            Some(d) => ResetOptions::from_map(&to_config_map(d)?, &extra).map_err(to_pyerr)?,
-            None => ResetOptions::default(),
-        };
-        let mask: Option<Vec<bool>> = match mask {
-            Some(m) => Some(m.as_slice()?.to_vec()),
-            None => None,
-        };
+        let _ = extra_options;
         let (n, d) = (self.inner.len(), self.inner.obs_dim());
+        let o = match options {
+            Some(o) => o.copy()?,
+            None => PyDict::new(py),
+        };
+        if let Some(m) = mask.filter(|m| !m.is_none()) {
+            o.set_item("reset_mask", m)?;
+        }
+        let opts: config::ResetOptions = from_py(o.as_any(), "options")?;
+        let plan = opts.plan().map_err(to_pyerr)?;
+        let mask = opts.reset_mask;
+        if let Some(m) = &mask {
+            // An all-False mask resets nothing and returns the current observations.
+            if m.len() != n {
+                return Err(to_pyerr(CoreError::invalid(
+                    "options[\"reset_mask\"]",
+                    format!("{} entries", m.len()),
+                    format!("{n} bools, one per env"),
+                )));
+            }
+        }
+        // Seeds: None, or one int (or None: draw the next episode) per env.
+        let seeds: Option<Vec<Option<u64>>> = match seeds.filter(|s| !s.is_none()) {
+            None => None,
+            Some(s) => {
+                let bad = || {
+                    to_pyerr(CoreError::invalid(
+                        "seed",
+                        short_repr(s),
+                        format!("a sequence of {n} seeds (int in [0, 2**64) or None)"),
+                    ))
+                };
+                let v: Vec<Option<u64>> = s
+                    .try_iter()
+                    .map_err(|_| bad())?
+                    .enumerate()
+                    .map(|(i, x)| {
+                        let x = x?;
+                        if x.is_none() {
+                            Ok(None)
+                        } else {
+                            int_arg(&x, &format!("seed[{i}]"), 0, u64::MAX).map(Some)
+                        }
+                    })
+                    .collect::<PyResult<_>>()?;
+                if v.len() != n {
+                    return Err(bad());
+                }
+                Some(v)
+            }
+        };
+        let all = mask.as_ref().is_none_or(|m| m.iter().all(|x| *x));
+        if self.interrupted && !all {
+            return Err(interrupted_err());
+        }
+        let selected = mask
+            .as_ref()
+            .map_or(n, |m| m.iter().filter(|x| **x).count());
         let inner = &mut self.inner;
-        let obs = detached(py, move || {
+        let obs = detached(py, selected as f64 * RESET_COST, move || {
             let mut obs = vec![0.0f32; n * d];
-            inner.reset(seeds.as_deref(), mask.as_deref(), &opts, &mut obs)?;
+            let sel = |i: usize| mask.as_ref().is_none_or(|m| m[i]);
+            match seeds {
+                None => inner.reset(None, mask.as_deref(), &plan, &mut obs)?,
+                Some(s) => {
+                    // Seeded envs restart their generator, the others draw their next
+                    // episode: two masked resets, the first undone if the second fails.
+                    let seeded: Vec<bool> = (0..n).map(|i| sel(i) && s[i].is_some()).collect();
+                    let drawn: Vec<bool> = (0..n).map(|i| sel(i) && s[i].is_none()).collect();
+                    let filled: Vec<u64> = s.iter().map(|x| x.unwrap_or(0)).collect();
+                    let backup = drawn.iter().any(|x| *x).then(|| inner.clone());
+                    if seeded.iter().any(|x| *x) {
+                        inner.reset(Some(&filled), Some(&seeded), &plan, &mut obs)?;
+                    }
+                    if drawn.iter().any(|x| *x) {
+                        if let Err(e) = inner.reset(None, Some(&drawn), &plan, &mut obs) {
+                            if let Some(b) = backup {
+                                *inner = b;
+                            }
+                            return Err(e);
+                        }
+                    }
+                }
+            }
             Ok(obs)
         })?;
+        self.interrupted = false;
         PyArray1::from_vec(py, obs).reshape([n, d])
     }
 
@@ -478,16 +823,21 @@ impl BatchCore {
                 given: format!("{:?}", shape),
             }));
         }
+        if self.interrupted {
+            return Err(interrupted_err());
+        }
         let act: Vec<f32> = actions.as_array().iter().copied().collect();
         let same_step = self.inner.autoreset() == Autoreset::SameStep;
+        let cost = n as f64 * self.step_cost();
         let inner = &mut self.inner;
-        let (obs, fo, out) = detached(py, move || {
+        let r = detached(py, cost, move || {
             let mut obs = vec![0.0f32; n * d];
             let mut fo = vec![0.0f32; n * d];
             let mut out = vec![EnvOut::default(); n];
             inner.step(&act, &mut obs, &mut fo, &mut out)?;
             Ok((obs, fo, out))
-        })?;
+        });
+        let (obs, fo, out) = self.note_interrupt(py, r)?;
         let rew = PyArray1::from_vec(py, out.iter().map(|o| o.info.reward).collect());
         let term = PyArray1::from_vec(py, out.iter().map(|o| o.info.terminated).collect());
         let trunc = PyArray1::from_vec(py, out.iter().map(|o| o.info.truncated).collect());
@@ -501,25 +851,12 @@ impl BatchCore {
         ))
     }
 
-    /// Steps a batch of one: `action` (act_dim,) float32. Returns (obs (obs_dim,),
-    /// reward, terminated, truncated, terms (tracking, effort, action, termination), t,
-    /// diverged, metrics (6 floats), errors (x_e, y_e, z_e)).
-    #[allow(clippy::type_complexity)]
+    /// Steps a batch of one: `action` (act_dim,) float32. Returns a [`StepResult`].
     fn step_single<'py>(
         &mut self,
         py: Python<'py>,
         action: PyReadonlyArray1<'py, f32>,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f32>>,
-        f64,
-        bool,
-        bool,
-        (f64, f64, f64, f64),
-        f64,
-        bool,
-        (f64, f64, f64, f64, f64, f64),
-        (f64, f64, f64),
-    )> {
+    ) -> PyResult<StepResult> {
         let (n, d, a) = (self.inner.len(), self.inner.obs_dim(), self.inner.act_dim());
         if n != 1 || action.shape() != [a] {
             return Err(to_pyerr(CoreError::Shape {
@@ -528,39 +865,58 @@ impl BatchCore {
                 given: format!("{:?}", action.shape()),
             }));
         }
+        if self.interrupted {
+            return Err(interrupted_err());
+        }
         let act: Vec<f32> = action.as_array().iter().copied().collect();
-        let mut obs = vec![0.0f32; d];
-        let mut fo = vec![0.0f32; d];
-        let mut out = [EnvOut::default()];
-        self.inner
-            .step(&act, &mut obs, &mut fo, &mut out)
-            .map_err(to_pyerr)?;
-        let i = out[0].info;
-        let t = i.terms;
-        let m = i.metrics;
-        Ok((
-            PyArray1::from_vec(py, obs),
-            i.reward,
-            i.terminated,
-            i.truncated,
-            (t[0], t[1], t[2], t[3]),
-            i.t,
-            i.diverged,
-            (m.iae[0], m.iae[1], m.iae[2], m.isv[0], m.isv[1], m.isv[2]),
-            (i.errors[0], i.errors[1], i.errors[2]),
-        ))
+        let cost = self.step_cost();
+        let inner = &mut self.inner;
+        let r = detached(py, cost, move || {
+            let mut obs = vec![0.0f32; d];
+            let mut fo = vec![0.0f32; d];
+            let mut out = [EnvOut::default()];
+            inner.step(&act, &mut obs, &mut fo, &mut out)?;
+            let e = inner.env(0);
+            let x = e.closed_loop().state();
+            let p = e.evaluation().sample.reference.p;
+            let row = [out[0].info.t, x[0], x[1], x[2], p[0], p[1], p[2]];
+            Ok((obs, out[0].info, row))
+        });
+        let (obs, info, row) = self.note_interrupt(py, r)?;
+        if let Some(track) = &mut self.track {
+            track.push(row);
+        }
+        Ok(StepResult {
+            obs: PyArray1::from_vec(py, obs).unbind(),
+            reward: info.reward,
+            terminated: info.terminated,
+            truncated: info.truncated,
+            t: info.t,
+            info,
+        })
+    }
+
+    /// Starts (`true`, emptying it) or stops keeping env 0's track in `step_single`.
+    fn keep_track(&mut self, on: bool) {
+        self.track = on.then(Vec::new);
+    }
+
+    /// Env 0's track since the last call, (k, 7) float64: t, x, y, z, x_d, y_d, z_d per
+    /// `step_single` (empty when not kept); the kept track is emptied.
+    fn take_track<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let rows = self.track.as_mut().map(std::mem::take).unwrap_or_default();
+        let k = rows.len();
+        PyArray1::from_vec(py, rows.concat()).reshape([k, 7])
     }
 
     /// Plant state, time, sample index and the current sample's errors, references and
     /// inputs of env `i` (for infos, rendering and tests).
-    fn env_state<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
-        if i >= self.inner.len() {
-            return Err(to_pyerr(CoreError::invalid(
-                "i",
-                i,
-                format!("an env index below {}", self.inner.len()),
-            )));
-        }
+    fn env_state<'py>(
+        &self,
+        py: Python<'py>,
+        i: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let i = int_arg(i, "i", 0, self.inner.len() as u64 - 1)? as usize;
         let e = self.inner.env(i);
         let cl = e.closed_loop();
         let s = &e.evaluation().sample;
@@ -584,34 +940,138 @@ impl BatchCore {
         Ok(d)
     }
 
-    /// The whole batch as bytes (for pickle and deepcopy).
-    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        PyBytes::new(py, &self.inner.to_bytes())
+    /// Whether a step was interrupted (Ctrl-C) half-way: stepping raises until a reset of
+    /// every env.
+    #[getter]
+    fn interrupted(&self) -> bool {
+        self.interrupted
+    }
+
+    /// The whole batch as bytes (for pickle and deepcopy); refused (`RuntimeError`)
+    /// while a step is interrupted half-way, whose state is not an episode's.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        if self.interrupted {
+            return Err(interrupted_err());
+        }
+        Ok(PyBytes::new(py, &self.inner.to_bytes()))
     }
 
     /// Restores a batch from `to_bytes`.
     #[staticmethod]
-    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+    fn from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<Self> {
+        let inner = detached(py, 0.0, || Batch::from_bytes(data))?;
         Ok(BatchCore {
-            inner: Batch::from_bytes(data).map_err(to_pyerr)?,
+            inner,
+            interrupted: false,
+            track: None,
         })
     }
+}
+
+impl BatchCore {
+    /// Estimated cost of one env's decision in RK4 steps.
+    fn step_cost(&self) -> f64 {
+        let p = self.inner.params();
+        p.hold as f64 * p.base.n_sub as f64
+    }
+
+    /// Marks the batch as interrupted when `r` is a `KeyboardInterrupt`.
+    fn note_interrupt<T>(&mut self, py: Python<'_>, r: PyResult<T>) -> PyResult<T> {
+        if let Err(e) = &r {
+            if e.is_instance_of::<PyKeyboardInterrupt>(py) {
+                self.interrupted = true;
+            }
+        }
+        r
+    }
+}
+
+fn interrupted_err() -> PyErr {
+    PyRuntimeError::new_err(
+        "the previous step was interrupted (KeyboardInterrupt) half-way; call reset() \
+         (of every env) before stepping again",
+    )
+}
+
+/// Every argument's default: `{"paper_duration", "simulate", "env", "reset"}`.
+#[pyfunction]
+fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_py(py, &config::defaults())
+}
+
+/// The observation layout of `mode`: one dict per entry (index, name, quantity, scale,
+/// unit, low, high).
+#[pyfunction]
+fn observation_layout<'py>(
+    py: Python<'py>,
+    mode: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let mode: String = from_py(mode, "mode")?;
+    to_py(py, &config::observation_layout(&mode).map_err(to_pyerr)?)
+}
+
+/// Key names: metrics, reward terms, step and reset info, argument and family names.
+#[pyfunction]
+fn keys(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_py(py, &config::keys())
+}
+
+/// The documented resource caps.
+#[pyfunction]
+fn limits(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_py(py, &config::limits())
+}
+
+/// The float range table: one dict per field (field, min, max, unit, note).
+#[pyfunction]
+fn ranges(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_py(py, &config::ranges())
+}
+
+/// Validates a bench suite and returns it resolved (defaults filled).
+#[pyfunction]
+fn parse_suite<'py>(py: Python<'py>, suite: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let obj = normalise(suite, "")?;
+    let mut de = Depythonizer::from_object(&obj);
+    let spec = config::parse_suite(&mut de).map_err(to_pyerr)?;
+    to_py(py, &spec)
 }
 
 /// The native module `uuv_gym._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
     m.add_class::<BatchCore>()?;
-    m.add("ENV_ARGS", crate::env::ENV_ARGS.to_vec())?;
-    m.add("RESET_OPTIONS", crate::env::RESET_OPTIONS.to_vec())?;
-    m.add("PATH_FAMILIES", crate::env::PATH_FAMILIES.to_vec())?;
-    m.add(
-        "DISTURBANCE_FAMILIES",
-        crate::env::DISTURBANCE_FAMILIES.to_vec(),
-    )?;
-    m.add("SCHEDULED_GAINS", crate::env::SCHEDULED_GAINS.to_vec())?;
+    m.add_class::<StepResult>()?;
+    m.add("InternalError", py.get_type::<InternalError>())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(paper_gains, m)?)?;
+    m.add_function(wrap_pyfunction!(defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(observation_layout, m)?)?;
+    m.add_function(wrap_pyfunction!(keys, m)?)?;
+    m.add_function(wrap_pyfunction!(limits, m)?)?;
+    m.add_function(wrap_pyfunction!(ranges, m)?)?;
+    m.add_function(wrap_pyfunction!(parse_suite, m)?)?;
+    m.add("PAPER_DURATION", config::PAPER_DURATION)?;
+    let k = config::keys();
+    let front: &[&str] = &crate::env::FRONT_END_ARGS;
+    let env_args: Vec<&str> = k
+        .env_args
+        .iter()
+        .copied()
+        .filter(|a| !front.contains(a))
+        .collect();
+    m.add("ENV_ARGS", env_args)?;
+    let reset: Vec<&str> = k
+        .reset_options
+        .iter()
+        .copied()
+        .filter(|a| *a != "reset_mask")
+        .collect();
+    m.add("RESET_OPTIONS", reset)?;
+    m.add("PATH_FAMILIES", k.path_families)?;
+    m.add("DISTURBANCE_FAMILIES", k.disturbance_families)?;
+    m.add("SCHEDULED_GAINS", crate::env::SCHEDULED_GAINS.to_vec())?;
     m.add("GAIN_NAMES", GAIN_NAMES.to_vec())?;
     m.add(
         "PAPER_INITIAL_STATE",

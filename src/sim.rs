@@ -29,6 +29,23 @@ use crate::params::{
 use crate::reference::{Path, RefPoint, PAPER_INITIAL_STATE};
 use nalgebra::SVector;
 
+/// Cooperative interruption of long calls (Ctrl-C in Python): the binding raises this
+/// flag when a signal arrives while a long call runs on a worker thread; [`simulate`],
+/// the env's decision loop and the batch's per-env loops stop at their next control
+/// sample (or env). The interrupted call's result is discarded by the binding.
+static INTERRUPT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether an interruption of the running calls was requested (see [`set_interrupt`]).
+#[inline]
+pub fn interrupt_requested() -> bool {
+    INTERRUPT.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Requests (`true`) or clears (`false`) the interruption of every running long call.
+pub fn set_interrupt(on: bool) {
+    INTERRUPT.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Length of the augmented state: plant (8), observer (8), command filters (4).
 pub const N_AUG: usize = 20;
 /// Offset of the observer states in the augmented state.
@@ -771,6 +788,9 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
     let mut cl = ClosedLoop::new(cfg)?;
     let mut tr = Trajectory::with_capacity(if record { n as usize } else { 0 });
     while cl.k() < n {
+        if interrupt_requested() {
+            break;
+        }
         match cl.step(Input::Residual(Tau::ZERO)) {
             Some(s) => {
                 if record {

@@ -159,8 +159,8 @@ def check_paper_equivalence(
     assert_bitwise([i["t"] for i in infos[:-1]], r.t[HOLD::HOLD], f"{what}: t")
     assert infos[-1]["t"] == r.t_end == 3000.0
     assert not any(i["diverged"] for i in infos)
-    # Metrics only at the end, exactly simulate's.
-    assert all("metrics" not in i for i in infos[:-1]), what
+    # Metrics (the episode so far) at every step; at the end exactly simulate's.
+    assert all("metrics" in i for i in infos), what
     assert infos[-1]["metrics"] == r.metrics, what
     assert list(infos[-1]["metrics"]) == list(METRIC_KEYS)
     assert all(i["reward_action"] == 0.0 for i in infos)
@@ -330,7 +330,7 @@ def test_info_has_every_reward_term_and_reward_is_their_sum(env_id: str) -> None
             assert all(np.isfinite(v) and v >= 0 for v in info["metrics"].values())
             env.reset()
         else:
-            assert "metrics" not in info
+            assert set(info["metrics"]) == set(METRIC_KEYS)
     assert ends >= 3
 
 
@@ -644,8 +644,8 @@ BAD_OPTIONS: list[tuple[dict[Any, Any], type[Exception], str]] = [
     ({"initial_state": [0.0] * 9}, ValueError, "initial_state"),
     ({"initial_state": [0.0] * 4 + [float("nan")] + [0.0] * 3}, ValueError, "initial_state"),
     ({"initial_state": "origin"}, ValueError, "initial_state"),
-    ({"path": object()}, TypeError, "unsupported"),
-    ({1: 2}, TypeError, "str"),
+    ({"path": object()}, ValueError, "unsupported"),
+    ({1: 2}, ValueError, "str"),
 ]
 
 
@@ -928,3 +928,21 @@ def test_reset_into_invalid_state_reports_the_new_episode() -> None:
     # The vehicle sits on p_d(0) = (0, 0, 20) of the paper line: no errors.
     assert (i2["xe"], i2["ye"], i2["ze"]) == (0.0, 0.0, 0.0)
     assert o1.tobytes() == o2.tobytes()
+
+
+def test_docstring_tables_come_from_the_core() -> None:
+    """The observation and argument tables are the core's layout and defaults."""
+    from uuv_gym.envs import ARG_DOCS
+
+    assert set(ARG_DOCS) == set(_core.keys()["env_args"])
+    for cls in (TrackResidualEnv, TrackGainsEnv, TrackDirectEnv):
+        doc = cls.__doc__ or ""
+        assert "@" not in doc
+        layout = _core.observation_layout(cls.mode)
+        assert f"({len(layout)},)" in doc
+        for e in layout:
+            assert f"| {e['index']} | {e['name']} | {e['quantity']} |" in doc
+    defaults = _core.defaults()["env"]
+    assert f"| max_episode_steps | int | {defaults['max_episode_steps']} |" in (
+        TrackResidualEnv.__doc__ or ""
+    )

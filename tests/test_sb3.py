@@ -67,6 +67,11 @@ def test_matches_dummy_vec_env(env_id: str) -> None:
         r1, r2 = ref.step(a), vec.step(a)
         for x, y in zip(r1[:3], r2[:3]):
             assert x.dtype == y.dtype and np.array_equal(x, y)
+        # The single env reports the episode-so-far metrics at every step (for an outer
+        # TimeLimit); the VecEnv, which truncates itself, at episode ends only.
+        for i, done in enumerate(r1[2]):
+            if not done:
+                r1[3][i].pop("metrics")
         assert_infos_equal(r1[3], r2[3])
         assert ref.reset_infos == vec.reset_infos
         ends += int(r1[2].sum())
@@ -183,7 +188,7 @@ def test_unknown_id_or_argument() -> None:
         make_vec_env("CartPole-v1", 2)
     with pytest.raises(ValueError) as e:
         make_vec_env("uuv_gym/TrackResidual-v0", 2, no_such_arg=1)
-    for name in ("no_such_arg", "n_envs", "seed", "num_threads", "max_episode_steps"):
+    for name in ("no_such_arg", "num_envs", "num_threads", "max_episode_steps"):
         assert name in str(e.value)
 
 

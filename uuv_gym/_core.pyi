@@ -5,7 +5,7 @@ project comes from here; :mod:`uuv_gym.simulate` wraps :func:`simulate`'s dict i
 ``SimResult``.
 """
 
-from typing import Any, Sequence, final
+from typing import Any, Mapping, Sequence, final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,12 +17,21 @@ __all__ = [
     "DISTURBANCE_FAMILIES",
     "ENV_ARGS",
     "GAIN_NAMES",
+    "InternalError",
     "PAPER_INITIAL_STATE",
     "PATH_FAMILIES",
     "RESET_OPTIONS",
     "SCHEDULED_GAINS",
+    "StepResult",
+    "PAPER_DURATION",
     "__version__",
+    "defaults",
+    "keys",
+    "limits",
+    "observation_layout",
     "paper_gains",
+    "parse_suite",
+    "ranges",
     "simulate",
 ]
 
@@ -37,32 +46,20 @@ COEFFICIENT_NAMES: list[str]
 """Names accepted by ``simulate(perturbation=...)``: the NPS AUV II coefficients of SPEC
 Section 1 (``X_udot`` ... ``N_prop``, ``C_d0``), ``W`` and ``I_z``."""
 
-def simulate(
-    scenario: str,
-    controller: str,
-    t_final: float | None = None,
-    dt: float = 0.1,
-    n_sub: int = 2,
-    guidance: str = "ppg",
-    derivative: str = "filter",
-    observer_gains: str = "default",
-    gains: dict[str, float] | None = None,
-    opsmc_weights: Sequence[float] | None = None,
-    tau_limits: Sequence[float] | None = None,
-    perturbation: dict[str, float] | None = None,
-    disturbance: str = "paper",
-    initial_state: Sequence[float] | None = None,
-    record: bool = True,
-) -> dict[str, Any]:
+class InternalError(RuntimeError):
+    """An internal error of the core (a Rust panic caught at the boundary); please
+    report it. Configuration and input errors are always ``ValueError``."""
+
+def simulate(scenario: str, controller: str, **kwargs: Any) -> dict[str, Any]:
     """Runs one closed loop and returns its recorded arrays and metrics as a dict.
 
-    ``scenario`` is "paper-line" or "paper-curve"; ``controller`` "smc", "smc_do" or
-    "opsmc_do"; ``t_final=None`` means the scenario's 3000 s; ``guidance`` "ppg" or
-    "ppg-atan2"; ``derivative`` "filter" or "difference"; ``observer_gains`` "default" or
-    "literal-gains"; ``disturbance`` "paper" or "none". ``gains`` and ``perturbation``
-    must be dicts (keys from :data:`GAIN_NAMES` / :data:`COEFFICIENT_NAMES`);
-    ``opsmc_weights`` and ``tau_limits`` take 3 numbers > 0, ``initial_state`` 8 finite
-    numbers.
+    The arguments are :func:`uuv_gym.simulate`'s (``t_final``, ``dt``, ``n_sub``,
+    ``guidance``, ``derivative``, ``observer_gains``, ``gains``, ``opsmc_weights``,
+    ``tau_limits``, ``perturbation``, ``disturbance``, ``initial_state``) plus
+    ``record``; omitted ones take :func:`defaults`'s ``"simulate"`` values. They are
+    converted into the core's typed configuration (unknown names, wrong types, bools
+    for numbers, sets for sequences, cycles and nesting beyond 16 levels are
+    ``ValueError`` naming the field path).
 
     The dict has the float64 NumPy arrays ``t`` (K',), ``state`` (K', 8), ``xe``, ``ye``,
     ``ze``, ``psi_d``, ``u_d``, ``psi_ref``, ``r_ref``, ``rdot_ref``, ``u_ref``,
@@ -71,8 +68,35 @@ def simulate(
     ``t_end`` (float). With ``record=False`` the per-sample arrays are empty (length 0)
     while metrics, ``diverged``, ``t_end`` and ``final_state`` are still reported.
 
-    Raises ``ValueError`` naming the parameter, the given value and what is allowed.
+    Long runs release the GIL and stop with ``KeyboardInterrupt`` on Ctrl-C.
     """
+
+def defaults() -> dict[str, Any]:
+    """Every argument's default: ``{"paper_duration": float, "simulate": {...},
+    "env": {...}, "reset": {...}}`` (tuples as lists, None where optional)."""
+
+def observation_layout(mode: str) -> list[dict[str, Any]]:
+    """The observation of ``mode`` ("residual", "gains", "direct"), one dict per entry
+    with ``index, name, quantity, scale, unit, low, high``."""
+
+def keys() -> dict[str, list[str]]:
+    """Key names: ``metrics``, ``reward_terms``, ``step_info``, ``reset_info``,
+    ``env_args``, ``reset_options``, ``simulate_args``, ``path_families``,
+    ``disturbance_families``."""
+
+def limits() -> dict[str, Any]:
+    """The documented resource caps (``max_envs``, ``max_recorded_samples``, ...)."""
+
+def ranges() -> list[dict[str, Any]]:
+    """The float range table: ``{field, min, max, unit, note}`` per field."""
+
+def parse_suite(suite: Mapping[str, Any]) -> dict[str, Any]:
+    """Validates a bench suite (``name``, ``description``, ``group`` list) and returns
+    it resolved, defaults filled; errors name the field path, e.g.
+    ``group[1].env.perturbation``."""
+
+PAPER_DURATION: float
+"""The paper's run length [s] (SPEC Section 3)."""
 
 def paper_gains() -> dict[str, float]:
     """The paper's gains as a dict keyed by :data:`GAIN_NAMES`."""
@@ -84,7 +108,8 @@ DEFAULT_OPSMC_WEIGHTS: list[float]
 """The default OPSMC weights (w1, w2, w3) of SPEC Section 6."""
 
 ENV_ARGS: list[str]
-"""Environment constructor arguments the core accepts."""
+"""Environment constructor arguments the core accepts (besides the front-end names
+``render_mode``, ``num_envs``, ``num_threads``, ``autoreset_mode``)."""
 
 RESET_OPTIONS: list[str]
 """Reset options the core accepts (``reset_mask`` is handled by the vector env)."""
@@ -103,8 +128,11 @@ class BatchCore:
     """A batch of environments stepped in one call with the GIL released.
 
     ``mode`` is "residual", "gains" or "direct"; ``config`` holds constructor arguments
-    (validated in the core: unknown names raise ``ValueError`` listing the allowed ones,
-    including ``extra_args``); env i is seeded ``seed + i``.
+    (validated in the core, front-end names ``render_mode``, ``num_envs``,
+    ``num_threads``, ``autoreset_mode`` included: unknown names raise ``ValueError``
+    listing the allowed ones); ``num_envs``, ``num_threads`` and ``same_step`` override
+    the config's; ``extra_args`` is ignored (compatibility); env i is seeded
+    ``seed + i``.
     """
 
     def __new__(
@@ -113,9 +141,9 @@ class BatchCore:
         num_envs: int,
         config: dict[str, Any],
         seed: int,
-        num_threads: int = 1,
-        same_step: bool = False,
-        extra_args: list[str] = ...,
+        num_threads: int | None = None,
+        same_step: bool | None = None,
+        extra_args: Any = None,
     ) -> BatchCore: ...
     @property
     def num_envs(self) -> int: ...
@@ -131,14 +159,20 @@ class BatchCore:
     def max_episode_steps(self) -> int: ...
     def obs_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """(low, high) observation bounds."""
+    @property
+    def interrupted(self) -> bool:
+        """A step was interrupted (Ctrl-C) half-way; stepping raises until every env is
+        reset."""
     def reset(
         self,
-        seeds: list[int] | None = None,
-        mask: NDArray[np.bool_] | None = None,
+        seeds: Sequence[int | None] | None = None,
+        mask: Any = None,
         options: dict[str, Any] | None = None,
-        extra_options: list[str] = ...,
+        extra_options: Any = None,
     ) -> NDArray[np.float32]:
-        """Resets the selected envs; returns every env's observation (N, obs_dim)."""
+        """Resets the envs selected by ``mask`` (or ``options["reset_mask"]``; all when
+        None): env i restarts from ``seeds[i]`` when given, else draws its next episode.
+        Returns every env's observation (N, obs_dim); on an error nothing changes."""
     def step(
         self, actions: NDArray[np.float32]
     ) -> tuple[
@@ -149,21 +183,12 @@ class BatchCore:
         dict[str, NDArray[Any]],
     ]:
         """Steps every env: (obs, reward, terminated, truncated, info arrays)."""
-    def step_single(
-        self, action: NDArray[np.float32]
-    ) -> tuple[
-        NDArray[np.float32],
-        float,
-        bool,
-        bool,
-        tuple[float, float, float, float],
-        float,
-        bool,
-        tuple[float, float, float, float, float, float],
-        tuple[float, float, float],
-    ]:
-        """Steps a batch of one: (obs, reward, terminated, truncated, terms, t, diverged,
-        metrics, errors)."""
+    def step_single(self, action: NDArray[np.float32]) -> StepResult:
+        """Steps a batch of one."""
+    def keep_track(self, on: bool) -> None:
+        """Starts (emptying it) or stops keeping env 0's track in :meth:`step_single`."""
+    def take_track(self) -> NDArray[np.float64]:
+        """Env 0's track since the last call, (k, 7): t, x, y, z, x_d, y_d, z_d."""
     def env_state(self, i: int) -> dict[str, Any]:
         """State, time and the current sample's quantities of env ``i``."""
     def to_bytes(self) -> bytes:
@@ -171,3 +196,27 @@ class BatchCore:
     @staticmethod
     def from_bytes(data: bytes) -> BatchCore:
         """Restores a batch from :meth:`to_bytes`."""
+
+@final
+class StepResult:
+    """Outcome of :meth:`BatchCore.step_single`."""
+
+    @property
+    def obs(self) -> NDArray[np.float32]:
+        """Observation (obs_dim,)."""
+    @property
+    def reward(self) -> float:
+        """Reward of the decision."""
+    @property
+    def terminated(self) -> bool:
+        """The episode ended inside the decision."""
+    @property
+    def truncated(self) -> bool:
+        """The episode reached its decision limit."""
+    @property
+    def t(self) -> float:
+        """Time of the new sample [s]."""
+    @property
+    def info(self) -> dict[str, Any]:
+        """Reward terms, ``t``, ``xe``, ``ye``, ``ze``, ``diverged``, ``saturated``, ``metrics``
+        (the episode so far)."""

@@ -15,9 +15,9 @@ step for step, in both autoreset modes, including the layout of ``infos``:
     The step after an episode ended resets that env and ignores its action: its
     reward is 0, ``terminated`` and ``truncated`` are False and its row of ``infos``
     holds the reset info (``t``, ``xe``, ``ye``, ``ze``, ``diverged``), so the reward
-    terms are masked out (``infos["_reward_tracking"][i]`` is False). The step that ends
-    an episode reports ``infos["metrics"]`` (a dict of arrays with ``_iae_xe`` ...
-    masks) with ``infos["_metrics"]`` True for the envs that ended.
+    terms are masked out (``infos["_reward_tracking"][i]`` is False). Every step reports
+    ``infos["metrics"]`` (the episode-so-far values, a dict of arrays with ``_iae_xe``
+    ... masks) with ``infos["_metrics"]`` True for the envs that stepped.
 
 ``AutoresetMode.SAME_STEP``
     The step that ends an episode also resets the env: the returned observation is the
@@ -48,8 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from uuv_gym import _core
 from uuv_gym._pickle import CorePickle
-from uuv_gym.envs import REWARD_TERMS, TrackEnv, check_action, fresh_seed
-from uuv_gym.simulate import METRIC_KEYS
+from uuv_gym.envs import TrackEnv, check_action, fresh_seed
 
 __all__ = [
     "STEP_INFO_KEYS",
@@ -59,27 +58,25 @@ __all__ = [
     "TrackResidualVectorEnv",
     "TrackVectorEnv",
     "check_actions",
-    "check_num_envs",
     "reset_batch",
     "reset_info_rows",
     "seed_list",
 ]
 
-#: Keys of a single env's step info (besides ``metrics`` at episode end).
-STEP_INFO_KEYS: tuple[str, ...] = REWARD_TERMS + ("t", "xe", "ye", "ze", "diverged")
-#: Keys of a single env's reset info.
-RESET_INFO_KEYS: tuple[str, ...] = ("t", "xe", "ye", "ze", "diverged")
-#: Constructor arguments handled in Python (the core's error lists them too).
-VECTOR_ARGS: tuple[str, ...] = (
-    "num_envs",
-    "num_threads",
-    "autoreset_mode",
-    "render_mode",
+_KEYS: dict[str, list[str]] = _core.keys()
+#: Keys of a single env's step info (besides ``metrics``, the episode so far).
+STEP_INFO_KEYS: tuple[str, ...] = tuple(_KEYS["reward_terms"]) + tuple(
+    k for k in _KEYS["step_info"] if k != "metrics"
 )
-#: Reset options handled in Python.
-VECTOR_OPTIONS: tuple[str, ...] = ("reset_mask",)
+#: Keys of a single env's reset info.
+RESET_INFO_KEYS: tuple[str, ...] = tuple(_KEYS["reset_info"])
+#: Metric names, in the core's order.
+METRIC_KEYS: tuple[str, ...] = tuple(_KEYS["metrics"])
 
 _SEED_LIMIT = 2**64
+#: Entropy seeds are drawn below this, so that seed + i never wraps (num_envs is capped
+#: far below 2**63 by the core).
+_SEED_HALF = 2**63
 
 ObsArray = NDArray[np.float32]
 ActArray = NDArray[np.float32]
@@ -148,13 +145,12 @@ def reset_batch(
     seeds: Sequence[Optional[int]],
     mask: Optional[NDArray[np.bool_]],
     options: Optional[dict[str, Any]],
-    extra_options: Sequence[str] = VECTOR_OPTIONS,
 ) -> ObsArray:
-    """Resets the envs of ``core`` selected by ``mask`` (all when None).
+    """Resets the envs of ``core`` selected by ``mask`` (all when None), in one call.
 
     Envs with an int seed restart their generator from it, envs with ``None`` draw
     their next episode. ``options`` go to the core, which validates them (an unknown
-    name raises ``ValueError`` listing the allowed ones, including ``extra_options``).
+    name raises ``ValueError`` listing the allowed ones); on an error nothing changes.
 
     Parameters
     ----------
@@ -163,56 +159,22 @@ def reset_batch(
     seeds : sequence of (int or None)
         One entry per env.
     mask : ndarray of bool, optional
-        Envs to reset.
+        Envs to reset (also accepted as ``options["reset_mask"]``).
     options : dict, optional
         Reset options for every selected env.
-    extra_options : sequence of str
-        Option names handled by the caller (listed in the core's error).
 
     Returns
     -------
     ndarray of float32, shape (N, obs_dim)
         Every env's current observation.
     """
-    n = core.num_envs
-    sel = np.ones(n, dtype=np.bool_) if mask is None else mask
-    has_seed = np.array([s is not None for s in seeds], dtype=np.bool_)
-    extra = list(extra_options)
-    seeded = sel & has_seed
-    unseeded = sel & ~has_seed
-    obs: Optional[ObsArray] = None
-    if seeded.any():
-        filled = [0 if s is None else int(s) for s in seeds]
-        obs = core.reset(
-            seeds=filled,
-            mask=None if seeded.all() else seeded,
-            options=options,
-            extra_options=extra,
-        )
-    if unseeded.any() or obs is None:
-        obs = core.reset(
-            seeds=None,
-            mask=None if unseeded.all() else unseeded,
-            options=options,
-            extra_options=extra,
-        )
-    return obs
+    any_seed = any(s is not None for s in seeds)
+    return core.reset(
+        seeds=list(seeds) if any_seed else None, mask=mask, options=options
+    )
 
 
 check_actions = check_action
-
-
-def check_num_envs(value: Any, name: str) -> int:
-    """``value`` as an env count >= 1; ``ValueError`` naming ``name`` otherwise."""
-    try:
-        n = operator.index(value)
-    except TypeError:
-        raise ValueError(
-            f"invalid {name}: got {value!r}; allowed: an integer >= 1"
-        ) from None
-    if n < 1:
-        raise ValueError(f"invalid {name}: got {n}; allowed: an integer >= 1")
-    return n
 
 
 def reset_info_rows(
@@ -254,20 +216,6 @@ def _parse_autoreset(mode: Union[str, AutoresetMode]) -> AutoresetMode:
     return m
 
 
-def _check_mask(mask: Any, num_envs: int) -> NDArray[np.bool_]:
-    m = np.asarray(mask)
-    if m.dtype != np.bool_ or m.shape != (num_envs,):
-        raise ValueError(
-            f'invalid options["reset_mask"]: got dtype {m.dtype} and shape {m.shape}; '
-            f"expected a bool array of shape ({num_envs},)"
-        )
-    if not m.any():
-        raise ValueError(
-            'invalid options["reset_mask"]: no env selected; expected at least one True'
-        )
-    return m.copy()
-
-
 # -- the vector env ------------------------------------------------------------------
 
 
@@ -279,7 +227,8 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
     num_envs : int
         Number of envs (>= 1).
     num_threads : int
-        Threads the core steps the envs on (1 to 1024); results do not depend on it.
+        Threads the core steps the envs on (at most ``_core.limits()["max_threads"]``);
+        results do not depend on it.
     autoreset_mode : str or AutoresetMode
         ``NEXT_STEP`` (default) or ``SAME_STEP``; in ``metadata["autoreset_mode"]``.
     render_mode : str or None
@@ -321,40 +270,23 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
         render_mode: Optional[str] = None,
         **kwargs: Any,
     ) -> None:
-        n = check_num_envs(num_envs, "num_envs")
-        try:
-            threads = operator.index(num_threads)
-        except TypeError:
-            raise ValueError(
-                f"invalid num_threads: got {num_threads!r}; allowed: an integer from 1 "
-                "to 1024"
-            ) from None
-        if not 1 <= threads <= 1024:
-            raise ValueError(
-                f"invalid num_threads: got {threads}; allowed: an integer from 1 to "
-                "1024"
-            )
-        modes = TrackEnv.metadata["render_modes"]
-        if render_mode is not None and render_mode not in modes:
-            raise ValueError(
-                f"invalid render_mode: got {render_mode!r}; allowed: None, "
-                + ", ".join(repr(m) for m in modes)
-            )
         self.autoreset_mode = _parse_autoreset(autoreset_mode)
-        self.num_envs = n
-        self.num_threads = threads
-        self.render_mode = render_mode
         self._kwargs: dict[str, Any] = dict(kwargs)
+        # The core validates every argument (num_envs, num_threads and render_mode too).
         self._core: Optional[_core.BatchCore] = _core.BatchCore(
             self.mode,
-            n,
-            dict(kwargs),
-            fresh_seed() % (_SEED_LIMIT - n),
-            threads,
+            num_envs,
+            {**kwargs, "render_mode": render_mode},
+            fresh_seed() % _SEED_HALF,
+            num_threads,
             self.autoreset_mode == AutoresetMode.SAME_STEP,
-            extra_args=list(VECTOR_ARGS),
         )
         core = self._core
+        n = core.num_envs
+        self.num_envs = n
+        self.render_mode = render_mode
+        #: Threads the core steps on (validated by the core).
+        self.num_threads = int(num_threads)
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         low, high = core.obs_bounds()
         self.single_observation_space = spaces.Box(low=low, high=high, dtype=np.float32)
@@ -405,14 +337,22 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
                 f"invalid options: got {type(options).__name__}; allowed: a dict or "
                 "None"
             )
-        opts = dict(options) if options else {}
-        mask: Optional[NDArray[np.bool_]] = None
-        if "reset_mask" in opts:
-            mask = _check_mask(opts.pop("reset_mask"), self.num_envs)
+        mask = None if not options else options.get("reset_mask")
+        if mask is not None and not np.any(np.asarray(mask) == True):  # noqa: E712
+            # Gymnasium's rule: a partial reset selects at least one env (the core, which
+            # checks the mask's type and length, would reset none).
+            raise ValueError(
+                'invalid options["reset_mask"]: no env selected; allowed: a bool array '
+                f"of shape ({self.num_envs},) with at least one True"
+            )
+        obs = reset_batch(core, seeds, None, options)
         if seed is not None and not isinstance(seed, (list, tuple, np.ndarray)):
             super().reset(seed=seeds[0])
-        obs = reset_batch(core, seeds, mask, opts or None)
-        rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        rows = (
+            np.arange(self.num_envs)
+            if mask is None
+            else np.flatnonzero(np.asarray(mask, dtype=np.bool_))
+        )
         vals = reset_info_rows(core, rows.tolist())
         infos: dict[str, Any] = {}
         sel = np.zeros(self.num_envs, dtype=np.bool_)
@@ -514,9 +454,9 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
             if mask.any():
                 infos[k] = arr
                 infos[f"_{k}"] = mask
-        if ended.any():
-            infos["metrics"] = _metrics_info(ci["metrics"], ended)
-            infos["_metrics"] = ended.copy()
+        if stepped.any():
+            infos["metrics"] = _metrics_info(ci["metrics"], stepped)
+            infos["_metrics"] = stepped.copy()
         return infos
 
     def _same_step_infos(
@@ -529,6 +469,8 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
             for k in STEP_INFO_KEYS:
                 infos[k] = ci[k]
                 infos[f"_{k}"] = np.ones(n, dtype=np.bool_)
+            infos["metrics"] = _metrics_info(ci["metrics"], None)
+            infos["_metrics"] = np.ones(n, dtype=np.bool_)
             return infos
         rows = np.flatnonzero(ended)
         final_obs = np.full(n, None, dtype=object)
@@ -559,17 +501,26 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
             if mask.any():
                 infos[k] = arr
                 infos[f"_{k}"] = mask
+        if kept.any():
+            infos["metrics"] = _metrics_info(ci["metrics"], kept)
+            infos["_metrics"] = kept.copy()
         return infos
 
 
 def _metrics_info(
-    metrics: NDArray[np.float64], ended: NDArray[np.bool_]
+    metrics: NDArray[np.float64], rows: Optional[NDArray[np.bool_]]
 ) -> dict[str, Any]:
-    """The ``metrics`` sub-dict of a vector info: one masked array per metric."""
+    """The ``metrics`` sub-dict of a vector info: one masked array per metric, for the
+    envs ``rows`` (all when None)."""
     out: dict[str, Any] = {}
+    n = metrics.shape[0]
     for j, k in enumerate(METRIC_KEYS):
-        out[k] = np.where(ended, metrics[:, j], 0.0)
-        out[f"_{k}"] = ended.copy()
+        if rows is None:
+            out[k] = metrics[:, j].copy()
+            out[f"_{k}"] = np.ones(n, dtype=np.bool_)
+        else:
+            out[k] = np.where(rows, metrics[:, j], 0.0)
+            out[f"_{k}"] = rows.copy()
     return out
 
 
