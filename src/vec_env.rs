@@ -134,9 +134,14 @@ impl Batch {
         self.autoreset
     }
 
-    /// Env `i`.
+    /// Env `i` (panics when `i >= len()`; see [`Batch::get`]).
     pub fn env(&self, i: usize) -> &Env {
         &self.envs[i]
+    }
+
+    /// Env `i`, or `None` when `i >= len()` (for indices from Python).
+    pub fn get(&self, i: usize) -> Option<&Env> {
+        self.envs.get(i)
     }
 
     /// Observation dimension.
