@@ -95,7 +95,7 @@ fn lcg(state: &mut u64) -> f32 {
 
 mod episodes {
     use super::*;
-    use uuv_gym::config::ConfigMap;
+    use uuv_gym::config::EnvArgs;
     use uuv_gym::env::{ActionMode, Env, EnvParams};
 
     pub fn hashes(out: &mut BTreeMap<String, String>) {
@@ -104,7 +104,7 @@ mod episodes {
             (ActionMode::Gains, "gains"),
             (ActionMode::Direct, "direct"),
         ] {
-            let p = EnvParams::from_map(mode, &ConfigMap::new(), &[]).unwrap();
+            let p: EnvParams = EnvArgs::default().params(mode).unwrap();
             for seed in 0..6u64 {
                 for random in [false, true] {
                     let mut env = Env::new(&p, seed).unwrap();
