@@ -46,10 +46,6 @@ use crate::reference::{Path, MAX_SEGMENTS, PAPER_INITIAL_STATE};
 use crate::sim::{LoopConfig, Scenario};
 use crate::vec_env::Autoreset;
 
-#[path = "config/legacy.rs"]
-pub mod legacy;
-pub use legacy::{ConfigMap, ConfigValue};
-
 /// Duration of the paper scenarios [s] (SPEC Section 3); the one constant of the crate.
 pub const PAPER_DURATION: f64 = 3000.0;
 
@@ -161,6 +157,10 @@ pub const MAX_THREADS: u64 = 1024;
 pub const MAX_EPISODES: u64 = 1_000_000;
 /// Most simulated seconds of a bench suite (sum of episodes x duration).
 pub const MAX_SUITE_SECONDS: f64 = 1e9;
+/// Most memory a command may plan for its results [bytes] (a third of 24 GiB).
+pub const MAX_RESULT_BYTES: u64 = 8 << 30;
+/// Memory the bench keeps per episode and result row (arrays, results.json text) [bytes].
+pub const BYTES_PER_EPISODE_RESULT: u64 = 1200;
 
 /// The documented resource caps (exported by [`limits`]).
 #[derive(Serialize, Debug, Clone, Copy, PartialEq)]
@@ -181,6 +181,10 @@ pub struct Limits {
     pub max_threads: u64,
     /// [`MAX_SUITE_SECONDS`].
     pub max_suite_seconds: f64,
+    /// [`MAX_RESULT_BYTES`].
+    pub max_result_bytes: u64,
+    /// [`BYTES_PER_EPISODE_RESULT`].
+    pub bytes_per_episode_result: u64,
     /// Estimated bytes per env of a batch.
     pub bytes_per_env: u64,
     /// Estimated bytes per recorded sample.
@@ -209,6 +213,8 @@ pub fn limits() -> Limits {
         max_n_sub: MAX_N_SUB,
         max_threads: MAX_THREADS,
         max_suite_seconds: MAX_SUITE_SECONDS,
+        max_result_bytes: MAX_RESULT_BYTES,
+        bytes_per_episode_result: BYTES_PER_EPISODE_RESULT,
         bytes_per_env: bytes_per_env(),
         bytes_per_sample: BYTES_PER_SAMPLE,
     }
@@ -1153,7 +1159,7 @@ fn tracked<T: DeserializeOwned>(
         let p = e.path().to_string();
         (
             if p == "." { String::new() } else { p },
-            reword(&e.inner().to_string()),
+            reword(&e.inner().to_string(), None),
         )
     })
 }
@@ -1532,8 +1538,8 @@ pub struct SuiteSpec {
 }
 
 fn check_name(name: &str, v: &str) -> Result<()> {
-    let ok = !v.is_empty()
-        && v.len() <= 64
+    let ok = v.len() <= 64
+        && v.starts_with(|c: char| c.is_ascii_alphanumeric())
         && v.chars()
             .all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c));
     if ok {
@@ -1542,21 +1548,63 @@ fn check_name(name: &str, v: &str) -> Result<()> {
         Err(CoreError::invalid(
             name,
             format!("{v:?}"),
-            "1 to 64 letters, digits, '_', '.', '-'",
+            "1 to 64 letters, digits, '_', '.', '-', starting with a letter or digit",
         ))
     }
 }
 
+/// Largest episode count of one bench group whose results are kept for `rows` rows
+/// (controllers): [`MAX_EPISODES`], less when the results would exceed
+/// [`MAX_RESULT_BYTES`].
+pub fn episodes_cap(rows: u64) -> u64 {
+    MAX_EPISODES.min(MAX_RESULT_BYTES / (rows.max(1) * BYTES_PER_EPISODE_RESULT))
+}
+
+/// Checks a bench group's episode count against [`episodes_cap`] (the message gives
+/// the estimated memory of the results).
+pub fn check_episodes(name: &str, episodes: u64, rows: u64) -> Result<u64> {
+    let rows = rows.max(1);
+    let cap = episodes_cap(rows);
+    if (1..=cap).contains(&episodes) {
+        return Ok(episodes);
+    }
+    let bytes = episodes as f64 * rows as f64 * BYTES_PER_EPISODE_RESULT as f64;
+    let of = if rows > 1 {
+        format!(" for {rows} rows")
+    } else {
+        String::new()
+    };
+    let got = if episodes == 0 {
+        "0".to_string()
+    } else {
+        format!("{episodes} (results of about {}{of})", fmt_bytes(bytes))
+    };
+    Err(CoreError::invalid(
+        name,
+        got,
+        format!(
+            "an integer from 1 to {cap} (results of at most {})",
+            fmt_bytes(MAX_RESULT_BYTES as f64)
+        ),
+    ))
+}
+
+/// Step of a bench group's duration [s] (the classical controllers' decision period).
+pub const DURATION_STEP: f64 = 10.0;
+
 impl SuiteSpec {
-    /// Checks every group, the episode cap and the episodes x duration cap.
+    /// Checks every group and the caps, with results kept for one row per episode.
     pub fn validate(&self) -> Result<()> {
-        if self.name.is_empty() || self.name.len() > 200 {
-            return Err(CoreError::invalid(
-                "name",
-                format!("{:?}", self.name),
-                "1 to 200 characters",
-            ));
-        }
+        self.validate_for(1)
+    }
+
+    /// Checks every group: a unique name of letters, digits and `_.-`; episodes within
+    /// [`episodes_cap`] for `rows` result rows; seeds `seed .. seed + episodes - 1` that
+    /// fit 64 bits; a duration that is a whole multiple of [`DURATION_STEP`] and, for the
+    /// paper scenarios, exactly [`PAPER_DURATION`]; an env the core accepts; and the
+    /// suite's totals ([`MAX_EPISODES`], [`MAX_SUITE_SECONDS`] of episodes x duration).
+    pub fn validate_for(&self, rows: u64) -> Result<()> {
+        check_name("name", &self.name)?;
         if self.group.is_empty() {
             return Err(CoreError::invalid("group", "[]", "at least one [[group]]"));
         }
@@ -1568,16 +1616,40 @@ impl SuiteSpec {
                 return Err(CoreError::invalid(
                     format!("{at}.name"),
                     format!("{:?}", g.name),
-                    "a name no other group has",
+                    "a name no other group has (duplicate group name)",
                 ));
             }
-            check_num_envs(&format!("{at}.episodes"), g.episodes)?;
+            check_episodes(&format!("{at}.episodes"), g.episodes, rows)?;
+            if g.seed.checked_add(g.episodes - 1).is_none() {
+                return Err(CoreError::invalid(
+                    format!("{at}.seed"),
+                    g.seed,
+                    format!(
+                        "an integer from 0 to {} (episode i is seeded seed + i, below 2**64)",
+                        u64::MAX - (g.episodes - 1)
+                    ),
+                ));
+            }
             let d = check(&format!("{at}.duration"), "duration", g.duration)?;
-            if (d / 10.0).fract() != 0.0 {
+            if (d / DURATION_STEP).fract() != 0.0 {
                 return Err(CoreError::invalid(
                     format!("{at}.duration"),
                     fmt_num(d),
-                    "a whole multiple of 10 s",
+                    format!(
+                        "a whole multiple of {} s (the classical controllers' decision period)",
+                        fmt_num(DURATION_STEP)
+                    ),
+                ));
+            }
+            if g.env.scenario != EnvScenario::Random && d != PAPER_DURATION {
+                return Err(CoreError::invalid(
+                    format!("{at}.duration"),
+                    fmt_num(d),
+                    format!(
+                        "{} (the paper scenarios always run {} s)",
+                        fmt_num(PAPER_DURATION),
+                        fmt_num(PAPER_DURATION)
+                    ),
                 ));
             }
             let args = g.env.env_args();
@@ -1605,7 +1677,12 @@ impl SuiteSpec {
 
     /// The validated suite (defaults filled, as [`SuiteSpec`] serialises them).
     pub fn resolve(self) -> Result<SuiteSpec> {
-        self.validate()?;
+        self.resolve_for(1)
+    }
+
+    /// [`SuiteSpec::resolve`] with results kept for `rows` rows ([`SuiteSpec::validate_for`]).
+    pub fn resolve_for(self, rows: u64) -> Result<SuiteSpec> {
+        self.validate_for(rows)?;
         Ok(self)
     }
 }
@@ -1616,7 +1693,15 @@ pub fn parse_suite<'de, D>(d: D) -> Result<SuiteSpec>
 where
     D: Deserializer<'de>,
 {
-    from_deserializer::<SuiteSpec, D>("suite", d)?.resolve()
+    parse_suite_for(d, 1)
+}
+
+/// [`parse_suite`] with results kept for `rows` rows (the bench's controllers).
+pub fn parse_suite_for<'de, D>(d: D, rows: u64) -> Result<SuiteSpec>
+where
+    D: Deserializer<'de>,
+{
+    from_deserializer::<SuiteSpec, D>("suite", d)?.resolve_for(rows)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1644,7 +1729,10 @@ where
             .and_then(|m| m.split_once(SUBPATH))
         {
             Some((sub, inner)) => CoreError::config(format!("{path}.{sub}"), inner),
-            None => CoreError::config(path, reword(&msg)),
+            None => {
+                let m = reword(&msg, field_allowed(&path));
+                CoreError::config(path, m)
+            }
         }
     })
 }
@@ -1652,8 +1740,55 @@ where
 /// Marks the field path of a nested spec inside an error message.
 const SUBPATH: &str = "\u{1}";
 
-/// serde's messages in the core's form "got ...; allowed: ...".
-fn reword(msg: &str) -> String {
+/// What the field at `path` (e.g. `group[0].episodes`, `path.speed`) allows, from its own
+/// range: the integer fields' bounds and the float range table [`RANGES`]. None for
+/// fields without a numeric range.
+pub fn field_allowed(path: &str) -> Option<String> {
+    // Without indices and the suite prefix: `group[1].env.perturbation` -> `perturbation`.
+    let mut p = String::with_capacity(path.len());
+    let mut depth = 0;
+    for c in path.chars() {
+        match c {
+            '[' => depth += 1,
+            ']' => depth -= 1,
+            c if depth == 0 => p.push(c),
+            _ => {}
+        }
+    }
+    let p = p.strip_prefix("group.").unwrap_or(&p);
+    let p = p.strip_prefix("env.").unwrap_or(p);
+    let int = |lo: u64, hi: u64| Some(format!("an integer from {lo} to {hi}"));
+    match p {
+        "episodes" => return int(1, episodes_cap(1)),
+        "seed" => return int(0, u64::MAX),
+        "n_sub" => return int(1, MAX_N_SUB as u64),
+        "max_episode_steps" => return int(1, MAX_EPISODE_STEPS),
+        "num_envs" => return int(1, MAX_ENVS),
+        "num_threads" => return int(1, MAX_THREADS),
+        _ => {}
+    }
+    let last = p.rsplit('.').next().unwrap_or(p);
+    let key = if let Some(g) = p.strip_prefix("gains.") {
+        if g.starts_with("l_") {
+            "gains.l_*".to_string()
+        } else {
+            "gains.k_*".to_string()
+        }
+    } else if p.starts_with("perturbation.") {
+        "perturbation.*".to_string()
+    } else {
+        p.to_string()
+    };
+    RANGES
+        .iter()
+        .find(|r| r.field == key || r.field == last)
+        .map(allowed)
+}
+
+/// serde's messages in the core's form "got ...; allowed: ..."; `field` is what the
+/// field allows from its own range ([`field_allowed`]), preferred over serde's type name
+/// for numbers.
+fn reword(msg: &str, field: Option<String>) -> String {
     let names = |l: &str| l.replace('`', "");
     let quoted = |v: &str| v.replace('`', "\"");
     let what = |e: &str| match e {
@@ -1681,12 +1816,27 @@ fn reword(msg: &str) -> String {
     if let Some((v, l)) = msg.strip_prefix("unknown variant ").and_then(listed) {
         return format!("got {}; allowed: one of {}", quoted(&v), names(&l));
     }
+    // serde's `Unexpected` as the value alone: `string "two"` -> `"two"`.
+    let value = |v: &str| {
+        let v = names(v);
+        for kind in ["string ", "integer ", "floating point ", "boolean "] {
+            if let Some(x) = v.strip_prefix(kind) {
+                return x.to_string();
+            }
+        }
+        v
+    };
+    let numeric = |l: &str| matches!(l, "f64" | "f32" | "u64" | "u32" | "i64" | "usize");
     for prefix in ["invalid type: ", "invalid value: ", "invalid length "] {
         if let Some((v, l)) = msg
             .strip_prefix(prefix)
             .and_then(|r| split(r, ", expected "))
         {
-            return format!("got {}; allowed: {}", names(&v), what(&l));
+            let allowed = match &field {
+                Some(f) if numeric(&l) => f.clone(),
+                _ => what(&l),
+            };
+            return format!("got {}; allowed: {allowed}", value(&v));
         }
     }
     if let Some(rest) = msg.strip_prefix("missing field ") {
@@ -1695,7 +1845,12 @@ fn reword(msg: &str) -> String {
     if msg.contains("allowed:") {
         msg.to_string()
     } else {
-        format!("got a value of another type; allowed: {msg}")
+        // A deserializer's own message (pythonize's "TypeError: 'str' object cannot be
+        // interpreted as an integer"): the value is added by the front end that has it.
+        format!(
+            "got a value of another type; allowed: {}",
+            field.unwrap_or_else(|| msg.to_string())
+        )
     }
 }
 

@@ -372,8 +372,13 @@ fn with_value(e: CoreError, root: &Bound<'_, PyAny>) -> CoreError {
     } else {
         rest
     };
+    // Strings as the core shows them ("two"), everything else as its repr; both cut.
+    let shown = match v.cast::<PyString>() {
+        Ok(st) => format!("{:?}", cut(&st.to_cow().unwrap_or_default(), 78)),
+        Err(_) => short_repr(&v),
+    };
     CoreError::Config {
-        message: format!("got {}; {rest}", short_repr(&v)),
+        message: format!("got {shown}; {rest}"),
         path,
     }
 }
@@ -1028,12 +1033,22 @@ fn ranges(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
     to_py(py, &config::ranges())
 }
 
-/// Validates a bench suite and returns it resolved (defaults filled).
+/// Validates a bench suite and returns it resolved (defaults filled); `rows` is the
+/// number of result rows (controllers) the bench keeps per episode (for the memory cap).
 #[pyfunction]
-fn parse_suite<'py>(py: Python<'py>, suite: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+#[pyo3(signature = (suite, rows=None))]
+fn parse_suite<'py>(
+    py: Python<'py>,
+    suite: &Bound<'py, PyAny>,
+    rows: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let rows = match rows.filter(|r| !r.is_none()) {
+        None => 1,
+        Some(r) => int_arg(r, "rows", 1, 1 << 20)?,
+    };
     let obj = normalise(suite, "")?;
     let mut de = Depythonizer::from_object(&obj);
-    let spec = config::parse_suite(&mut de).map_err(to_pyerr)?;
+    let spec = config::parse_suite_for(&mut de, rows).map_err(|e| to_pyerr(with_value(e, &obj)))?;
     to_py(py, &spec)
 }
 

@@ -448,3 +448,29 @@ def test_parse_suite_resolves_and_names_field_paths() -> None:
     d["x"] = d
     with pytest.raises(ValueError, match="itself"):
         _core.parse_suite({"name": "x", "group": [d]})
+
+
+@pytest.mark.parametrize(
+    "config,message",
+    [
+        ({"n_sub": "four"}, 'invalid n_sub: got "four"; allowed: an integer from 1 to 1000'),
+        ({"n_sub": -3}, "invalid n_sub: got -3; allowed: an integer from 1 to 1000"),
+        ({"max_episode_steps": 2**70},
+         "invalid max_episode_steps: got 1180591620717411303424; allowed: an integer from 1 "
+         "to 10000000"),
+    ],
+)
+def test_type_mismatches_show_the_value_and_the_fields_range(
+    config: dict[str, Any], message: str
+) -> None:
+    """Not "got a value of another type; allowed: TypeError: ...": the value (cut) and
+    what the field's own range allows."""
+    with pytest.raises(ValueError) as exc:
+        _core.BatchCore("residual", 1, config, 0)
+    assert str(exc.value) == message
+    suite = {"name": "s", "group": [{"name": "g", "episodes": "x" * 200}]}
+    with pytest.raises(ValueError) as exc:
+        _core.parse_suite(suite)
+    msg = str(exc.value)
+    assert msg.startswith('invalid group[0].episodes: got "xxx') and len(msg) < 200, msg
+    assert msg.endswith('..."; allowed: an integer from 1 to 1000000'), msg

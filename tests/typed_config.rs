@@ -449,6 +449,111 @@ fn suites_resolve_and_reject_with_group_paths() {
 }
 
 #[test]
+fn suites_keep_the_bench_rules() {
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut v = example_suite();
+        f(&mut v);
+        v
+    };
+    let msg = |v: Value| parse_suite(v).unwrap_err().to_string();
+    // Paper-scenario groups run exactly PAPER_DURATION.
+    let v = with(&|v| v["group"][0]["env"] = json!({"scenario": "paper-line"}));
+    assert_eq!(
+        msg(v),
+        "invalid group[0].duration: got 600; allowed: 3000 (the paper scenarios always run 3000 s)"
+    );
+    let v = with(&|v| {
+        v["group"][0]["env"] = json!({"scenario": "paper-curve"});
+        v["group"][0]["duration"] = json!(PAPER_DURATION);
+    });
+    parse_suite(v).unwrap();
+    // Names: letters, digits and _.- starting with a letter or digit; the suite's too.
+    for bad in ["-a", "", "a/b"] {
+        let v = with(&|v| v["group"][0]["name"] = json!(bad));
+        assert!(msg(v).starts_with("invalid group[0].name: got "));
+    }
+    let v = with(&|v| v["name"] = json!("my suite"));
+    assert!(msg(v).starts_with(r#"invalid name: got "my suite"; allowed: 1 to 64 letters"#));
+    let v = with(&|v| v["group"][1]["name"] = json!("nominal"));
+    assert!(msg(v).starts_with(r#"invalid group[1].name: got "nominal"; allowed: a name no other"#));
+    // Seeds of every episode fit 64 bits.
+    let v = with(&|v| v["group"][0]["seed"] = json!(u64::MAX - 5));
+    assert!(msg(v).starts_with("invalid group[0].seed: got 18446744073709551610; allowed: "));
+    // Results memory: the cap falls with the number of result rows.
+    let v = with(&|v| v["group"][0]["episodes"] = json!(1_000_000));
+    let one = uuv_gym::config::parse_suite_for(v.clone(), 1);
+    assert!(one.is_err(), "1e6 + 20 episodes in the suite");
+    let v = with(&|v| v["group"][0]["episodes"] = json!(400_000));
+    uuv_gym::config::parse_suite_for(v.clone(), 1).unwrap();
+    let e = uuv_gym::config::parse_suite_for(v, 20)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("invalid group[0].episodes: got 400000 (results of about 8.9 GiB for 20 rows); allowed: an integer from 1 to 357913"),
+        "{e}"
+    );
+}
+
+#[test]
+fn type_mismatches_show_the_value_and_the_fields_range() {
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut v = example_suite();
+        f(&mut v);
+        v
+    };
+    let msg = |v: Value| parse_suite(v).unwrap_err().to_string();
+    let v = with(&|v| v["group"][0]["episodes"] = json!("two"));
+    assert_eq!(
+        msg(v),
+        r#"invalid group[0].episodes: got "two"; allowed: an integer from 1 to 1000000"#
+    );
+    let v = with(&|v| v["group"][1]["env"]["perturbation"] = json!("x"));
+    assert_eq!(
+        msg(v),
+        r#"invalid group[1].env.perturbation: got "x"; allowed: a finite number in [0, 0.9] (maximum relative delta p)"#
+    );
+    let v = with(&|v| v["group"][0]["seed"] = json!(1.5));
+    assert_eq!(
+        msg(v),
+        "invalid group[0].seed: got 1.5; allowed: an integer from 0 to 18446744073709551615"
+    );
+    // A long string is cut.
+    let v = with(&|v| v["group"][0]["duration"] = json!("y".repeat(500)));
+    let m = msg(v);
+    assert!(
+        m.starts_with(r#"invalid group[0].duration: got "yyy"#),
+        "{m}"
+    );
+    assert!(
+        m.ends_with("allowed: a finite number in [10, 1000000] s (a whole multiple of 10 s)"),
+        "{m}"
+    );
+    assert!(m.len() < 250, "{m}");
+    // Deserializers whose own message carries no expected type (pythonize's) get the
+    // field's range too.
+    assert_eq!(
+        uuv_gym::config::field_allowed("group[3].episodes").as_deref(),
+        Some("an integer from 1 to 1000000")
+    );
+    assert_eq!(
+        uuv_gym::config::field_allowed("path.speed").as_deref(),
+        Some("a finite number in [0.01, 25] m/s (sinusoid: speed > |amp * omega|)")
+    );
+    assert_eq!(
+        uuv_gym::config::field_allowed("gains.l_u").as_deref(),
+        Some("a finite number in [0, 20] 1/s, 1/s^2 (observer gains l_u ... l_fr (RK4 stability))")
+    );
+    assert_eq!(uuv_gym::config::field_allowed("baseline"), None);
+    // simulate and env arguments too.
+    let v = json!({"n_sub": "four"});
+    let e = env_args(v).unwrap_err().to_string();
+    assert_eq!(
+        e,
+        r#"invalid n_sub: got "four"; allowed: an integer from 1 to 1000"#
+    );
+}
+
+#[test]
 fn exports_are_declared_once() {
     let d = serde_json::to_value(defaults()).unwrap();
     assert_eq!(d["paper_duration"], json!(PAPER_DURATION));
