@@ -144,36 +144,48 @@ def test_example_toml_loads() -> None:
 
 
 BAD_TOML = [
-    # (replace this, with this, error pattern)
+    # (replace this, with this, error pattern): the core's suite parser's messages,
+    # "invalid <field path>: got <value>; allowed: <what>".
     ('seed = 5\nduration = 100\n\n[group.env]\npath = "polyline"',
      'seed = 5\nduration = 100\nepisods = 3\n\n[group.env]\npath = "polyline"',
-     r"group\[1\]\.episods: unknown field"),
+     r'invalid group\[1\]\.episods: got unknown name "episods"; allowed: name, episodes'),
     ("episodes = 2\nseed = 5\nduration = 100\n\n[group.env]\npath = [",
      'episodes = "two"\nseed = 5\nduration = 100\n\n[group.env]\npath = [',
-     r"group\[0\]\.episodes: expected an integer"),
+     r'invalid group\[0\]\.episodes: got "two"; allowed: an integer from 1 to 1000000$'),
     ("episodes = 2\nseed = 5\nduration = 100\n\n[group.env]\npath = [",
      "episodes = 0\nseed = 5\nduration = 100\n\n[group.env]\npath = [",
-     r"group\[0\]\.episodes"),
+     r"invalid group\[0\]\.episodes: got 0; allowed: an integer from 1 to 1000000"),
     ("duration = 100\n\n[group.env]\npath = [",
-     "duration = 25\n\n[group.env]\npath = [", r"group\[0\]\.duration: .*multiple of 10"),
+     "duration = 25\n\n[group.env]\npath = [",
+     r"invalid group\[0\]\.duration: got 25; allowed: a whole multiple of 10 s"),
     ("seed = 5\nduration = 100\n\n[group.env]\npath = [",
-     "seed = -1\nduration = 100\n\n[group.env]\npath = [", r"group\[0\]\.seed"),
+     "seed = -1\nduration = 100\n\n[group.env]\npath = [",
+     r"invalid group\[0\]\.seed: got -1; allowed: an integer from 0 to"),
     ("perturbation = 0.1", 'perturbation = 0.1\nbaseline = "smc"',
-     r"group\[0\]\.env\.baseline: unknown field \(set by the controller"),
+     r'invalid group\[0\]\.env\.baseline: got unknown name "baseline"; allowed: scenario,'),
     ("perturbation = 0.1", "perturbation = 0.1\nwind = 3",
-     r"group\[0\]\.env\.wind: unknown field \(not an env argument"),
-    ('disturbance = "steps"', 'disturbance = "wind"', r"group\[1\]\.env: .*disturbance"),
+     r'invalid group\[0\]\.env\.wind: got unknown name "wind"; allowed: scenario,'),
+    ('disturbance = "steps"', 'disturbance = "wind"',
+     r'invalid group\[1\]\.env\.disturbance: got "wind"; allowed: .*"steps"'),
     ("disturbance_scale = [0.5, 1.5]", "disturbance_scale = [1.5, 0.5]",
-     r"group\[0\]\.env: .*disturbance_scale"),
-    ("perturbation = 0.1", "perturbation = 1.5", r"group\[0\]\.env: .*perturbation"),
+     r"invalid group\[0\]\.env\.disturbance_scale: got \[1\.5, 0\.5\]; allowed: "
+     r"\[low, high\] with low <= high"),
+    ("perturbation = 0.1", "perturbation = 1.5",
+     r"invalid group\[0\]\.env\.perturbation: got 1\.5; allowed: a finite number in "
+     r"\[0, 0\.9\]"),
     ("tau_limits = [4e3, 4e3, 4e3]", "tau_limits = [4e3, 4e3]",
-     r"group\[1\]\.env: .*tau_limits"),
-    ('name = "limited"', 'name = "g0"', r"group\[1\]\.name: duplicate"),
-    ('name = "tiny"', 'nmae = "tiny"', r"nmae: unknown field"),
-    ('name = "tiny"', 'name = "tiny suite"', r": name: expected"),
-    ("[group", "[grupo", r"grupo: unknown field"),  # every [[group]] and [group.env]
+     r"invalid group\[1\]\.env\.tau_limits: got \[4000, 4000\]; allowed: 3 numbers"),
+    ('name = "limited"', 'name = "g0"',
+     r'invalid group\[1\]\.name: got "g0"; allowed: a name no other group has'),
+    ('name = "tiny"', 'nmae = "tiny"',
+     r'invalid nmae: got unknown name "nmae"; allowed: name, description, group'),
+    ('name = "tiny"', 'name = "tiny suite"',
+     r'invalid name: got "tiny suite"; allowed: 1 to 64 letters, digits'),
+    ("[group", "[grupo",  # every [[group]] and [group.env]
+     r'invalid grupo: got unknown name "grupo"; allowed: name, description, group'),
     ('path = "polyline"', 'path = "polyline"\nscenario = "paper-line"',
-     r"group\[1\]\.duration: the paper scenarios always run 3000 s"),
+     r"invalid group\[1\]\.duration: got 100; allowed: 3000 \(the paper scenarios always "
+     r"run 3000 s\)"),
     ('path = ["helix", "sinusoid"]', 'path = ["helix", sinusoid]', r"invalid TOML"),
 ]
 

@@ -249,36 +249,38 @@ def test_report_toolkit() -> None:
     assert report.one_line("x" * 50, 10) == "xxxxxxx..."
 
 
-def test_suites_use_the_core_validator_when_present(
+def test_suites_are_validated_by_the_core_alone(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """``_core.parse_suite`` (issue 7) replaces the Python validation when it exists."""
+    """``_core.parse_suite`` is the bench's one suite validator: what it accepts loads,
+    what it rejects fails with its message (prefixed with the file), and the bench's
+    result rows reach its memory cap."""
     from uuv_gym import _core
 
-    seen: list[object] = []
+    real = _core.parse_suite
+    seen: list[tuple[object, int]] = []
 
-    def parse_suite(d: dict[str, object]) -> dict[str, object]:
-        seen.append(d)
-        groups = d["group"]
-        assert isinstance(groups, list)
-        for g in groups:
-            if g.get("episodes") == 0:
-                raise ValueError("invalid group[0].episodes: got 0; allowed: 1 to 1000000")
-        return {"name": d["name"], "description": d.get("description", ""),
-                "group": [{"seed": 0, "duration": 3000.0, "env": {}, **g} for g in groups]}
+    def parse_suite(d: dict[str, object], rows: int = 1) -> dict[str, object]:
+        seen.append((d, rows))
+        if d["name"] == "rejected":
+            raise ValueError("invalid group[0].episodes: got 2; allowed: from the core")
+        out: dict[str, object] = real(d, rows=rows)
+        return out
 
     p = tmp_path / "s.toml"
     p.write_text(TINY)
     native = bench.load_suite(str(p))
-    monkeypatch.setattr(_core, "parse_suite", parse_suite, raising=False)
-    bridged = bench.load_suite(str(p))
-    assert len(seen) == 1 and bridged == native
-    p.write_text(TINY.replace("episodes = 2", "episodes = 0"))
-    with pytest.raises(ValueError, match=rf"^{p}: invalid group\[0\]\.episodes"):
+    monkeypatch.setattr(_core, "parse_suite", parse_suite)
+    assert bench.load_suite(str(p)) == native and len(seen) == 1
+    native.with_overrides(rows=5)
+    assert seen[-1][1] == 5
+    p.write_text(TINY.replace('name = "tiny"', 'name = "rejected"'))
+    with pytest.raises(ValueError, match=rf"^{p}: invalid group\[0\]\.episodes: .*the core$"):
         bench.load_suite(str(p))
-    p.write_text(TINY.replace("duration = 100", "duration = 25"))
-    with pytest.raises(ValueError, match=r"group\[0\]\.duration: .*multiple of 10"):
-        bench.load_suite(str(p))
+    monkeypatch.setattr(_core, "parse_suite", real)
+    assert native.with_overrides(episodes=400_000).groups[0].episodes == 400_000
+    with pytest.raises(ValueError, match=r"--episodes 400000: .*group\[0\]\.episodes: .*GiB"):
+        native.with_overrides(episodes=400_000, rows=20)
 
 
 def test_perf_soak_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

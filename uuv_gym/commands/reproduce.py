@@ -26,10 +26,10 @@ from typing import Any, Mapping, Optional, Sequence, TextIO
 import uuv_gym
 from uuv_gym import _core
 from uuv_gym.commands.limits import (
+    LIMITS,
     MAX_RESULT_BYTES,
     PAPER_DURATION,
     RECORDED_BYTES_PER_SAMPLE,
-    core_limits,
     format_bytes,
 )
 from uuv_gym.commands.report import (
@@ -179,7 +179,7 @@ def check_t_final(t_final: float, runs: int, option: str = "--t-final") -> float
     """
     dt = float(SIM_CONFIG["dt"])
     cap_samples = min(
-        int(core_limits()["max_recorded_samples"]),
+        int(LIMITS["max_recorded_samples"]),
         MAX_RESULT_BYTES // (runs * RECORDED_BYTES_PER_SAMPLE),
     )
     t_max = cap_samples * dt

@@ -23,7 +23,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 import uuv_gym
 from uuv_gym import _core
-from uuv_gym.commands.limits import PAPER_DURATION, core_limits
+from uuv_gym.commands.limits import LIMITS, PAPER_DURATION
 from uuv_gym.commands.report import (
     OutputDir,
     UserError,
@@ -411,7 +411,7 @@ def run(args: argparse.Namespace) -> int:
     w2s = list(dict.fromkeys(args.w2))
     w3s = list(dict.fromkeys(args.w3))
     t_final = float(args.t_final)
-    t_max = float(core_limits()["max_episode_steps"]) * 0.1
+    t_max = float(LIMITS["max_episode_steps"]) * 0.1
     if t_final > t_max:
         raise UserError(f"invalid --t-final: got {t_final:g}; allowed: at most {t_max:g} s "
                         f"({t_max * 10:g} control samples of 0.1 s)")

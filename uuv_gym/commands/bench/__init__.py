@@ -16,7 +16,8 @@ rejected). Episode i of a group is env i of one Rust batch, seeded ``seed + i``;
 episode draws (path, disturbance, plant perturbation, initial state) depends only on that
 seed and the distribution, never on the controller or its decision period, so every
 controller sees the same episodes. The built-in suites spell out every distribution key
-(they do not follow later changes of the env defaults):
+(the random groups' initial offsets and termination bounds are the env defaults, read
+from the core's ``_core.defaults()``):
 
 ============  ===========  ====  ====  ===============================================
 suite         group        eps.  seed  distribution
@@ -73,9 +74,12 @@ A suite can also be a TOML file mirroring the dicts of :data:`BUILTIN_SUITES` (s
     perturbation = 0.1
 
 Fields left out of ``[group.env]`` take the env defaults (recorded, resolved, in
-results.json). Unknown fields, wrong types and values the core rejects raise
-``ValueError`` naming the field, e.g. ``group[1].episodes`` (groups are counted from 0,
-in file order). ``--episodes N`` replaces every group's episode count and ``--seed S``
+results.json). The suite is read by the core's suite parser (``_core.parse_suite``, the
+one validator; the bench keeps no checks of its own): unknown fields, wrong types and
+values the core rejects raise ``ValueError`` naming the field path, the value and what
+is allowed, e.g. ``invalid group[1].episodes: got "two"; allowed: an integer from 1 to
+1000000`` (groups are counted from 0, in file order). Group names are letters, digits
+and ``_.-``, unique in the suite; durations are whole multiples of 10 s. ``--episodes N`` replaces every group's episode count and ``--seed S``
 adds S to every group's seed (episode i of a group is then seeded ``seed + S + i``).
 
 Controllers
@@ -144,11 +148,11 @@ Outputs (in ``--out``, default ``out/bench/<suite>``)
 Resource limits: the episodes of a (group, controller) run in Rust batches of at most
 :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK` envs (episode i is env ``i - start`` of
 the batch seeded ``seed + start``, so the numbers do not depend on the batching), and a
-suite is rejected before anything runs when a group's episodes exceed the core's
-``max_episodes`` or would need more than
-:data:`~uuv_gym.commands.limits.MAX_RESULT_BYTES` for their results (the message names
-the field and the estimate), or episodes x duration exceeds
-:data:`~uuv_gym.commands.limits.MAX_EPISODE_SECONDS`. Errors in the suite, the
+suite is rejected before anything runs by the core's suite parser
+(``_core.parse_suite``, caps in ``_core.limits()``) when a group's episodes exceed
+``max_episodes`` or their results, kept for every controller, would need more than
+``max_result_bytes`` (the message names the field and the estimate), or the suite's
+episodes x duration exceed ``max_suite_seconds``. Errors in the suite, the
 arguments, a policy file or ``--out`` are one line on stderr with exit status 2; Ctrl-C
 stops the run with exit status 130; the output files appear together or not at all.
 
@@ -213,7 +217,6 @@ from uuv_gym.commands.bench.suites import (
     ZERO_DECISION_PERIOD,
     Group,
     Suite,
-    check_episodes,
     describe_suites,
     load_suite,
     scenario_defaults,
@@ -250,7 +253,6 @@ __all__ = [
     "bootstrap_summary",
     "build_report",
     "build_specs",
-    "check_episodes",
     "chunk_size",
     "chunks_of",
     "classical_spec",
@@ -422,9 +424,8 @@ def run(args: argparse.Namespace) -> int:
         suite = load_suite(args.suite).with_overrides(args.episodes, args.seed)
         controllers = _parse_controllers(args.controllers)
         specs = build_specs(controllers, policies)
-        for i, g in enumerate(suite.groups):
-            check_episodes("--episodes" if args.episodes is not None else f"group[{i}]",
-                           g.episodes, g.duration, controllers=len(specs))
+        # The core's result-memory cap for one row per controller.
+        suite = suite.with_overrides(rows=len(specs))
     except (ValueError, OSError) as exc:
         raise UserError(one_line(exc)) from None
     out_dir = Path(args.out) if args.out else Path("out") / "bench" / safe_name(suite.name)

@@ -25,7 +25,7 @@ from uuv_gym.commands.bench.suites import (
     Suite,
     decisions_per_episode,
 )
-from uuv_gym.commands.limits import MAX_BENCH_CHUNK, core_limits
+from uuv_gym.commands.limits import LIMITS, MAX_BENCH_CHUNK
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -272,7 +272,7 @@ def chunk_size(chunk: Optional[int] = None) -> int:
     """Envs per core batch: ``chunk`` (default :data:`~uuv_gym.commands.limits.
     MAX_BENCH_CHUNK`), at most the core's ``max_envs``."""
     size = MAX_BENCH_CHUNK if chunk is None else int(chunk)
-    return max(1, min(size, int(core_limits()["max_envs"])))
+    return max(1, min(size, int(LIMITS["max_envs"])))
 
 
 def chunks_of(episodes: int, chunk: Optional[int] = None) -> int:

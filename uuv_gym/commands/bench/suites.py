@@ -6,22 +6,13 @@ See :mod:`uuv_gym.commands.bench` for the suites' definitions and the TOML forma
 from __future__ import annotations
 
 import io
-import math
-import re
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping, Optional, Sequence
+from typing import Any, Mapping, Optional
 
 from uuv_gym import _core
-from uuv_gym.commands.limits import (
-    BENCH_BYTES_PER_EPISODE,
-    MAX_EPISODE_SECONDS,
-    MAX_RESULT_BYTES,
-    PAPER_DURATION,
-    core_limits,
-    format_bytes,
-)
+from uuv_gym.commands.limits import PAPER_DURATION
 
 __all__ = [
     "BUILTIN_SUITES",
@@ -36,7 +27,6 @@ __all__ = [
     "SUCCESS_MAX_DEPTH_ERROR",
     "Suite",
     "ZERO_DECISION_PERIOD",
-    "check_episodes",
     "core_config",
     "decisions_per_episode",
     "describe_suites",
@@ -56,71 +46,60 @@ CLASSICAL_DECISION_PERIOD = 10.0
 #: Decision period of ``--policy zero`` [s] (the env default).
 ZERO_DECISION_PERIOD = 1.0
 #: Default group duration [s]: the paper's (the core always runs the paper scenarios
-#: for exactly :data:`~uuv_gym.commands.limits.PAPER_DURATION`).
+#: for exactly :data:`~uuv_gym.commands.limits.PAPER_DURATION`, and its suite parser
+#: requires their groups to say so).
 DEFAULT_DURATION = PAPER_DURATION
 
-#: Env arguments a group's ``env`` may set: the scenario distribution, the actuator
-#: limits and the termination bounds (the conditions of the test, not of a controller).
-SCENARIO_KEYS: tuple[str, ...] = (
-    "scenario",
-    "path",
-    "disturbance",
-    "disturbance_scale",
-    "perturbation",
-    "max_along_offset",
-    "max_cross_offset",
-    "max_depth_offset",
-    "max_heading_error",
-    "speed_range",
-    "tau_limits",
-    "max_cross_track",
-    "max_depth_error",
-)
+
+def _resolved_env() -> dict[str, Any]:
+    """The ``[group.env]`` the core's suite parser resolves for an empty env."""
+    suite = {"name": "keys", "group": [{"name": "g", "episodes": 1, "duration": 10.0}]}
+    env: dict[str, Any] = _core.parse_suite(suite)["group"][0]["env"]
+    return env
+
+
+#: Env arguments a group's ``env`` may set (the core's ``SuiteEnv``): the scenario
+#: distribution, the actuator limits and the termination bounds (the conditions of the
+#: test, not of a controller).
+SCENARIO_KEYS: tuple[str, ...] = tuple(_resolved_env())
 #: Keys that matter for the paper scenarios (the rest is fixed by the paper's case).
 PAPER_KEYS: tuple[str, ...] = ("scenario", "tau_limits", "max_cross_track", "max_depth_error")
-#: The env defaults of :data:`SCENARIO_KEYS` (``uuv_gym.envs.TrackEnv``), used to record
-#: a group's resolved distribution (tests check them against the core).
-SCENARIO_DEFAULTS: dict[str, Any] = {
-    "scenario": "random",
-    "path": "mix",
-    "disturbance": "mix",
-    "disturbance_scale": [0.5, 1.5],
-    "perturbation": 0.2,
-    "max_along_offset": 20.0,
-    "max_cross_offset": 50.0,
-    "max_depth_offset": 10.0,
-    "max_heading_error": math.pi / 4,
-    "speed_range": [3.0, 7.0],
-    "tau_limits": None,
-    "max_cross_track": 500.0,
-    "max_depth_error": 100.0,
-}
+#: The env defaults of :data:`SCENARIO_KEYS` (``_core.defaults()["env"]``), used to
+#: record a group's resolved distribution.
+SCENARIO_DEFAULTS: dict[str, Any] = {}
+
+
+def plain(v: Any) -> Any:
+    """Tuples to lists (JSON/TOML-like values)."""
+    if isinstance(v, (list, tuple)):
+        return [plain(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): plain(x) for k, x in v.items()}
+    return v
+
+
+SCENARIO_DEFAULTS.update({k: plain(_core.defaults()["env"][k]) for k in SCENARIO_KEYS})
 
 
 def scenario_defaults() -> dict[str, Any]:
-    """The env defaults of :data:`SCENARIO_KEYS`: the core's (``_core.defaults()``) when
-    it exports them, else :data:`SCENARIO_DEFAULTS`."""
-    # TODO(issue 7 merge): _core.defaults() lands from the config/binding branches; then
-    # drop the getattr and SCENARIO_DEFAULTS.
-    fn = getattr(_core, "defaults", None)
-    if not callable(fn):
-        return SCENARIO_DEFAULTS
-    env = fn()["env"]
-    return {k: plain(env[k]) for k in SCENARIO_KEYS}
+    """The env defaults of :data:`SCENARIO_KEYS` (the core's, ``_core.defaults()``)."""
+    return SCENARIO_DEFAULTS
 
-
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
-_SEED_LIMIT = 2**64
 
 _RANDOM_PATHS = ["polyline", "sinusoid", "helix"]
+#: The env's default initial offsets and termination bounds (the core's), which the
+#: built-in random suites spell out.
 _DEFAULT_OFFSETS: dict[str, Any] = {
-    "max_along_offset": 20.0,
-    "max_cross_offset": 50.0,
-    "max_depth_offset": 10.0,
-    "max_heading_error": math.pi / 4,
-    "speed_range": [3.0, 7.0],
-    "max_cross_track": 500.0,
-    "max_depth_error": 100.0,
+    k: SCENARIO_DEFAULTS[k]
+    for k in (
+        "max_along_offset",
+        "max_cross_offset",
+        "max_depth_offset",
+        "max_heading_error",
+        "speed_range",
+        "max_cross_track",
+        "max_depth_error",
+    )
 }
 
 
@@ -278,33 +257,31 @@ class Suite:
     groups: tuple[Group, ...]
     source: str = "built-in"
 
-    def with_overrides(self, episodes: Optional[int] = None, seed_offset: int = 0) -> "Suite":
-        """The suite with every group's episode count replaced and its seed offset.
+    def with_overrides(
+        self, episodes: Optional[int] = None, seed_offset: int = 0, rows: int = 1
+    ) -> "Suite":
+        """The suite with every group's episode count replaced and its seed offset,
+        validated again by the core (with results kept for ``rows`` rows).
 
         Raises
         ------
         ValueError
-            For episodes < 1 or beyond the caps (:func:`check_episodes`), or seeds that
-        leave [0, 2**64).
+            For episodes or seeds the core's suite parser rejects (beyond the caps, or
+            seeds that leave [0, 2**64)), naming the overrides and the field.
         """
-        if episodes is not None:
-            if isinstance(episodes, bool) or int(episodes) < 1:
-                raise ValueError(
-                    f"invalid --episodes: got {episodes!r}; allowed: an integer >= 1"
-                )
-            check_episodes("--episodes", int(episodes),
-                           max(g.duration for g in self.groups))
-        groups = []
-        for i, g in enumerate(self.groups):
-            n = g.episodes if episodes is None else int(episodes)
-            seed = g.seed + int(seed_offset)
-            if seed < 0 or seed + n > _SEED_LIMIT:
-                raise ValueError(
-                    f"invalid --seed: group[{i}] ({g.name!r}) would be seeded {seed} .. "
-                    f"{seed + n - 1}; allowed: seeds in [0, 2**64)"
-                )
-            groups.append(replace(g, episodes=n, seed=seed))
-        return replace(self, groups=tuple(groups))
+        d = self.to_dict()
+        del d["source"]
+        for g in d["group"]:
+            if episodes is not None:
+                g["episodes"] = episodes
+            g["seed"] = g["seed"] + seed_offset
+        try:
+            out = suite_from_dict(d, rows=rows)
+        except ValueError as exc:
+            given = ([f"--episodes {episodes}"] if episodes is not None else []) + (
+                [f"--seed {seed_offset}"] if seed_offset else [])
+            raise ValueError(f"{', '.join(given) or 'suite'}: {exc}") from None
+        return replace(out, source=self.source)
 
     def to_dict(self) -> dict[str, Any]:
         """The suite in the TOML layout (plus ``source``)."""
@@ -316,93 +293,7 @@ class Suite:
         }
 
 
-def check_episodes(where: str, episodes: int, duration: float, controllers: int = 1) -> None:
-    """Check a group's size against the resource caps, before anything is allocated.
-
-    Parameters
-    ----------
-    where : str
-        The argument or field path for the message (``--episodes``, ``group[1]``).
-    episodes : int
-        Episodes of the group.
-    duration : float
-        Episode duration [s].
-    controllers : int
-        Rows the results are kept for.
-
-    Raises
-    ------
-    ValueError
-        If ``episodes`` exceeds the core's ``max_episodes``, the results would take more
-        than :data:`~uuv_gym.commands.limits.MAX_RESULT_BYTES` (the message gives the
-        estimate), episodes x duration exceeds
-        :data:`~uuv_gym.commands.limits.MAX_EPISODE_SECONDS`, or an episode would be
-        more than the core's ``max_episode_steps`` decisions of the shortest decision
-        period (:data:`ZERO_DECISION_PERIOD`).
-    """
-    lim = core_limits()
-    group = not where.startswith("--")
-    field = f"{where}.episodes" if group else where
-    steps_cap = float(lim["max_episode_steps"]) * ZERO_DECISION_PERIOD
-    if duration > steps_cap:
-        raise ValueError(
-            f"invalid {where + '.duration' if group else 'duration'}: got {duration:g} s; "
-            f"allowed: at most {steps_cap:g} s ({lim['max_episode_steps']} decisions of "
-            f"{ZERO_DECISION_PERIOD:g} s)"
-        )
-    mem = float(episodes) * controllers * BENCH_BYTES_PER_EPISODE
-    cap = min(
-        int(lim["max_episodes"]),
-        MAX_RESULT_BYTES // (controllers * BENCH_BYTES_PER_EPISODE),
-    )
-    if episodes > cap:
-        raise ValueError(
-            f"invalid {field}: got {episodes}; allowed: an integer from 1 to {cap} (the "
-            f"results of {episodes:.3g} episodes would take about {format_bytes(mem)}"
-            + (f" for {controllers} controllers" if controllers > 1 else "")
-            + f"; the cap is {format_bytes(MAX_RESULT_BYTES)})"
-        )
-    total = float(episodes) * duration
-    if total > MAX_EPISODE_SECONDS:
-        raise ValueError(
-            f"invalid {field} x duration: {episodes} episodes x {duration:g} s = "
-            f"{total:.3g} s simulated; allowed: at most {MAX_EPISODE_SECONDS:.3g} s "
-            f"({total / 0.1:.3g} control periods per controller)"
-        )
-
-
-def plain(v: Any) -> Any:
-    """Tuples to lists (JSON/TOML-like values)."""
-    if isinstance(v, (list, tuple)):
-        return [plain(x) for x in v]
-    if isinstance(v, dict):
-        return {str(k): plain(x) for k, x in v.items()}
-    return v
-
-
-def _type_name(v: Any) -> str:
-    return type(v).__name__
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _check_fields(d: Mapping[str, Any], where: str, allowed: Sequence[str]) -> None:
-    for k in d:
-        if k not in allowed:
-            raise ValueError(
-                f"{where}{k}: unknown field; allowed: {', '.join(allowed)}"
-            )
-
-
 def core_config(group: Group, decision_period: float) -> dict[str, Any]:
-
-
     """The env arguments of a group with ``decision_period`` and ``max_episode_steps``."""
     steps = decisions_per_episode(group.duration, decision_period)
     cfg = dict(group.env)
@@ -423,8 +314,9 @@ def decisions_per_episode(duration: float, decision_period: float) -> int:
     return n
 
 
-def suite_from_dict(d: Mapping[str, Any], source: str = "built-in") -> Suite:
-    """Validates a suite given in the TOML layout.
+def suite_from_dict(d: Mapping[str, Any], source: str = "built-in", rows: int = 1) -> Suite:
+    """Validates a suite given in the TOML layout with the core's suite parser
+    (``_core.parse_suite``: field paths, types, ranges, the bench's rules and caps).
 
     Parameters
     ----------
@@ -434,145 +326,34 @@ def suite_from_dict(d: Mapping[str, Any], source: str = "built-in") -> Suite:
         ``env`` (default: the env defaults).
     source : str
         Where it came from (prefixed to error messages of files).
+    rows : int
+        Result rows (controllers) kept per episode, for the core's memory cap.
 
     Returns
     -------
     Suite
-        The suite; every group's env has been accepted by the core.
+        The suite; every group's env as given (the defaults are recorded by
+        :meth:`Group.resolved_env`).
 
     Raises
     ------
     ValueError
-        Naming the field, e.g. ``group[1].episodes`` (groups counted from 0).
+        Naming the field, e.g. ``invalid group[1].episodes: got ...; allowed: ...``
+        (groups counted from 0).
     """
     pre = "" if source == "built-in" else f"{source}: "
-    # TODO(issue 7 merge): _core.parse_suite lands from the config/binding branches; then
-    # drop the getattr and the Python validation below (the fallback until then).
-    parse = getattr(_core, "parse_suite", None)
-    if callable(parse):
-        return _suite_from_core(parse, d, source, pre)
-    if not isinstance(d, Mapping):
-        raise ValueError(f"{pre}expected a table, got {_type_name(d)}")
-    _check_fields(d, pre, ("name", "description", "group"))
-    name = d.get("name")
-    if not isinstance(name, str) or not _NAME_RE.match(name):
-        raise ValueError(
-            f"{pre}name: expected a string of letters, digits and _.- , got {name!r}"
-        )
-    description = d.get("description", "")
-    if not isinstance(description, str):
-        raise ValueError(f"{pre}description: expected a string, got {_type_name(description)}")
-    raw_groups = d.get("group")
-    if not isinstance(raw_groups, list) or not raw_groups:
-        raise ValueError(
-            f"{pre}group: expected a non-empty array of tables ([[group]]), got "
-            f"{raw_groups!r}"
-        )
-    groups: list[Group] = []
-    names: set[str] = set()
-    for i, g in enumerate(raw_groups):
-        where = f"{pre}group[{i}]"
-        if not isinstance(g, Mapping):
-            raise ValueError(f"{where}: expected a table, got {_type_name(g)}")
-        _check_fields(g, where + ".", ("name", "episodes", "seed", "duration", "env"))
-        gname = g.get("name")
-        if not isinstance(gname, str) or not _NAME_RE.match(gname):
-            raise ValueError(
-                f"{where}.name: expected a string of letters, digits and _.- , got {gname!r}"
-            )
-        if gname in names:
-            raise ValueError(f"{where}.name: duplicate group name {gname!r}")
-        names.add(gname)
-        if "episodes" not in g:
-            raise ValueError(f"{where}.episodes: missing (an integer >= 1)")
-        episodes = g["episodes"]
-        if not _is_int(episodes) or episodes < 1:
-            raise ValueError(
-                f"{where}.episodes: expected an integer >= 1, got {episodes!r}"
-            )
-        seed = g.get("seed", 0)
-        if not _is_int(seed) or not 0 <= seed < 2**63:
-            raise ValueError(f"{where}.seed: expected an integer in [0, 2**63), got {seed!r}")
-        duration = g.get("duration", DEFAULT_DURATION)
-        if not _is_number(duration) or not math.isfinite(duration) or duration <= 0:
-            raise ValueError(f"{where}.duration: expected a number > 0 [s], got {duration!r}")
-        duration = float(duration)
-        env = g.get("env", {})
-        if not isinstance(env, Mapping):
-            raise ValueError(f"{where}.env: expected a table, got {_type_name(env)}")
-        for k in env:
-            if k not in SCENARIO_KEYS:
-                why = (
-                    "set by the controller under test or by the bench"
-                    if k in _core.ENV_ARGS
-                    else "not an env argument"
-                )
-                raise ValueError(
-                    f"{where}.env.{k}: unknown field ({why}); allowed: "
-                    + ", ".join(SCENARIO_KEYS)
-                )
-        group = Group(gname, int(episodes), int(seed), duration, plain(dict(env)))
-        _bench_rules(group, where, i, pre)
-        try:
-            _core.BatchCore(
-                "residual", 1, core_config(group, CLASSICAL_DECISION_PERIOD), group.seed
-            )
-        except (ValueError, TypeError, OverflowError) as exc:
-            raise ValueError(f"{where}.env: {exc}") from None
-        groups.append(group)
-    return Suite(name, description, tuple(groups), source)
-
-
-def _bench_rules(group: Group, where: str, index: int, pre: str) -> None:
-    """The bench's own rules for a group (not part of the suite type): a whole number of
-    classical decisions, the paper duration, and the caps of :func:`check_episodes`."""
     try:
-        check_episodes(f"group[{index}]", group.episodes, group.duration)
+        resolved = _core.parse_suite(plain(dict(d)) if isinstance(d, Mapping) else d,
+                                     rows=rows)
     except ValueError as exc:
-        raise ValueError(f"{pre}{str(exc).removeprefix('invalid ')}") from None
-    try:
-        decisions_per_episode(group.duration, CLASSICAL_DECISION_PERIOD)
-    except ValueError:
-        raise ValueError(
-            f"{where}.duration: expected a whole multiple of "
-            f"{CLASSICAL_DECISION_PERIOD:g} s (the classical controllers' decision "
-            f"period), got {group.duration!r}"
-        ) from None
-    if group.paper and group.duration != PAPER_DURATION:
-        raise ValueError(
-            f"{where}.duration: the paper scenarios always run {PAPER_DURATION:g} s, "
-            f"got {group.duration!r}"
-        )
-
-
-def _suite_from_core(
-    parse: Callable[[Any], Any], d: Mapping[str, Any], source: str, pre: str
-) -> Suite:
-    """:func:`suite_from_dict` with the core's validator ``_core.parse_suite`` (field
-    paths, types, ranges, caps), plus the bench's own rules."""
-    try:
-        resolved = parse(plain(dict(d)) if isinstance(d, Mapping) else d)
-    except (ValueError, TypeError, OverflowError) as exc:
         raise ValueError(f"{pre}{exc}") from None
-    groups: list[Group] = []
-    names: set[str] = set()
-    for i, (raw, r) in enumerate(zip(d["group"], resolved["group"])):
-        where = f"{pre}group[{i}]"
-        gname = str(r["name"])
-        if not _NAME_RE.match(gname):
-            raise ValueError(
-                f"{where}.name: expected a string of letters, digits and _.- , got {gname!r}"
-            )
-        if gname in names:
-            raise ValueError(f"{where}.name: duplicate group name {gname!r}")
-        names.add(gname)
+    groups = tuple(
         # The env as given (defaults are recorded by Group.resolved_env).
-        env = plain(dict(raw.get("env", {})))
-        group = Group(gname, int(r["episodes"]), int(r["seed"]), float(r["duration"]), env)
-        _bench_rules(group, where, i, pre)
-        groups.append(group)
-    return Suite(str(resolved["name"]), str(resolved.get("description", "")),
-                 tuple(groups), source)
+        Group(str(r["name"]), int(r["episodes"]), int(r["seed"]), float(r["duration"]),
+              plain(dict(raw.get("env", {}))))
+        for raw, r in zip(d["group"], resolved["group"])
+    )
+    return Suite(str(resolved["name"]), str(resolved["description"]), groups, source)
 
 
 def load_suite(spec: str) -> Suite:
