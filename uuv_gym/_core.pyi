@@ -5,7 +5,7 @@ project comes from here; :mod:`uuv_gym.simulate` wraps :func:`simulate`'s dict i
 ``SimResult``.
 """
 
-from typing import Any, Mapping, Sequence, final
+from typing import Any, Mapping, Optional, Sequence, final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -90,10 +90,12 @@ def limits() -> dict[str, Any]:
 def ranges() -> list[dict[str, Any]]:
     """The float range table: ``{field, min, max, unit, note}`` per field."""
 
-def parse_suite(suite: Mapping[str, Any]) -> dict[str, Any]:
+def parse_suite(suite: Mapping[str, Any], rows: Optional[int] = None) -> dict[str, Any]:
     """Validates a bench suite (``name``, ``description``, ``group`` list) and returns
     it resolved, defaults filled; errors name the field path, e.g.
-    ``group[1].env.perturbation``."""
+    ``group[1].env.perturbation``. ``rows`` (default 1) is the number of result rows
+    (controllers) kept per episode, for the results-memory cap (``limits()``'s
+    ``max_result_bytes``)."""
 
 PAPER_DURATION: float
 """The paper's run length [s] (SPEC Section 3)."""
