@@ -224,11 +224,10 @@ def test_bootstrap_summary() -> None:
     lo, hi = a[0]["ci95"]
     assert 2.0 < lo < 5.5 < hi < 9.0
     assert a[1] == {"mean": 3.0, "median": 3.0, "ci95": [3.0, 3.0], "non_finite": 0}
-    # Infinite values: undefined statistics are None and counted.
+    # The core hands back finite metrics only (SPEC revision 2): anything else is a bug.
     x[0, 1] = np.inf
-    b = bench.bootstrap_summary(x)
-    assert b[1]["mean"] is None and b[1]["non_finite"] == 1 and b[1]["median"] == 3.0
-    assert b[0] == a[0]
+    with pytest.raises(ValueError, match="non-finite"):
+        bench.bootstrap_summary(x)
 
 
 # -- runs --------------------------------------------------------------------------------

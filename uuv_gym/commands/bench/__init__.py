@@ -118,14 +118,14 @@ neither diverged nor left the termination bounds and ends with |y_e| <=
 which the applied input is at a limit in some channel (counted by the core, so it does
 not depend on the decision period).
 
-Note that the model's validity envelope (SPEC Section 2) ends a run only at u < 0 or a
-non-finite state: a diverging run can first grow to astronomically large errors and
-inputs (IAE 1e84 m s, ISV overflowing to infinity with ``smc`` at +-40 %), which then
-dominate its group's mean. Non-finite values are null in results.json (each statistic
-counts them in ``non_finite``; results.md shows ``inf``), the medians stay meaningful
-while fewer than half the episodes diverge, and every summary also holds the statistics
-over the episodes that did not diverge (``not_diverged``; a third table of results.md
-when any episode of the group diverged).
+The model's validity envelope (SPEC Section 2, revision 2: 0 <= u <= 25 m/s, |v|, |w|
+<= 10 m/s, |r| <= 5 rad/s, every state finite; a non-finite computed input also ends the
+run) ends a diverging episode at its first control sample outside it, so every metric
+the core hands back is finite, also a diverged episode's (each statistic's
+``non_finite`` count, kept in the format, is 0). A diverged episode's metrics still
+cover only its samples up to then: read them with the divergence rate; every summary
+also holds the statistics over the episodes that did not diverge (``not_diverged``; a
+third table of results.md when any episode of the group diverged).
 
 Outputs (in ``--out``, default ``out/bench/<suite>``)
 -----------------------------------------------------

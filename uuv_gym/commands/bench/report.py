@@ -32,7 +32,6 @@ from uuv_gym.commands.bench.suites import (
 from uuv_gym.commands.report import (
     OutputDir,
     csv_text,
-    finite_or_none,
     fmt_g,
     fmt_pct,
     json_text,
@@ -58,19 +57,17 @@ FORMAT = "uuv-gym-bench/1"
 
 
 def episodes_json(group: Group, r: EpisodeResults) -> dict[str, Any]:
-
-
-    """Per-episode seeds, metrics (None where not finite), outcome and end state of one
-    row, as lists (the ``episodes`` entry of a run in results.json)."""
+    """Per-episode seeds, metrics, outcome and end state of one row, as lists (the
+    ``episodes`` entry of a run in results.json)."""
     d: dict[str, Any] = {"seed": group.seeds}
     for j, k in enumerate(METRIC_KEYS):
-        d[k] = [finite_or_none(v) for v in r.metrics[:, j].tolist()]
+        d[k] = r.metrics[:, j].tolist()
     d["diverged"] = r.diverged.tolist()
     d["out_of_bounds"] = r.out_of_bounds.tolist()
     d["success"] = r.success.tolist()
-    d["t_end"] = [finite_or_none(v) for v in r.t_end.tolist()]
+    d["t_end"] = r.t_end.tolist()
     for j, k in enumerate(("final_xe", "final_ye", "final_ze")):
-        d[k] = [finite_or_none(v) for v in r.final_errors[:, j].tolist()]
+        d[k] = r.final_errors[:, j].tolist()
     d["saturated_samples"] = r.saturated.tolist()
     d["samples"] = r.samples.tolist()
     return d
@@ -203,9 +200,7 @@ def _rate(rate: float, n: int) -> str:
 
 
 def _mean_cell(m: Mapping[str, Any]) -> str:
-    """``mean [low, high]``; ``inf`` for a mean made infinite by non-finite episodes."""
-    if m["mean"] is None and m.get("non_finite", 0):
-        return f"inf ({m['non_finite']} non-finite)"
+    """``mean [low, high]``."""
     return f"{fmt_g(m['mean'])} [{fmt_g(m['ci95'][0])}, {fmt_g(m['ci95'][1])}]"
 
 
@@ -279,8 +274,9 @@ def format_markdown(report: Mapping[str, Any]) -> str:
             lines += [
                 "",
                 "Mean [95 % CI] over the episodes that did not diverge (a diverging "
-                "episode runs until u < 0 or a non-finite state, and its metrics can grow "
-                "without bound before that):",
+                "episode ends at its first control sample outside the validity envelope, "
+                "0 <= u <= 25 m/s, |v|, |w| <= 10 m/s, |r| <= 5 rad/s, every state "
+                "finite, or with a non-finite input):",
                 "",
             ]
             head3 = ["controller", "episodes"] + titles
@@ -390,10 +386,7 @@ def _box_plots(report: Mapping[str, Any], out: OutputDir, dpi: int = 110) -> lis
                             hspace=0.42)
         axes = fig.subplots(2, 3)
         for ax, k in zip(axes.flat, METRIC_KEYS):
-            data = [
-                np.array([x for x in r["episodes"][k] if x is not None], dtype=float)
-                for r in g["runs"]
-            ]
+            data = [np.array(r["episodes"][k], dtype=float) for r in g["runs"]]
             ax.boxplot(data, tick_labels=labels, showmeans=True)
             flat = np.concatenate(data) if data else np.zeros(0)
             if flat.size and np.all(flat > 0):

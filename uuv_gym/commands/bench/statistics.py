@@ -8,7 +8,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uuv_gym.commands.bench.running import EpisodeResults
-from uuv_gym.commands.report import finite_or_none
 from uuv_gym.simulate import METRIC_KEYS
 
 __all__ = [
@@ -37,8 +36,9 @@ def bootstrap_summary(
     Parameters
     ----------
     values : ndarray, shape (N, M)
-        N >= 1 episodes of M metrics (infinite values are allowed: the statistics they
-        make infinite or undefined are reported as None).
+        N >= 1 episodes of M metrics, all finite (the core hands back finite metrics
+        only: since SPEC revision 2 a run ends at the first sample outside the validity
+        envelope, so also a diverged episode's metrics are finite).
     resamples : int
         Bootstrap resamples (drawn once, used for every column).
     seed : int
@@ -48,32 +48,38 @@ def bootstrap_summary(
     -------
     list of dict
         Per column: ``mean``, ``median``, ``ci95`` ([low, high], percentile method) and
-        ``non_finite`` (the number of non-finite values).
+        ``non_finite`` (0; kept in results.json format ``uuv-gym-bench/1``).
+
+    Raises
+    ------
+    ValueError
+        If a value is not finite (a broken promise of the core).
     """
     x = np.asarray(values, dtype=np.float64)
+    if not np.isfinite(x).all():
+        raise ValueError("bootstrap_summary: non-finite metrics (the core returns finite ones)")
     n, m = x.shape
     rng = np.random.default_rng(seed)
     means = np.empty((resamples, m))
     chunk = max(1, 2_000_000 // max(1, n))
     alpha = (1.0 - CONFIDENCE) / 2.0
-    with np.errstate(over="ignore", invalid="ignore"):
-        for a in range(0, resamples, chunk):
-            b = min(resamples, a + chunk)
-            idx = rng.integers(0, n, size=(b - a, n))
-            for j in range(m):
-                means[a:b, j] = x[idx, j].mean(axis=1)
-        lo = np.percentile(means, 100 * alpha, axis=0)
-        hi = np.percentile(means, 100 * (1 - alpha), axis=0)
-        mean = x.mean(axis=0)
-        median = np.median(x, axis=0)
+    for a in range(0, resamples, chunk):
+        b = min(resamples, a + chunk)
+        idx = rng.integers(0, n, size=(b - a, n))
+        for j in range(m):
+            means[a:b, j] = x[idx, j].mean(axis=1)
+    lo = np.percentile(means, 100 * alpha, axis=0)
+    hi = np.percentile(means, 100 * (1 - alpha), axis=0)
+    mean = x.mean(axis=0)
+    median = np.median(x, axis=0)
     out = []
     for j in range(m):
         out.append(
             {
-                "mean": finite_or_none(mean[j]),
-                "median": finite_or_none(median[j]),
-                "ci95": [finite_or_none(lo[j]), finite_or_none(hi[j])],
-                "non_finite": int((~np.isfinite(x[:, j])).sum()),
+                "mean": float(mean[j]),
+                "median": float(median[j]),
+                "ci95": [float(lo[j]), float(hi[j])],
+                "non_finite": 0,
             }
         )
     return out
