@@ -89,9 +89,10 @@ impl Scenario {
         }
     }
 
-    /// The scenario's duration [s] (3000 s for both; SPEC Section 3).
+    /// The scenario's duration [s]: [`crate::config::PAPER_DURATION`] for both (SPEC
+    /// Section 3).
     pub fn t_final(&self) -> f64 {
-        3000.0
+        crate::config::PAPER_DURATION
     }
 }
 

@@ -179,8 +179,9 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
 
     ## Episode End
 
-    - Termination: the state leaves the validity envelope of the model (u < 0 or a
-      non-finite state; ``info["diverged"]``), or |y_e| > ``max_cross_track`` (@max_cross_track@ m) or
+    - Termination: the state leaves the validity envelope of the model (SPEC revision 2:
+      0 <= u <= 25 m/s, |v|, |w| <= 10 m/s, |r| <= 5 rad/s, every state finite) or the
+      computed input is non-finite (``info["diverged"]``), or |y_e| > ``max_cross_track`` (@max_cross_track@ m) or
       |z_e| > ``max_depth_error`` (@max_depth_error@ m), at the first control sample where it happens
       (also inside a decision).
     - Truncation: ``max_episode_steps`` decisions (@max_episode_steps@) for random

@@ -93,7 +93,9 @@ class SimResult:
         ``iae_xe``, ``iae_ye``, ``iae_ze`` [m s], ``isv_tau_u``, ``isv_tau_r``,
         ``isv_tau_w`` over the recorded samples.
     diverged : bool
-        Whether the run left the validity envelope (u < 0 or a non-finite state).
+        Whether the run left the validity envelope (SPEC Section 2, revision 2:
+        0 <= u <= 25 m/s, |v|, |w| <= 10 m/s, |r| <= 5 rad/s, every state finite) or
+        computed a non-finite input; it ends at that sample.
     t_end : float
         Time of divergence, else ``K * dt`` (the end of the last period) [s].
     final_state : ndarray, shape (8,)

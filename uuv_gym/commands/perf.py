@@ -116,7 +116,8 @@ def bench_sim(repeats: int = 11, ref_seconds: float = 30.0) -> dict[str, float]:
     from uuv_gym import _core, simulate
     from uuv_gym._numpy_reference import simulate_reference
 
-    steps = 30000
+    # A paper run: PAPER_DURATION at the default dt of 0.1 s.
+    steps = int(round(_core.PAPER_DURATION / 0.1))
     _core.simulate("paper-line", "opsmc_do", record=False)  # warm-up
     t_run = _median_time(
         lambda: _core.simulate("paper-line", "opsmc_do", record=False), repeats
@@ -131,7 +132,7 @@ def bench_sim(repeats: int = 11, ref_seconds: float = 30.0) -> dict[str, float]:
         "ms_per_run": t_run * 1e3,
         "ms_per_run_recorded": t_rec * 1e3,
         "ns_per_step": t_run / steps * 1e9,
-        "sim_s_per_wall_s": 3000.0 / t_run,
+        "sim_s_per_wall_s": _core.PAPER_DURATION / t_run,
         "numpy_us_per_step": ref_step * 1e6,
         "numpy_s_per_run": ref_step * steps,
         "speedup": ref_step / (t_run / steps),

@@ -352,8 +352,9 @@ def format_markdown(report: Mapping[str, Any]) -> str:
                                        for controller, source, cells in _table_rows(report, case)))
     lines += [
         "",
-        "A diverged run left the validity envelope of SPEC Section 2 (u < 0 or a "
-        "non-finite state); its metrics over the samples before divergence are in "
+        "A diverged run left the validity envelope of SPEC Section 2 (revision 2: "
+        "0 <= u <= 25 m/s, |v|, |w| <= 10 m/s, |r| <= 5 rad/s, every state finite) or "
+        "computed a non-finite input; its metrics over the samples before divergence are in "
         "results.json. The paper reports no ISV for SMC. The ISV columns are not "
         "comparable with the paper (SPEC Section 10).",
         "",

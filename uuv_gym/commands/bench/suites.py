@@ -122,8 +122,8 @@ BUILTIN_SUITES: dict[str, dict[str, Any]] = {
         "name": "paper",
         "description": (
             "The paper's two cases (Section 5): Case 1 straight line and Case 2 curve, "
-            "Eq. 27 disturbance, nominal plant, the paper's initial state, 3000 s; "
-            "deterministic (one episode each)."
+            "Eq. 27 disturbance, nominal plant, the paper's initial state, "
+            f"{PAPER_DURATION:g} s; deterministic (one episode each)."
         ),
         "group": [
             {"name": "paper-line", "episodes": 1, "seed": 0, "duration": PAPER_DURATION,
@@ -137,7 +137,7 @@ BUILTIN_SUITES: dict[str, dict[str, Any]] = {
         "description": (
             "Disturbance rejection: random polyline, sinusoid and helix paths with "
             "Fourier, Gauss-Markov and step disturbances at 0.5-1.5x the paper's "
-            "amplitudes, nominal plant, random initial offsets, 3000 s."
+            f"amplitudes, nominal plant, random initial offsets, {PAPER_DURATION:g} s."
         ),
         "group": [
             {"name": "disturbance", "episodes": 100, "seed": 1000, "duration": PAPER_DURATION,
@@ -155,7 +155,7 @@ BUILTIN_SUITES: dict[str, dict[str, Any]] = {
             "Model error: random polyline, sinusoid and helix paths with the paper's "
             "disturbance (Eq. 27 amplitudes and frequencies, random phases), every plant "
             "coefficient, W and I_z perturbed by up to +-20 % and by up to +-40 % "
-            "(paired: same seeds), random initial offsets, 3000 s."
+            f"(paired: same seeds), random initial offsets, {PAPER_DURATION:g} s."
         ),
         "group": [
             {"name": "p20", "episodes": 100, "seed": 2000, "duration": PAPER_DURATION,
@@ -171,7 +171,7 @@ BUILTIN_SUITES: dict[str, dict[str, Any]] = {
         "description": (
             "Stress: every path and disturbance family at 2x the paper's amplitudes, "
             "+-30 % plant perturbation and actuator limits of 1.5e4 N, 1.5e4 N m, 2e4 N, "
-            "random initial offsets, 3000 s."
+            f"random initial offsets, {PAPER_DURATION:g} s."
         ),
         "group": [
             {"name": "stress", "episodes": 100, "seed": 3000, "duration": PAPER_DURATION,
