@@ -27,37 +27,7 @@ pub use scenario::{
     PathFamily, PerturbationChoice, ResetPlan, PAPER_AMPLITUDE,
 };
 
-/// Transitional alias (the binding's old name) of [`ResetPlan`]; build plans with
-/// [`crate::config::ResetOptions::plan`].
-pub use scenario::ResetPlan as ResetOptions;
-
-/// Front-end argument names declared by [`crate::config::EnvArgs`].
+/// Front-end argument names declared by [`crate::config::EnvArgs`] (the core's episode
+/// does not use them; the binding leaves them out of `_core.ENV_ARGS`). Every other name
+/// list is [`crate::config::keys`].
 pub const FRONT_END_ARGS: [&str; 4] = ["render_mode", "num_envs", "num_threads", "autoreset_mode"];
-
-/// Constructor argument names the core's episode uses (the fields of
-/// [`crate::config::EnvArgs`] less [`FRONT_END_ARGS`]).
-pub static ENV_ARGS: std::sync::LazyLock<Vec<&'static str>> = std::sync::LazyLock::new(|| {
-    crate::config::field_names::<crate::config::EnvArgs>()
-        .iter()
-        .copied()
-        .filter(|n| !FRONT_END_ARGS.contains(n))
-        .collect()
-});
-
-/// Reset option names (the fields of [`crate::config::ResetOptions`]).
-pub static RESET_OPTIONS: std::sync::LazyLock<Vec<&'static str>> = std::sync::LazyLock::new(|| {
-    crate::config::field_names::<crate::config::ResetOptions>().to_vec()
-});
-
-/// Path family names.
-pub static PATH_FAMILIES: std::sync::LazyLock<Vec<&'static str>> = std::sync::LazyLock::new(|| {
-    use scenario::Family;
-    PathFamily::ALL.iter().map(|f| f.name()).collect()
-});
-
-/// Disturbance family names.
-pub static DISTURBANCE_FAMILIES: std::sync::LazyLock<Vec<&'static str>> =
-    std::sync::LazyLock::new(|| {
-        use scenario::Family;
-        DisturbanceFamily::ALL.iter().map(|f| f.name()).collect()
-    });
