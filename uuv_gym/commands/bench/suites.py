@@ -51,6 +51,15 @@ ZERO_DECISION_PERIOD = 1.0
 DEFAULT_DURATION = PAPER_DURATION
 
 
+def plain(v: Any) -> Any:
+    """Tuples to lists (JSON/TOML-like values)."""
+    if isinstance(v, (list, tuple)):
+        return [plain(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): plain(x) for k, x in v.items()}
+    return v
+
+
 def _resolved_env() -> dict[str, Any]:
     """The ``[group.env]`` the core's suite parser resolves for an empty env."""
     suite = {"name": "keys", "group": [{"name": "g", "episodes": 1, "duration": 10.0}]}
@@ -66,19 +75,9 @@ SCENARIO_KEYS: tuple[str, ...] = tuple(_resolved_env())
 PAPER_KEYS: tuple[str, ...] = ("scenario", "tau_limits", "max_cross_track", "max_depth_error")
 #: The env defaults of :data:`SCENARIO_KEYS` (``_core.defaults()["env"]``), used to
 #: record a group's resolved distribution.
-SCENARIO_DEFAULTS: dict[str, Any] = {}
-
-
-def plain(v: Any) -> Any:
-    """Tuples to lists (JSON/TOML-like values)."""
-    if isinstance(v, (list, tuple)):
-        return [plain(x) for x in v]
-    if isinstance(v, dict):
-        return {str(k): plain(x) for k, x in v.items()}
-    return v
-
-
-SCENARIO_DEFAULTS.update({k: plain(_core.defaults()["env"][k]) for k in SCENARIO_KEYS})
+SCENARIO_DEFAULTS: dict[str, Any] = {
+    k: plain(_core.defaults()["env"][k]) for k in SCENARIO_KEYS
+}
 
 
 def scenario_defaults() -> dict[str, Any]:
@@ -112,7 +111,7 @@ _NO_BOUNDS: dict[str, Any] = {"max_cross_track": 1e6, "max_depth_error": 1e6}
 def _random_env(**kw: Any) -> dict[str, Any]:
     env: dict[str, Any] = {"scenario": "random"}
     env.update(kw)
-    env.update(_DEFAULT_OFFSETS)
+    env.update(plain(_DEFAULT_OFFSETS))
     return env
 
 
