@@ -141,7 +141,7 @@ pub const RANGES: &[Range] = &[
     r("duration", 10.0, 1e6, "s", "a whole multiple of 10 s"),
 ];
 
-/// Most envs of a batch (and episodes of one bench group).
+/// Most envs of a batch.
 pub const MAX_ENVS: u64 = 1_000_000;
 /// Most recorded samples of one `simulate` run (about 288 B each).
 pub const MAX_RECORDED_SAMPLES: u64 = 10_000_000;
@@ -153,13 +153,13 @@ pub const MAX_EPISODE_STEPS: u64 = 10_000_000;
 pub const MAX_N_SUB: u32 = 1000;
 /// Most threads of a batch.
 pub const MAX_THREADS: u64 = 1024;
-/// Most episodes of a bench suite (all groups).
+/// Most episodes of a bench suite (all groups; also of one group, see [`episodes_cap`]).
 pub const MAX_EPISODES: u64 = 1_000_000;
 /// Most simulated seconds of a bench suite (sum of episodes x duration).
 pub const MAX_SUITE_SECONDS: f64 = 1e9;
-/// Most memory a command may plan for its results [bytes] (a third of 24 GiB).
+/// Most memory a command may plan for its results, in bytes (a third of 24 GiB).
 pub const MAX_RESULT_BYTES: u64 = 8 << 30;
-/// Memory the bench keeps per episode and result row (arrays, results.json text) [bytes].
+/// Memory the bench keeps per episode and result row (arrays, results.json text), in bytes.
 pub const BYTES_PER_EPISODE_RESULT: u64 = 1200;
 
 /// The documented resource caps (exported by [`limits`]).
