@@ -17,7 +17,7 @@
 //! [`simulate`].
 
 use crate::control::{saturate, smc, ControllerKind, Opsmc, SmcOutput};
-use crate::disturbance::Disturbance;
+use crate::disturbance::{Disturbance, Process};
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
@@ -321,6 +321,7 @@ pub struct ClosedLoop {
     limits: Option<Tau>,
     path: Path,
     dist: Disturbance,
+    process: Process,
     dt: f64,
     h: f64,
     n_sub: u32,
@@ -357,6 +358,7 @@ impl ClosedLoop {
             limits: cfg.tau_limits.map(Tau::from_array),
             path: cfg.path,
             dist,
+            process: Process::default(),
             dt: cfg.dt,
             h,
             n_sub: cfg.n_sub,
@@ -425,6 +427,29 @@ impl ClosedLoop {
     /// The true disturbance (mutable: its `bias` may be changed between samples).
     pub fn disturbance_mut(&mut self) -> &mut Disturbance {
         &mut self.dist
+    }
+
+    /// Installs the piecewise-constant disturbance processes (Gauss-Markov and steps) of
+    /// an episode, already initialised and prepared for this loop's `dt`: the loop then
+    /// owns the whole true disturbance, sinusoids plus the processes' bias.
+    pub fn set_process(&mut self, process: Process) {
+        self.process = process;
+        self.dist.bias = process.bias();
+    }
+
+    /// The disturbance processes (inactive unless [`ClosedLoop::set_process`] was called).
+    pub fn process(&self) -> &Process {
+        &self.process
+    }
+
+    /// Advances the disturbance processes by one control period with `rng` (the episode's
+    /// generator) and holds their new bias over the next period. Does nothing (and draws
+    /// nothing) when no process is active.
+    pub fn advance_process(&mut self, rng: &mut rand_xoshiro::Xoshiro256PlusPlus) {
+        if self.process.active() {
+            self.process.update(self.dt, rng);
+            self.dist.bias = self.process.bias();
+        }
     }
 
     /// The true disturbance.

@@ -410,7 +410,7 @@ impl Batch {
 /// First bytes of a saved batch.
 pub const STATE_MAGIC: [u8; 4] = *b"UUVG";
 /// Format version of a saved batch (bumped whenever the layout changes).
-pub const STATE_VERSION: u32 = 2;
+pub const STATE_VERSION: u32 = 3;
 
 /// FNV-1a, 64 bits.
 fn fnv1a(bytes: &[u8]) -> u64 {

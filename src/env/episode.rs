@@ -52,7 +52,6 @@ pub struct StepInfo {
 pub struct Env {
     cl: ClosedLoop,
     rng: Xoshiro256PlusPlus,
-    process: Process,
     ev: Evaluation,
     steps: u64,
     limit: u64,
@@ -89,12 +88,11 @@ impl Env {
     pub fn new(p: &EnvParams, seed: u64) -> Result<Self> {
         let o = ResetPlan::default();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        let (cl, process) = Self::draw(p, &o, &mut rng)?;
+        let cl = Self::draw(p, &o, &mut rng)?;
         let mut env = Env {
             ev: cl.evaluate(),
             cl,
             rng,
-            process,
             steps: 0,
             limit: 1,
             prev_action: [0.0; 9],
@@ -106,11 +104,7 @@ impl Env {
         Ok(env)
     }
 
-    fn draw(
-        p: &EnvParams,
-        o: &ResetPlan,
-        rng: &mut Xoshiro256PlusPlus,
-    ) -> Result<(ClosedLoop, Process)> {
+    fn draw(p: &EnvParams, o: &ResetPlan, rng: &mut Xoshiro256PlusPlus) -> Result<ClosedLoop> {
         let mut cfg = p.base;
         let mut process = Process::default();
         match o.scenario.unwrap_or(p.scenario) {
@@ -166,8 +160,8 @@ impl Env {
         process.init(rng);
         process.prepare(cfg.dt);
         let mut cl = ClosedLoop::new(&cfg)?;
-        cl.disturbance_mut().bias = process.bias();
-        Ok((cl, process))
+        cl.set_process(process);
+        Ok(cl)
     }
 
     /// Starts an episode. With `seed`, the env's generator restarts from it; without, the
@@ -184,10 +178,9 @@ impl Env {
             Some(s) => Xoshiro256PlusPlus::seed_from_u64(s),
             None => self.rng.clone(),
         };
-        let (cl, process) = Self::draw(p, o, &mut rng)?;
+        let cl = Self::draw(p, o, &mut rng)?;
         self.cl = cl;
         self.rng = rng;
-        self.process = process;
         self.start(p, o);
         if let Some(obs) = obs {
             self.observe(p, obs);
@@ -257,7 +250,7 @@ impl Env {
         let finite_state = self.cl.augmented_state().iter().all(|x| x.is_finite());
         (finite_state || (self.done && self.diverged))
             && self.cl.dt() == p.base.dt
-            && self.process.is_finite()
+            && self.cl.process().is_finite()
             && self.prev_action.iter().all(|x| (-1.0..=1.0).contains(x))
             && self.limit >= 1
             && self.steps <= self.limit
@@ -295,7 +288,6 @@ impl Env {
             }
         };
         let mut acc = Accum::default();
-        let dt = self.cl.dt();
         for j in 0..p.hold {
             // Ctrl-C in Python (see crate::sim::set_interrupt): stop at this sample.
             if crate::sim::interrupt_requested() {
@@ -329,10 +321,7 @@ impl Env {
                     self.saturated += 1;
                 }
             }
-            if self.process.active() {
-                self.process.update(dt, &mut self.rng);
-                self.cl.disturbance_mut().bias = self.process.bias();
-            }
+            self.cl.advance_process(&mut self.rng);
             acc.add(&p.reward, &self.ev.sample.guidance, &tau);
         }
         self.steps += 1;
