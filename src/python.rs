@@ -244,6 +244,17 @@ impl Walk {
         if obj.is_instance_of::<PySet>() || obj.is_instance_of::<PyFrozenSet>() {
             return Err(self.bad(obj, path, "a list or tuple (a set has no order)"));
         }
+        // No argument is binary data: pythonize would read bytes as a sequence of ints.
+        if obj.is_instance_of::<PyBytes>()
+            || obj.is_instance_of::<pyo3::types::PyByteArray>()
+            || obj.is_instance_of::<pyo3::types::PyMemoryView>()
+        {
+            return Err(self.bad(
+                obj,
+                path,
+                "a number, a string, a list or a dict (not bytes)",
+            ));
+        }
         let is_dict = obj.is_instance_of::<PyDict>();
         let is_seq = obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>();
         if !is_dict && !is_seq {
@@ -926,7 +937,14 @@ impl BatchCore {
         let cl = e.closed_loop();
         let s = &e.evaluation().sample;
         let d = PyDict::new(py);
-        d.set_item("state", PyArray1::from_vec(py, cl.state().to_vec()))?;
+        // After a blow-up inside a period the loop's own state may be non-finite: report the
+        // current sample's (the last one inside the envelope), which always is finite.
+        let state = if cl.state().iter().all(|v| v.is_finite()) {
+            cl.state()
+        } else {
+            s.state
+        };
+        d.set_item("state", PyArray1::from_vec(py, state.to_vec()))?;
         d.set_item("t", cl.t())?;
         d.set_item("k", cl.k())?;
         d.set_item("steps", e.steps())?;

@@ -733,7 +733,9 @@ pub struct Trajectory {
     /// The divergence sample's time t_k, or K dt (the end of the last control period,
     /// also when only the state there is outside the envelope).
     pub t_end: f64,
-    /// The plant state s(t_end) (non-finite only in a run flagged diverged).
+    /// The plant state s(t_end) when it is finite; when a diverged run's s(t_end) is not
+    /// (the blow-up happened inside the last period's RK4 steps), the state at the last
+    /// sample inside the envelope, so that nothing reported is non-finite.
     pub final_state: [f64; 8],
 }
 
@@ -798,7 +800,7 @@ pub fn n_samples(t_final: f64, dt: f64) -> Result<u64> {
     check_positive("t_final", t_final)?;
     check_positive("dt", dt)?;
     let k = (t_final / dt).round();
-    if !(1.0..1e10).contains(&k) {
+    if !(1.0..=1e10).contains(&k) {
         return Err(CoreError::invalid(
             "t_final",
             t_final,
@@ -813,12 +815,14 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
     let n = n_samples(t_final, cfg.dt)?;
     let mut cl = ClosedLoop::new(cfg)?;
     let mut tr = Trajectory::with_capacity(if record { n as usize } else { 0 });
+    let mut last_valid = cl.state();
     while cl.k() < n {
         if interrupt_requested() {
             break;
         }
         match cl.step(Input::Residual(Tau::ZERO)) {
             Some(s) => {
+                last_valid = s.state;
                 if record {
                     tr.push(&s);
                 }
@@ -830,6 +834,11 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
     tr.diverged = cl.check_envelope();
     tr.metrics = cl.metrics();
     tr.t_end = cl.t();
-    tr.final_state = cl.state();
+    let end = cl.state();
+    tr.final_state = if end.iter().all(|v| v.is_finite()) {
+        end
+    } else {
+        last_valid
+    };
     Ok(tr)
 }

@@ -206,6 +206,9 @@ fn t_final_is_validated() {
     }
     // Rounds to zero samples.
     assert_invalid(n_samples(0.04, 0.1), "t_final");
+    // The cap of 1e10 samples is inclusive (the exported `max_samples`).
+    assert_eq!(n_samples(1e6, 1e-4).unwrap(), 10_000_000_000);
+    assert_invalid(n_samples(1.00001e6, 1e-4), "t_final");
 }
 
 // ---- perturbation acts on the plant only ------------------------------------------------

@@ -474,3 +474,39 @@ def test_type_mismatches_show_the_value_and_the_fields_range(
     msg = str(exc.value)
     assert msg.startswith('invalid group[0].episodes: got "xxx') and len(msg) < 200, msg
     assert msg.endswith('..."; allowed: an integer from 1 to 1000000'), msg
+
+
+# -- found by the post-merge audit ---------------------------------------------------
+
+
+def test_blow_up_inside_a_period_reports_a_finite_final_state() -> None:
+    """A run that blows up inside its RK4 steps reports the last in-envelope state."""
+    import uuv_gym
+    from uuv_gym import envs
+
+    kw: dict[str, Any] = {"gains": {"k_s2": 40.0, "k_z": 90.0}, "dt": 0.5, "n_sub": 20}
+    r = uuv_gym.simulate("paper-line", "opsmc_do", t_final=10.0, **kw)
+    assert r.diverged and np.isfinite(r.final_state).all()
+    e = envs.TrackResidualEnv(scenario="paper-line", **kw)
+    e.reset(seed=0)
+    _, reward, terminated, _, _ = e.step(np.zeros(3, np.float32))
+    assert terminated and np.isfinite(reward)
+    assert np.isfinite(e.core_state()["state"]).all()
+
+
+def test_vector_env_takes_the_cores_autoreset_spelling() -> None:
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+
+    for name, mode in (("next-step", AutoresetMode.NEXT_STEP), ("same-step", AutoresetMode.SAME_STEP)):
+        v = gym.make_vec("uuv_gym/TrackResidual-v0", num_envs=2, autoreset_mode=name)
+        assert v.unwrapped.autoreset_mode == mode  # type: ignore[attr-defined]
+        v.close()
+
+
+@pytest.mark.parametrize("blob", [b"abc", bytearray(b"abc"), memoryview(b"abc")])
+def test_bytes_are_not_sequences_of_numbers(blob: Any) -> None:
+    import uuv_gym
+
+    with pytest.raises(ValueError, match=r"opsmc_weights.*not bytes"):
+        uuv_gym.simulate("paper-line", "opsmc_do", t_final=1.0, opsmc_weights=blob)

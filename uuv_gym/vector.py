@@ -197,10 +197,15 @@ def reset_info_rows(
 
 def _parse_autoreset(mode: Union[str, AutoresetMode]) -> AutoresetMode:
     allowed = (
-        "AutoresetMode.NEXT_STEP ('NextStep') or AutoresetMode.SAME_STEP ('SameStep')"
+        "AutoresetMode.NEXT_STEP ('NextStep', 'next-step') or "
+        "AutoresetMode.SAME_STEP ('SameStep', 'same-step')"
     )
+    core_names = {"next-step": AutoresetMode.NEXT_STEP, "same-step": AutoresetMode.SAME_STEP}
     if isinstance(mode, AutoresetMode):
         m = mode
+    elif isinstance(mode, str) and mode in core_names:
+        # The core's spelling, as `_core.defaults()["env"]["autoreset_mode"]` shows it.
+        m = core_names[mode]
     else:
         try:
             m = AutoresetMode(mode)
