@@ -976,13 +976,18 @@ impl BatchCore {
         if self.interrupted {
             return Err(interrupted_err());
         }
-        Ok(PyBytes::new(py, &self.inner.to_bytes()))
+        let cost = self.state_cost();
+        let inner = &self.inner;
+        let bytes = detached(py, cost, || inner.to_bytes_interruptible())?;
+        Ok(PyBytes::new(py, &bytes))
     }
 
     /// Restores a batch from `to_bytes`.
     #[staticmethod]
     fn from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<Self> {
-        let inner = detached(py, 0.0, || Batch::from_bytes(data))?;
+        // About 3.4 kB per env: long loads run where Ctrl-C can stop them.
+        let cost = data.len() as f64 / 3400.0 * STATE_COST_PER_ENV;
+        let inner = detached(py, cost, || Batch::from_bytes(data))?;
         Ok(BatchCore {
             inner,
             interrupted: false,
@@ -991,7 +996,16 @@ impl BatchCore {
     }
 }
 
+/// Cost of saving or loading one env, in the RK4-step units of [`LONG_CALL`] (measured:
+/// about 14 us per env, some 30 RK4 steps).
+const STATE_COST_PER_ENV: f64 = 30.0;
+
 impl BatchCore {
+    /// Estimated cost of saving or loading the batch.
+    fn state_cost(&self) -> f64 {
+        self.inner.len() as f64 * STATE_COST_PER_ENV
+    }
+
     /// Estimated cost of one env's decision in RK4 steps.
     fn step_cost(&self) -> f64 {
         let p = self.inner.params();

@@ -957,6 +957,12 @@ fn saved_state_round_trips_and_rejects_corruption() {
                 b.step(&act, &mut obs, &mut fo, &mut out).unwrap();
             }
             let bytes = b.to_bytes();
+            // Written one env at a time, the payload is postcard's encoding of the batch.
+            assert_eq!(
+                &bytes[8..bytes.len() - 8],
+                &postcard::to_stdvec(&b).unwrap()[..]
+            );
+            assert_eq!(b.to_bytes_interruptible().unwrap(), bytes);
             let mut c = Batch::from_bytes(&bytes).unwrap();
             assert_eq!(
                 (c.to_bytes(), c.params(), c.autoreset()),

@@ -510,3 +510,26 @@ def test_bytes_are_not_sequences_of_numbers(blob: Any) -> None:
 
     with pytest.raises(ValueError, match=r"opsmc_weights.*not bytes"):
         uuv_gym.simulate("paper-line", "opsmc_do", t_final=1.0, opsmc_weights=blob)
+
+
+def test_ctrl_c_stops_saving_and_loading_a_large_batch() -> None:
+    """Saving (pickle) and loading a large batch stop within 0.5 s of Ctrl-C.
+
+    Uninterrupted, each call takes 0.6-0.8 s here, so a call that only raised once it
+    had returned would fail the 0.3-s bound.
+    """
+    b = _core.BatchCore("residual", 100_000, {}, 0)
+    b.reset()
+    data = b.to_bytes()
+    for call in (b.to_bytes, lambda: _core.BatchCore.from_bytes(data)):
+        main = threading.main_thread().ident
+        assert main is not None
+        timer = threading.Timer(0.05, signal.pthread_kill, (main, signal.SIGINT))
+        timer.start()
+        t0 = time.perf_counter()
+        with pytest.raises(KeyboardInterrupt):
+            call()
+        assert time.perf_counter() - t0 < 0.05 + 0.3
+        timer.join()
+    # Saving does not change the batch: it still saves the same bytes.
+    assert b.to_bytes() == data
