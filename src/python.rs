@@ -176,6 +176,18 @@ fn cut(s: &str, n: usize) -> String {
 const MAX_DEPTH: usize = 16;
 /// Most dict entries and sequence items an argument may hold in all.
 const MAX_ITEMS: usize = 100_000;
+/// Whether `obj` is a Python bool or a NumPy bool scalar.
+fn is_plain_bool(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
+    if obj.is_instance_of::<PyBool>() {
+        return Ok(true);
+    }
+    if obj.hasattr("dtype")? && obj.hasattr("tolist")? {
+        let ndim: usize = obj.getattr("ndim")?.extract().unwrap_or(1);
+        return Ok(ndim == 0 && obj.call_method0("tolist")?.is_instance_of::<PyBool>());
+    }
+    Ok(false)
+}
+
 /// Fields whose values are bools (everywhere else a bool is rejected: not a number).
 const BOOL_FIELDS: [&str; 2] = ["record", "reset_mask"];
 
@@ -301,6 +313,10 @@ impl Walk {
                     format!("{path}.{key_s}")
                 };
                 let b = bools || BOOL_FIELDS.contains(&key_s.as_str());
+                if key_s == "record" && !is_plain_bool(&v)? {
+                    // pythonize reads any object as a bool by its truthiness.
+                    return Err(self.bad(&v, &sub, "a bool (True or False)"));
+                }
                 match self.value(&v, &sub, b)? {
                     Some(r) => {
                         changed = true;

@@ -533,3 +533,15 @@ def test_ctrl_c_stops_saving_and_loading_a_large_batch() -> None:
         timer.join()
     # Saving does not change the batch: it still saves the same bytes.
     assert b.to_bytes() == data
+
+
+@pytest.mark.parametrize("bad", [None, [], 1, 1 + 0j, range(3), "yes"])
+def test_record_is_a_bool_not_a_truthy_value(bad: Any) -> None:
+    with pytest.raises(ValueError, match=r"record.*a bool"):
+        _core.simulate("paper-line", "smc", t_final=1.0, record=bad)
+
+
+def test_record_takes_python_and_numpy_bools() -> None:
+    for flag, n in ((True, 10), (False, 0), (np.True_, 10), (np.False_, 0)):
+        r = _core.simulate("paper-line", "smc", t_final=1.0, record=flag)
+        assert len(r["t"]) == n
