@@ -1,0 +1,18 @@
+//! Median wall time of a 3000-s paper-line opsmc_do run without recording.
+//! `cargo run --release --example timing`
+use std::time::Instant;
+use uuv_gym::control::ControllerKind;
+use uuv_gym::{simulate, LoopConfig, Scenario};
+
+fn main() {
+    let cfg = LoopConfig::paper(Scenario::PaperLine, ControllerKind::OpsmcDo);
+    let mut v = Vec::new();
+    for _ in 0..21 {
+        let t0 = Instant::now();
+        let tr = simulate(&cfg, uuv_gym::config::PAPER_DURATION, false).unwrap();
+        v.push(t0.elapsed().as_secs_f64() * 1e3);
+        assert!(!tr.diverged);
+    }
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    println!("median {:.3} ms, min {:.3} ms", v[10], v[0]);
+}
