@@ -176,12 +176,3 @@ pub fn check_positive(name: &str, value: f64) -> Result<f64> {
         ))
     }
 }
-
-/// Checks that `value` is finite.
-pub fn check_finite(name: &str, value: f64) -> Result<f64> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(CoreError::invalid(name, value, "a finite number"))
-    }
-}

@@ -642,10 +642,9 @@ impl BatchCore {
     /// `config` (constructor arguments, validated by the core, including the front-end
     /// names `render_mode`, `num_envs`, `num_threads` and `autoreset_mode`), env i seeded
     /// `seed + i`. `num_envs`, `num_threads` and `same_step` (autoreset "same-step" or
-    /// "next-step"), when given, override the config's; `extra_args` is accepted for
-    /// compatibility and ignored.
+    /// "next-step"), when given, override the config's.
     #[new]
-    #[pyo3(signature = (mode, num_envs, config, seed, num_threads=None, same_step=None, extra_args=None))]
+    #[pyo3(signature = (mode, num_envs, config, seed, num_threads=None, same_step=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -655,9 +654,7 @@ impl BatchCore {
         seed: &Bound<'_, PyAny>,
         num_threads: Option<&Bound<'_, PyAny>>,
         same_step: Option<bool>,
-        extra_args: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let _ = extra_args;
         let seed = int_arg(seed, "seed", 0, u64::MAX)?;
         let mode: ActionMode = config::from_str_name("mode", mode).map_err(to_pyerr)?;
         let d = config.copy()?;
@@ -732,16 +729,14 @@ impl BatchCore {
 
     /// Resets the envs selected by `mask` (all when None) with `options`; `seeds` holds
     /// one seed per env. Returns every env's observation (N, obs_dim).
-    #[pyo3(signature = (seeds=None, mask=None, options=None, extra_options=None))]
+    #[pyo3(signature = (seeds=None, mask=None, options=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seeds: Option<&Bound<'py, PyAny>>,
         mask: Option<&Bound<'py, PyAny>>,
         options: Option<&Bound<'py, PyDict>>,
-        extra_options: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let _ = extra_options;
         let (n, d) = (self.inner.len(), self.inner.obs_dim());
         let o = match options {
             Some(o) => o.copy()?,
@@ -802,30 +797,9 @@ impl BatchCore {
             .map_or(n, |m| m.iter().filter(|x| **x).count());
         let inner = &mut self.inner;
         let obs = detached(py, selected as f64 * RESET_COST, move || {
+            // Seeded envs restart their generator, the others draw their next episode.
             let mut obs = vec![0.0f32; n * d];
-            let sel = |i: usize| mask.as_ref().is_none_or(|m| m[i]);
-            match seeds {
-                None => inner.reset(None, mask.as_deref(), &plan, &mut obs)?,
-                Some(s) => {
-                    // Seeded envs restart their generator, the others draw their next
-                    // episode: two masked resets, the first undone if the second fails.
-                    let seeded: Vec<bool> = (0..n).map(|i| sel(i) && s[i].is_some()).collect();
-                    let drawn: Vec<bool> = (0..n).map(|i| sel(i) && s[i].is_none()).collect();
-                    let filled: Vec<u64> = s.iter().map(|x| x.unwrap_or(0)).collect();
-                    let backup = drawn.iter().any(|x| *x).then(|| inner.clone());
-                    if seeded.iter().any(|x| *x) {
-                        inner.reset(Some(&filled), Some(&seeded), &plan, &mut obs)?;
-                    }
-                    if drawn.iter().any(|x| *x) {
-                        if let Err(e) = inner.reset(None, Some(&drawn), &plan, &mut obs) {
-                            if let Some(b) = backup {
-                                *inner = b;
-                            }
-                            return Err(e);
-                        }
-                    }
-                }
-            }
+            inner.reset(seeds.as_deref(), mask.as_deref(), &plan, &mut obs)?;
             Ok(obs)
         })?;
         self.interrupted = false;
@@ -905,11 +879,12 @@ impl BatchCore {
         let inner = &mut self.inner;
         let r = detached(py, cost, move || {
             let mut obs = vec![0.0f32; d];
-            let mut fo = vec![0.0f32; d];
+            // Final observations are a batch concern: a stack buffer, not returned.
+            let mut fo = [0.0f32; crate::env::observation::MAX_OBS_DIM];
             let mut out = [EnvOut::default()];
-            inner.step(&act, &mut obs, &mut fo, &mut out)?;
+            inner.step(&act, &mut obs, &mut fo[..d], &mut out)?;
             let e = inner.env(0);
-            let x = e.closed_loop().state();
+            let x = e.state();
             let p = e.evaluation().sample.reference.p;
             let row = [out[0].info.t, x[0], x[1], x[2], p[0], p[1], p[2]];
             Ok((obs, out[0].info, row))
@@ -953,14 +928,7 @@ impl BatchCore {
         let cl = e.closed_loop();
         let s = &e.evaluation().sample;
         let d = PyDict::new(py);
-        // After a blow-up inside a period the loop's own state may be non-finite: report the
-        // current sample's (the last one inside the envelope), which always is finite.
-        let state = if cl.state().iter().all(|v| v.is_finite()) {
-            cl.state()
-        } else {
-            s.state
-        };
-        d.set_item("state", PyArray1::from_vec(py, state.to_vec()))?;
+        d.set_item("state", PyArray1::from_vec(py, e.state().to_vec()))?;
         d.set_item("t", cl.t())?;
         d.set_item("k", cl.k())?;
         d.set_item("steps", e.steps())?;

@@ -165,7 +165,7 @@ impl Batch {
     /// changes.
     pub fn reset(
         &mut self,
-        seeds: Option<&[u64]>,
+        seeds: Option<&[Option<u64>]>,
         mask: Option<&[bool]>,
         options: &ResetPlan,
         obs: &mut [f32],
@@ -206,7 +206,7 @@ impl Batch {
                 return Err(CoreError::invalid("reset", i, "(interrupted)"));
             }
             let mut e = self.envs[i].clone();
-            e.reset(&params, seeds.map(|s| s[i]), options, None)?;
+            e.reset(&params, seeds.and_then(|s| s[i]), options, None)?;
             fresh.push((i, e));
         }
         for (i, e) in fresh {
@@ -511,14 +511,19 @@ fn step_one(
             if *needs_reset {
                 env.reset(params, None, &defaults, Some(obs))?;
                 *needs_reset = false;
+                // The row of a reset holds the reset info (t, errors, envelope flag) and
+                // zero reward terms, as Gymnasium's next-step autoreset reports it.
+                let (t, errors, diverged) = env.first_sample();
                 *out = EnvOut {
                     info: StepInfo {
-                        t: env.closed_loop().t(),
+                        t,
+                        errors,
+                        diverged,
                         ..StepInfo::default()
                     },
                     was_reset: true,
                     ended: false,
-                    reset_info: env.first_sample(),
+                    reset_info: (t, errors, diverged),
                 };
                 return Ok(());
             }

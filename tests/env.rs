@@ -872,10 +872,18 @@ fn batch_errors_change_nothing() {
         ..none()
     };
     assert_invalid(
-        b.reset(Some(&[1, 2, 3, 4]), None, &bad, &mut obs),
+        b.reset(
+            Some(&[Some(1), Some(2), Some(3), Some(4)]),
+            None,
+            &bad,
+            &mut obs,
+        ),
         "initial_state",
     );
-    assert_invalid(b.reset(Some(&[1, 2, 3]), None, &none(), &mut obs), "seed");
+    assert_invalid(
+        b.reset(Some(&[Some(1), Some(2), Some(3)]), None, &none(), &mut obs),
+        "seed",
+    );
     assert!(b.reset(None, Some(&[true; 5]), &none(), &mut obs).is_err());
     assert!(b.reset(None, None, &none(), &mut obs[..27]).is_err());
     // Non-finite actions and wrong buffer lengths.
@@ -902,8 +910,13 @@ fn batch_errors_change_nothing() {
     // A masked reset resets only the selected envs and reports every env's observation.
     let states: Vec<_> = (0..n).map(|i| b.env(i).closed_loop().state()).collect();
     let mask = [false, true, false, true];
-    b.reset(Some(&[0, 100, 0, 300]), Some(&mask), &none(), &mut obs)
-        .unwrap();
+    b.reset(
+        Some(&[Some(0), Some(100), Some(0), Some(300)]),
+        Some(&mask),
+        &none(),
+        &mut obs,
+    )
+    .unwrap();
     for i in 0..n {
         let e = b.env(i);
         if mask[i] {
@@ -1303,4 +1316,44 @@ fn saturated_samples_are_counted_per_control_sample() {
         json!({"scenario": "paper-line", "tau_limits": [1e6, 1e6, 1e6]}),
     );
     assert_eq!(step_n(&loose, 3), 0);
+}
+
+#[test]
+fn max_obs_dim_is_the_largest_mode() {
+    use uuv_gym::env::observation::{obs_dim, MAX_OBS_DIM};
+    let dims = [ActionMode::Residual, ActionMode::Gains, ActionMode::Direct].map(obs_dim);
+    assert_eq!(MAX_OBS_DIM, *dims.iter().max().unwrap());
+}
+
+#[test]
+fn reset_takes_a_seed_or_none_per_env() {
+    // Seeded envs restart their generator; `None` draws the env's next episode.
+    let p = short_random(ActionMode::Residual);
+    let (mut a, mut b) = (
+        Batch::new(p, 2, 7, Autoreset::NextStep, 1).unwrap(),
+        Batch::new(p, 2, 7, Autoreset::NextStep, 1).unwrap(),
+    );
+    let d = a.obs_dim();
+    let (mut oa, mut ob) = (vec![0.0f32; 2 * d], vec![0.0f32; 2 * d]);
+    a.reset(Some(&[Some(3), None]), None, &none(), &mut oa)
+        .unwrap();
+    b.reset(
+        Some(&[Some(3), Some(3)]),
+        Some(&[true, false]),
+        &none(),
+        &mut ob,
+    )
+    .unwrap();
+    b.reset(None, Some(&[false, true]), &none(), &mut ob)
+        .unwrap();
+    assert_eq!(bits32(&oa), bits32(&ob));
+}
+
+#[test]
+fn scheduled_gains_are_the_first_nine_gain_names() {
+    // The gains mode scales `Gains::as_array()[..9]` by position.
+    assert_eq!(
+        uuv_gym::env::args::SCHEDULED_GAINS[..],
+        uuv_gym::params::GAIN_NAMES[..9]
+    );
 }

@@ -133,8 +133,7 @@ class BatchCore:
     (validated in the core, front-end names ``render_mode``, ``num_envs``,
     ``num_threads``, ``autoreset_mode`` included: unknown names raise ``ValueError``
     listing the allowed ones); ``num_envs``, ``num_threads`` and ``same_step`` override
-    the config's; ``extra_args`` is ignored (compatibility); env i is seeded
-    ``seed + i``.
+    the config's; env i is seeded ``seed + i``.
     """
 
     def __new__(
@@ -145,7 +144,6 @@ class BatchCore:
         seed: int,
         num_threads: int | None = None,
         same_step: bool | None = None,
-        extra_args: Any = None,
     ) -> BatchCore: ...
     @property
     def num_envs(self) -> int: ...
@@ -170,7 +168,6 @@ class BatchCore:
         seeds: Sequence[int | None] | None = None,
         mask: Any = None,
         options: dict[str, Any] | None = None,
-        extra_options: Any = None,
     ) -> NDArray[np.float32]:
         """Resets the envs selected by ``mask`` (or ``options["reset_mask"]``; all when
         None): env i restarts from ``seeds[i]`` when given, else draws its next episode.

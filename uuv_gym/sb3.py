@@ -48,7 +48,6 @@ __all__ = ["TrackVecEnv", "make_vec_env"]
 #: Methods :meth:`TrackVecEnv.env_method` supports.
 ENV_METHODS: tuple[str, ...] = ("env_state", "get_wrapper_attr", "render")
 
-_SEED_LIMIT = 2**64
 
 # obs (N, obs_dim) float32, rewards (N,) float32, dones (N,) bool, an info dict per env.
 _StepReturn = tuple[

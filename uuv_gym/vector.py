@@ -399,7 +399,7 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             infos = self._same_step_infos(core, ci)
         else:
-            infos = self._next_step_infos(core, ci)
+            infos = self._next_step_infos(ci)
         return obs, rewards, terminated, truncated, infos
 
     def render(self) -> None:
@@ -436,28 +436,15 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
             raise RuntimeError(f"{type(self).__name__} is closed")
         return self._core
 
-    def _next_step_infos(
-        self, core: _core.BatchCore, ci: dict[str, NDArray[Any]]
-    ) -> dict[str, Any]:
+    def _next_step_infos(self, ci: dict[str, NDArray[Any]]) -> dict[str, Any]:
         n = self.num_envs
-        was_reset = ci["was_reset"]
-        ended = ci["ended"]
-        stepped = ~was_reset
-        reset_rows = np.flatnonzero(was_reset)
-        vals = reset_info_rows(core, reset_rows.tolist(), ci) if reset_rows.size else None
+        stepped = ~ci["was_reset"]
+        # The core fills a reset row with its reset info and zeros elsewhere.
         infos: dict[str, Any] = {}
         for k in STEP_INFO_KEYS:
-            arr = ci[k]
-            if k in RESET_INFO_KEYS:
-                if vals is not None:
-                    arr[reset_rows] = vals[k]
-                mask = np.ones(n, dtype=np.bool_)
-            else:
-                if vals is not None:
-                    arr[reset_rows] = 0
-                mask = stepped.copy()
+            mask = np.ones(n, dtype=np.bool_) if k in RESET_INFO_KEYS else stepped.copy()
             if mask.any():
-                infos[k] = arr
+                infos[k] = ci[k]
                 infos[f"_{k}"] = mask
         if stepped.any():
             infos["metrics"] = _metrics_info(ci["metrics"], stepped)

@@ -31,7 +31,7 @@ impl ActionMode {
     }
 
     /// Action dimension.
-    pub fn act_dim(&self) -> usize {
+    pub const fn act_dim(&self) -> usize {
         match self {
             ActionMode::Gains => 9,
             _ => 3,

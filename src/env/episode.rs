@@ -61,12 +61,6 @@ pub struct Env {
     saturated: u64,
 }
 
-/// Guidance, controller and observer gain `j` in the order of `GAIN_NAMES`.
-#[inline]
-fn gain(g: &Gains, j: usize) -> f64 {
-    g.get(SCHEDULED_GAINS[j]).unwrap_or(0.0)
-}
-
 /// Whether everything an evaluation hands on (errors, baseline input, estimate) is
 /// finite.
 #[inline]
@@ -243,6 +237,17 @@ impl Env {
         &self.ev
     }
 
+    /// The plant state to report: the loop's, or after a blow-up inside a period (when
+    /// that is non-finite) the current sample's, the last one inside the envelope.
+    pub fn state(&self) -> [f64; 8] {
+        let s = self.cl.state();
+        if s.iter().all(|v| v.is_finite()) {
+            s
+        } else {
+            self.ev.sample.state
+        }
+    }
+
     /// The invariants of a loaded state: finite generator-independent values, the
     /// control period of `p`, counters in range. A diverged episode may hold a
     /// non-finite plant state; it is reset before it is stepped again.
@@ -276,13 +281,13 @@ impl Env {
                 a[2] * p.tau_max[2],
             ])),
             ActionMode::Gains => {
-                let mut g = p.base.gains;
-                for (j, name) in SCHEDULED_GAINS.iter().enumerate() {
-                    // Finite and >= 0 inside the validated gain and gain_range ranges.
-                    let ok = g.set(name, gain(&p.base.gains, j) * p.gain_range.powf(a[j]));
-                    debug_assert!(ok.is_ok());
+                // The scheduled gains are the first nine of GAIN_NAMES (tested); finite and
+                // >= 0 inside the validated gain and gain_range ranges.
+                let mut g = p.base.gains.as_array();
+                for (gj, aj) in g.iter_mut().zip(&a[..SCHEDULED_GAINS.len()]) {
+                    *gj *= p.gain_range.powf(*aj);
                 }
-                self.cl.set_control_gains(&g);
+                self.cl.set_control_gains(&Gains::from_array(g));
                 reevaluate = true;
                 Input::Residual(Tau::ZERO)
             }
@@ -337,17 +342,9 @@ impl Env {
         } else {
             self.diverged = true;
         }
-        let mut metrics = self.cl.metrics();
-        if !metrics
-            .iae
-            .iter()
-            .chain(&metrics.isv)
-            .all(|x| x.is_finite())
-        {
-            self.diverged = true;
-            metrics.iae = metrics.iae.map(|x| x.min(f64::MAX));
-            metrics.isv = metrics.isv.map(|x| x.min(f64::MAX));
-        }
+        // The closed loop ends a run before a metric could overflow (ClosedLoop::apply).
+        let metrics = self.cl.metrics();
+        debug_assert!(metrics.is_finite());
         let (terms, finite) = acc.terms(&p.reward, p.mode, &a, self.diverged || out_of_bounds);
         self.diverged |= !finite;
         let terminated = self.diverged || out_of_bounds;

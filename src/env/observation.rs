@@ -169,14 +169,17 @@ pub fn put(r: &Row, x: f64) -> f32 {
 
 /// Observation dimension of `mode`: the shared entries, the baseline's tau (not in direct
 /// mode) and the previous action.
-pub fn obs_dim(mode: ActionMode) -> usize {
+pub const fn obs_dim(mode: ActionMode) -> usize {
     OBS_BASE + has_tau_base(mode) as usize * TAU_BASE.len() + mode.act_dim()
 }
 
+/// The largest observation dimension of any mode (the gains mode's), for stack buffers.
+pub const MAX_OBS_DIM: usize = obs_dim(ActionMode::Gains);
+
 /// Whether the baseline's tau is observed.
 #[inline]
-pub fn has_tau_base(mode: ActionMode) -> bool {
-    mode != ActionMode::Direct
+pub const fn has_tau_base(mode: ActionMode) -> bool {
+    !matches!(mode, ActionMode::Direct)
 }
 
 /// One entry of the exported layout.
