@@ -41,7 +41,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from uuv_gym.commands.report import UserError, atomic_write
+from uuv_gym.commands.report import UserError, atomic_write, progress_bar
 
 __all__ = [
     "SOAK_IDS",
@@ -328,15 +328,7 @@ def soak(
     modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
     parts = len(ids) * len(modes)
     calls = max(1, -(-int(steps) // (parts * num_envs)))
-    bar: Any = None
-    if progress is not None:
-        try:
-            from tqdm import tqdm
-        except ImportError:
-            pass
-        else:
-            bar = tqdm(total=calls * parts * num_envs, file=progress, unit=" steps",
-                       unit_scale=True, mininterval=0.2, dynamic_ncols=True)
+    bar: Any = progress_bar(calls * parts * num_envs, progress, " steps")
     rss_start = _rss_bytes()
     runs: list[dict[str, Any]] = []
     try:

@@ -26,12 +26,13 @@ import tempfile
 import threading
 from pathlib import Path
 from types import FrameType, TracebackType
-from typing import Any, Iterable, Iterator, Optional, Sequence, Union
+from typing import Any, Iterable, Iterator, Optional, Sequence, TextIO, Union
 
 __all__ = [
     "OutputDir",
     "UserError",
     "atomic_write",
+    "progress_bar",
     "csv_text",
     "deferred_sigint",
     "finite_or_none",
@@ -395,3 +396,31 @@ class OutputDir:
         if self._open:
             self._open = False
             shutil.rmtree(self.stage, ignore_errors=True)
+
+
+def progress_bar(total: int, stream: Optional[TextIO], unit: str) -> Any:
+    """A tqdm bar over ``total`` ``unit`` on ``stream``.
+
+    Parameters
+    ----------
+    total : int
+        Expected count.
+    stream : file or None
+        Where the bar is drawn; ``None`` gives no bar.
+    unit : str
+        Unit label, e.g. ``" decisions"``.
+
+    Returns
+    -------
+    tqdm or None
+        ``None`` without a stream or without tqdm (a dependency of the package; an
+        installation without it runs with the commands' timing lines only).
+    """
+    if stream is None:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=total, file=stream, unit=unit, unit_scale=True, mininterval=0.1,
+                dynamic_ncols=True, leave=True)

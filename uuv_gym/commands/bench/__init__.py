@@ -222,6 +222,7 @@ from uuv_gym.commands.bench.suites import (
     scenario_defaults,
     suite_from_dict,
 )
+from uuv_gym.commands.limits import LIMITS
 from uuv_gym.commands.report import OutputDir, UserError, one_line
 from uuv_gym.simulate import CONTROLLERS
 
@@ -240,7 +241,6 @@ __all__ = [
     "EpisodeResults",
     "FORMAT",
     "Group",
-    "MAX_THREADS",
     "PAPER_DURATION",
     "PAPER_KEYS",
     "SCENARIO_DEFAULTS",
@@ -271,9 +271,6 @@ __all__ = [
     "write_outputs",
     "zero_spec",
 ]
-
-#: Largest ``--threads``.
-MAX_THREADS = 256
 
 
 # -- command line ------------------------------------------------------------------------
@@ -415,10 +412,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--suite is required (or --list)")
     t0 = time.perf_counter()
     policies = list(args.policy or [])
-    if args.threads is not None and not 1 <= args.threads <= MAX_THREADS:
+    max_threads = LIMITS["max_threads"]
+    if args.threads is not None and not 1 <= args.threads <= max_threads:
         raise UserError(
             f"invalid --threads: got {args.threads}; allowed: an integer from 1 to "
-            f"{MAX_THREADS}"
+            f"{max_threads}"
         )
     try:
         suite = load_suite(args.suite).with_overrides(args.episodes, args.seed)

@@ -25,7 +25,7 @@ from uuv_gym.commands.bench.suites import (
     ZERO_DECISION_PERIOD,
     Group,
     Suite,
-    decisions_per_episode,
+    core_config,
     format_value,
     plain,
 )
@@ -131,10 +131,7 @@ def build_report(
                     if ref is None
                     else percent_change(s["metrics"][k]["mean"], ref["metrics"][k]["mean"])
                 )
-            cfg = dict(sp.config)
-            cfg.update(g.env)
-            dp = float(cfg.get("decision_period", 1.0))
-            cfg["max_episode_steps"] = decisions_per_episode(g.duration, dp)
+            cfg = core_config(g, sp.config)
             runs.append(
                 {
                     "controller": sp.label,

@@ -16,16 +16,17 @@ from numpy.typing import NDArray
 from uuv_gym import _core
 from uuv_gym.commands.bench.suites import (
     CLASSICAL_DECISION_PERIOD,
-    PAPER_DURATION,
     SCENARIO_KEYS,
     SUCCESS_MAX_CROSS_TRACK,
     SUCCESS_MAX_DEPTH_ERROR,
     ZERO_DECISION_PERIOD,
     Group,
     Suite,
+    core_config,
     decisions_per_episode,
 )
 from uuv_gym.commands.limits import LIMITS, MAX_BENCH_CHUNK
+from uuv_gym.commands.report import progress_bar
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -234,14 +235,11 @@ def run_group(
     """
     n = group.episodes
     threads = max(1, int(num_threads or os.cpu_count() or 1))
-    dp = float(spec.config.get("decision_period", 1.0))
     try:
-        steps = decisions_per_episode(group.duration, dp)
+        cfg = core_config(group, spec.config)
     except ValueError as exc:
         raise ValueError(f"group {group.name!r}, controller {spec.label!r}: {exc}") from None
-    cfg = dict(spec.config)
-    cfg.update(group.env)
-    cfg["max_episode_steps"] = steps
+    steps = int(cfg["max_episode_steps"])
     size = chunk_size(chunk)
     metrics = np.zeros((n, len(METRIC_KEYS)))
     diverged = np.zeros(n, dtype=np.bool_)
@@ -298,8 +296,6 @@ def _run_chunk(
     """Steps one batch until every env's first episode ended, filling the given views
     (rows of the group's arrays); returns the number of core calls."""
     n = core.num_envs
-    if group.paper:
-        steps = decisions_per_episode(PAPER_DURATION, core.decision_period)
     policy = spec.policy
     if policy is not None and (policy.obs_dim, policy.act_dim) != (core.obs_dim, core.act_dim):
         raise ValueError(
@@ -342,21 +338,6 @@ def _run_chunk(
     return calls
 
 
-def _progress_bar(total: int, stream: Optional[TextIO]) -> Any:
-    """A tqdm bar over ``total`` decisions on ``stream``; ``None`` without a stream or
-    without tqdm (a dependency of the package; an installation without it runs with the
-    timing lines only)."""
-    if stream is None:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return None
-
-    return tqdm(total=total, file=stream, unit=" decisions", unit_scale=True,
-                mininterval=0.1, dynamic_ncols=True, leave=True)
-
-
 def run_suite(
     suite: Suite,
     specs: Sequence[ControllerSpec],
@@ -394,7 +375,7 @@ def run_suite(
                 ) * chunks_of(g.episodes)
             except ValueError as exc:
                 raise ValueError(f"group {g.name!r}, controller {s.label!r}: {exc}") from None
-    bar = _progress_bar(total, progress)
+    bar = progress_bar(total, progress, " decisions")
     out: list[list[EpisodeResults]] = []
     t_all = time.perf_counter()
     try:

@@ -292,12 +292,15 @@ class Suite:
         }
 
 
-def core_config(group: Group, decision_period: float) -> dict[str, Any]:
-    """The env arguments of a group with ``decision_period`` and ``max_episode_steps``."""
-    steps = decisions_per_episode(group.duration, decision_period)
-    cfg = dict(group.env)
-    cfg["decision_period"] = decision_period
-    cfg["max_episode_steps"] = steps
+def core_config(group: Group, controller_config: Mapping[str, Any]) -> dict[str, Any]:
+    """The env arguments of a group run by a controller: the controller's (baseline,
+    decision period, ...), the group's scenario keys and ``max_episode_steps`` for the
+    group's duration. Raises ``ValueError`` when the duration is not a whole number of
+    the controller's decisions."""
+    cfg = dict(controller_config)
+    cfg.update(group.env)
+    dp = float(cfg.get("decision_period", 1.0))
+    cfg["max_episode_steps"] = decisions_per_episode(group.duration, dp)
     return cfg
 
 
