@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 
 import uuv_gym
-from uuv_gym import plots
+from uuv_gym.commands import plots
 from uuv_gym.commands import cli, reproduce, sweep
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, SCENARIOS
 

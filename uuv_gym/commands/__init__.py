@@ -16,6 +16,10 @@ Modules
     :class:`~uuv_gym.commands.report.UserError`.
 :mod:`uuv_gym.commands.limits`
     The resource caps every command checks before allocating, and the paper duration.
+:mod:`uuv_gym.commands.plots`
+    The paper-style figures of ``reproduce`` and ``sweep`` (matplotlib).
+:mod:`uuv_gym.commands.ray_engine`
+    Ray as the distributed engine of ``bench --ray`` and ``experiment``.
 
 Importing this package imports nothing else: the command line loads only the module of
 the subcommand it runs.

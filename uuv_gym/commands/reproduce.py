@@ -6,7 +6,7 @@ Runs both cases (``paper-line``, ``paper-curve``) with the three controllers (``
 * ``results.md``, ``results.csv``, ``results.json``: our IAE/ISV beside the paper's
   Tables 1 and 2 (SPEC Section 10), and the paper-style percent change of OPSMC+DO
   against SMC+DO, ``(opsmc - smcdo) / smcdo * 100``, for ours and for the paper's;
-* ``<case>_<figure>.png``: the paper-style figures of :mod:`uuv_gym.plots`.
+* ``<case>_<figure>.png``: the paper-style figures of :mod:`uuv_gym.commands.plots`.
 
 A run that leaves the validity envelope (SPEC Section 2) is reported as
 "diverged at t = ... s" instead of numbers; its metrics over the samples before
@@ -419,7 +419,7 @@ def _stage_outputs(report: Mapping[str, Any], out: OutputDir) -> None:
 def _write_figures(records: Sequence[RunRecord], out: OutputDir, dpi: int,
                    progress: TextIO) -> list[Path]:
     """Stage the paper-style figures of every case in ``out``."""
-    from uuv_gym import plots  # lazy: matplotlib is optional
+    from uuv_gym.commands import plots  # lazy: matplotlib is optional
 
     written: list[Path] = []
     for case in dict.fromkeys(r.case for r in records):

@@ -374,7 +374,7 @@ def format_csv(result: Mapping[str, Any]) -> str:
 
 
 def _write_heatmaps(result: Mapping[str, Any], out: OutputDir) -> list[Path]:
-    from uuv_gym import plots  # lazy: matplotlib is optional
+    from uuv_gym.commands import plots  # lazy: matplotlib is optional
 
     cfg = result["configuration"]
     w2s, w3s = list(cfg["w2_over_w1"]), list(cfg["w3_over_w1"])

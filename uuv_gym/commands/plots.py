@@ -15,7 +15,7 @@ divergence time with a dotted vertical line.
 Examples
 --------
 >>> import uuv_gym
->>> from uuv_gym import plots
+>>> from uuv_gym.commands import plots
 >>> runs = {c: uuv_gym.simulate("paper-line", c, t_final=50.0) for c in uuv_gym.CONTROLLERS}
 >>> fig = plots.plot_errors(runs)
 >>> fig.savefig("errors.png")  # doctest: +SKIP
