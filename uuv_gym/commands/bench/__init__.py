@@ -169,11 +169,12 @@ controller whose episodes end early (``smc``) costs as much as one whose do not.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Optional, Sequence
 
 from uuv_gym.commands.bench.report import (
     CSV_COLUMNS,
@@ -187,12 +188,17 @@ from uuv_gym.commands.bench.report import (
     write_outputs,
 )
 from uuv_gym.commands.bench.running import (
+    RAY_TASKS_PER_WORKER,
     ControllerSpec,
     EpisodeResults,
+    check_runs,
     chunk_size,
     chunks_of,
     classical_spec,
+    concat_results,
     policy_spec,
+    ray_chunks,
+    run_chunk,
     run_group,
     run_suite,
     zero_spec,
@@ -223,11 +229,16 @@ from uuv_gym.commands.bench.suites import (
     suite_from_dict,
 )
 from uuv_gym.commands.limits import LIMITS
+from uuv_gym.commands.ray_engine import import_ray, ray_session
 from uuv_gym.commands.report import OutputDir, UserError, one_line
 from uuv_gym.simulate import CONTROLLERS
 
 if TYPE_CHECKING:  # pragma: no cover
     from uuv_gym.policy import Policy
+
+#: Largest ``--workers`` (the local Ray instance's CPUs; as :mod:`~uuv_gym.commands.
+#: ray_engine` allows).
+MAX_WORKERS = 4096
 
 __all__ = [
     "BOOTSTRAP_RESAMPLES",
@@ -241,8 +252,10 @@ __all__ = [
     "EpisodeResults",
     "FORMAT",
     "Group",
+    "MAX_WORKERS",
     "PAPER_DURATION",
     "PAPER_KEYS",
+    "RAY_TASKS_PER_WORKER",
     "SCENARIO_DEFAULTS",
     "SCENARIO_KEYS",
     "SUCCESS_MAX_CROSS_TRACK",
@@ -253,15 +266,20 @@ __all__ = [
     "bootstrap_summary",
     "build_report",
     "build_specs",
+    "check_runs",
     "chunk_size",
     "chunks_of",
     "classical_spec",
+    "concat_results",
     "describe_suites",
     "format_csv",
     "format_markdown",
     "load_suite",
     "policy_spec",
+    "ray_address",
+    "ray_chunks",
     "run",
+    "run_chunk",
     "run_group",
     "run_suite",
     "scenario_defaults",
@@ -314,6 +332,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         help="threads per Rust batch (default: all cores; results do not depend on it)",
+    )
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS",
+        help="run the groups x controllers x episode chunks as Ray tasks: alone, on a "
+        "local Ray instance; 'auto' or HOST:PORT joins a running cluster (results do "
+        "not depend on it)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="with --ray and no ADDRESS: CPUs of the local Ray instance, one task each "
+        "(default: all cores)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the box plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -389,6 +424,61 @@ def build_specs(controllers: Sequence[str], policies: Sequence[str]) -> list[Con
     return specs
 
 
+_HOST_PORT = re.compile(r"^(?:[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]):(\d{1,5})$")
+
+
+def ray_address(text: Optional[str]) -> Optional[str]:
+    """The cluster address of ``--ray [ADDRESS]``: ``None`` for a local instance (the
+    option alone), ``"auto"`` or ``"HOST:PORT"``.
+
+    Raises
+    ------
+    UserError
+        For anything else.
+    """
+    if text is None or text == "":
+        return None
+    m = _HOST_PORT.match(text)
+    if text == "auto" or (m is not None and 1 <= int(m.group(1)) <= 65535):
+        return text
+    raise UserError(
+        f"invalid --ray: got {text!r}; allowed: no value (start a local Ray instance), "
+        "'auto' or HOST:PORT of a running Ray cluster (port 1-65535)"
+    )
+
+
+def _check_ray_options(args: argparse.Namespace) -> Optional[str]:
+    """Checks ``--ray``, ``--workers`` and ``--threads`` together; returns the address."""
+    ray_opt = getattr(args, "ray", None)
+    workers = getattr(args, "workers", None)
+    if ray_opt is None:
+        if workers is not None:
+            raise UserError(
+                f"invalid --workers: got {workers}; it sizes the local Ray instance and "
+                "needs --ray (without an ADDRESS)"
+            )
+        return None
+    address = ray_address(ray_opt)
+    if workers is not None:
+        if address is not None:
+            raise UserError(
+                f"invalid --workers: got {workers}; allowed only with a local Ray "
+                f"instance (--ray without an ADDRESS); the cluster at {address!r} has "
+                "its own size"
+            )
+        if isinstance(workers, bool) or not 1 <= workers <= MAX_WORKERS:
+            raise UserError(
+                f"invalid --workers: got {workers}; allowed: an integer from 1 to "
+                f"{MAX_WORKERS}"
+            )
+    if args.threads is not None:
+        raise UserError(
+            f"invalid --threads: got {args.threads}; with --ray every task steps its "
+            "batch on 1 thread (--workers sets how many run at once)"
+        )
+    return address
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``uuv-gym bench``.
 
@@ -418,6 +508,10 @@ def run(args: argparse.Namespace) -> int:
             f"invalid --threads: got {args.threads}; allowed: an integer from 1 to "
             f"{max_threads}"
         )
+    use_ray = getattr(args, "ray", None) is not None
+    address = _check_ray_options(args)
+    if use_ray:
+        import_ray()  # says how to install Ray before anything is loaded
     try:
         suite = load_suite(args.suite).with_overrides(args.episodes, args.seed)
         controllers = _parse_controllers(args.controllers)
@@ -436,15 +530,33 @@ def run(args: argparse.Namespace) -> int:
                   "(install the 'plot' extra)", file=sys.stderr)
             plots = False
     with OutputDir(out_dir) as out:  # fails before the run if --out cannot be written
+        progress = None if args.no_progress else sys.stderr
         try:
-            results = run_suite(
-                suite,
-                specs,
-                num_threads=args.threads,
-                progress=None if args.no_progress else sys.stderr,
-                timings=sys.stderr,
-            )
+            if use_ray:
+                # Checked here, before Ray starts (a bad run costs no start-up).
+                check_runs(suite, specs)
+                with ray_session(address, args.workers, threads=1) as session:
+                    where = (
+                        "a local instance" if address is None
+                        else f"the cluster at {address}"
+                    )
+                    print(
+                        f"bench: Ray: {where} with {session.cpus} CPUs, started in "
+                        f"{session.startup_seconds:.2f} s (not counted in the stepping "
+                        "time)",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+                    results = run_suite(suite, specs, progress=progress,
+                                        timings=sys.stderr, session=session)
+            else:
+                results = run_suite(
+                    suite, specs, num_threads=args.threads, progress=progress,
+                    timings=sys.stderr,
+                )
         except ValueError as exc:
+            raise UserError(one_line(exc)) from None
+        except RuntimeError as exc:  # a Ray task that failed, or a run that did not end
             raise UserError(one_line(exc)) from None
         record = {
             "suite": args.suite,

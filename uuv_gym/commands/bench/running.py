@@ -6,7 +6,7 @@ from __future__ import annotations
 import hashlib
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence, TextIO
 
@@ -30,6 +30,7 @@ from uuv_gym.commands.report import progress_bar
 from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS
 
 if TYPE_CHECKING:  # pragma: no cover
+    from uuv_gym.commands.ray_engine import RaySession
     from uuv_gym.policy import Policy
 
 __all__ = [
@@ -39,6 +40,13 @@ __all__ = [
     "chunks_of",
     "classical_spec",
     "policy_spec",
+    "check_runs",
+    "concat_results",
+    "episode_chunks",
+    "ray_chunks",
+    "ray_task",
+    "ray_warm_up",
+    "run_chunk",
     "run_group",
     "run_suite",
     "zero_spec",
@@ -197,6 +205,96 @@ class EpisodeResults:
 ProgressFn = Callable[[int], None]
 
 
+def run_chunk(
+    group: Group,
+    spec: ControllerSpec,
+    start: int,
+    stop: int,
+    num_threads: Optional[int] = None,
+    progress: Optional[ProgressFn] = None,
+) -> EpisodeResults:
+    """Runs episodes ``start`` to ``stop - 1`` of a group with one controller as one Rust
+    batch (episode i is env ``i - start`` of the batch seeded ``seed + start``, so the
+    numbers do not depend on how a group is split). The one stepping loop of the bench:
+    :func:`run_group` and the Ray tasks of :func:`run_suite` both call it.
+
+    Parameters
+    ----------
+    group : Group
+        The episodes.
+    spec : ControllerSpec
+        The controller (a policy row holds its loaded policy).
+    start, stop : int
+        The episodes, ``0 <= start < stop <= group.episodes``.
+    num_threads : int, optional
+        Threads of the batch (default ``os.cpu_count()``; results do not depend on it).
+    progress : callable, optional
+        Called with the number of decisions stepped since the last call (the episode's
+        decisions in all).
+
+    Returns
+    -------
+    EpisodeResults
+        The first episode of every env (autoreset episodes after it are ignored);
+        ``decisions`` is the number of core calls of the batch.
+
+    Raises
+    ------
+    ValueError
+        When the episode range or the configuration is invalid, the duration is not a
+        whole number of the controller's decisions, or the policy does not fit the env's
+        spaces.
+    """
+    if not 0 <= start < stop <= group.episodes:
+        raise ValueError(
+            f"group {group.name!r}: invalid episode range [{start}, {stop}); allowed: "
+            f"0 <= start < stop <= {group.episodes}"
+        )
+    threads = max(1, int(num_threads or os.cpu_count() or 1))
+    try:
+        cfg = core_config(group, spec.config)
+    except ValueError as exc:
+        raise ValueError(f"group {group.name!r}, controller {spec.label!r}: {exc}") from None
+    n = stop - start
+    r = EpisodeResults(
+        np.zeros((n, len(METRIC_KEYS))),
+        np.zeros(n, dtype=np.bool_),
+        np.zeros(n, dtype=np.bool_),
+        np.zeros(n),
+        np.zeros((n, 3)),
+        np.zeros(n, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
+        0,
+    )
+    core = _core.BatchCore(spec.mode, n, cfg, group.seed + start, num_threads=threads)
+    r.decisions = _run_chunk(
+        core, group, spec, int(cfg["max_episode_steps"]), progress,
+        r.metrics, r.diverged, r.out_of_bounds, r.t_end, r.final_errors, r.saturated,
+        r.samples,
+    )
+    return r
+
+
+def concat_results(parts: Sequence[EpisodeResults]) -> EpisodeResults:
+    """The results of consecutive episode chunks of one (group, controller), in order;
+    ``decisions`` is the largest batch's (the longest first episode decides a batch's
+    calls, so it does not depend on the chunking either)."""
+    if not parts:
+        raise ValueError("no episode chunks to assemble")
+    if len(parts) == 1:
+        return parts[0]
+    return EpisodeResults(
+        np.concatenate([p.metrics for p in parts]),
+        np.concatenate([p.diverged for p in parts]),
+        np.concatenate([p.out_of_bounds for p in parts]),
+        np.concatenate([p.t_end for p in parts]),
+        np.concatenate([p.final_errors for p in parts]),
+        np.concatenate([p.saturated for p in parts]),
+        np.concatenate([p.samples for p in parts]),
+        max(p.decisions for p in parts),
+    )
+
+
 def run_group(
     group: Group,
     spec: ControllerSpec,
@@ -205,8 +303,7 @@ def run_group(
     chunk: Optional[int] = None,
 ) -> EpisodeResults:
     """Runs every episode of a group with one controller, in Rust batches of at most
-    ``chunk`` envs (episode i is env ``i - start`` of the batch seeded ``seed + start``,
-    so the results do not depend on the chunking).
+    ``chunk`` envs (:func:`run_chunk`; the results do not depend on the chunking).
 
     Parameters
     ----------
@@ -233,37 +330,17 @@ def run_group(
         When the configuration is invalid, the duration is not a whole number of the
         controller's decisions, or the policy does not fit the env's spaces.
     """
-    n = group.episodes
-    threads = max(1, int(num_threads or os.cpu_count() or 1))
-    try:
-        cfg = core_config(group, spec.config)
-    except ValueError as exc:
-        raise ValueError(f"group {group.name!r}, controller {spec.label!r}: {exc}") from None
-    steps = int(cfg["max_episode_steps"])
-    size = chunk_size(chunk)
-    metrics = np.zeros((n, len(METRIC_KEYS)))
-    diverged = np.zeros(n, dtype=np.bool_)
-    oob = np.zeros(n, dtype=np.bool_)
-    t_end = np.zeros(n)
-    final = np.zeros((n, 3))
-    saturated = np.zeros(n, dtype=np.int64)
-    samples = np.zeros(n, dtype=np.int64)
-    calls = 0
-    for start in range(0, n, size):
-        stop = min(n, start + size)
-        core = _core.BatchCore(spec.mode, stop - start, cfg, group.seed + start,
-                               num_threads=threads)
-        chunk_calls = _run_chunk(
-            core, group, spec, steps, progress,
-            metrics[start:stop], diverged[start:stop], oob[start:stop],
-            t_end[start:stop], final[start:stop], saturated[start:stop],
-            samples[start:stop],
-        )
-        del core
-        calls = max(calls, chunk_calls)
-    return EpisodeResults(
-        metrics, diverged, oob, t_end, final, saturated, samples, calls
+    return concat_results(
+        [
+            run_chunk(group, spec, start, stop, num_threads, progress)
+            for start, stop in episode_chunks(group.episodes, chunk_size(chunk))
+        ]
     )
+
+
+def episode_chunks(episodes: int, size: int) -> list[tuple[int, int]]:
+    """``(start, stop)`` of consecutive chunks of at most ``size`` episodes."""
+    return [(a, min(episodes, a + size)) for a in range(0, episodes, max(1, int(size)))]
 
 
 def chunk_size(chunk: Optional[int] = None) -> int:
@@ -338,14 +415,50 @@ def _run_chunk(
     return calls
 
 
+def check_runs(suite: Suite, specs: Sequence[ControllerSpec]) -> int:
+    """Checks every (group, controller) of a suite before anything runs: a whole number
+    of decisions per episode, an env configuration the core accepts (one env is built)
+    and a policy that fits the env's spaces.
+
+    Returns
+    -------
+    int
+        Decisions of the whole suite in :func:`run_group`'s batches (for the progress
+        bar).
+
+    Raises
+    ------
+    ValueError
+        Naming the group and the controller.
+    """
+    total = 0
+    for g in suite.groups:
+        for s in specs:
+            where = f"group {g.name!r}, controller {s.label!r}"
+            try:
+                cfg = core_config(g, s.config)
+                core = _core.BatchCore(s.mode, 1, cfg, g.seed, num_threads=1)
+            except ValueError as exc:
+                raise ValueError(f"{where}: {exc}") from None
+            p = s.policy
+            if p is not None and (p.obs_dim, p.act_dim) != (core.obs_dim, core.act_dim):
+                raise ValueError(
+                    f"{where}: the policy has observation/action sizes ({p.obs_dim}, "
+                    f"{p.act_dim}); the {s.mode} env has ({core.obs_dim}, {core.act_dim})"
+                )
+            total += int(cfg["max_episode_steps"]) * chunks_of(g.episodes)
+    return total
+
+
 def run_suite(
     suite: Suite,
     specs: Sequence[ControllerSpec],
     num_threads: Optional[int] = None,
     progress: Optional[TextIO] = None,
     timings: Optional[TextIO] = None,
+    session: Optional["RaySession"] = None,
 ) -> list[list[EpisodeResults]]:
-    """Runs every (group, controller) of a suite.
+    """Runs every (group, controller) of a suite, here or as Ray tasks.
 
     Parameters
     ----------
@@ -354,27 +467,32 @@ def run_suite(
     specs : sequence of ControllerSpec
         The rows.
     num_threads : int, optional
-        Threads per batch.
+        Threads per batch (without ``session``; each Ray task steps its batch on
+        ``session.threads`` threads).
     progress : text stream, optional
         Where to draw the progress bar.
     timings : text stream, optional
-        Where to print the wall time of every batch.
+        Where to print the wall time of every (group, controller) and of the suite.
+    session : RaySession, optional
+        From :func:`uuv_gym.commands.ray_engine.ray_session`: the episodes run as Ray
+        tasks (:func:`ray_chunks`), with the same numbers (see :func:`run_chunk`).
 
     Returns
     -------
     list of list of EpisodeResults
         ``results[g][c]`` for group g and spec c.
+
+    Raises
+    ------
+    ValueError
+        For a run that cannot be set up (checked before anything runs,
+        :func:`check_runs`).
+    RuntimeError
+        When a Ray task failed (naming the task and the cause).
     """
-    total = 0
-    for g in suite.groups:
-        for s in specs:
-            # Checked before anything runs: a whole number of decisions per episode.
-            try:
-                total += decisions_per_episode(
-                    g.duration, float(s.config.get("decision_period", 1.0))
-                ) * chunks_of(g.episodes)
-            except ValueError as exc:
-                raise ValueError(f"group {g.name!r}, controller {s.label!r}: {exc}") from None
+    total = check_runs(suite, specs)
+    if session is not None:
+        return _run_suite_ray(suite, specs, session, progress, timings)
     bar = progress_bar(total, progress, " decisions")
     out: list[list[EpisodeResults]] = []
     t_all = time.perf_counter()
@@ -405,6 +523,195 @@ def run_suite(
     if timings is not None:
         print(
             f"bench: suite {suite.name!r}: {time.perf_counter() - t_all:.2f} s of stepping",
+            file=timings,
+            flush=True,
+        )
+    return out
+
+
+# -- Ray ---------------------------------------------------------------------------------
+
+#: Ray tasks per worker a suite is split into at least (when it has enough episodes):
+#: enough for the workers to finish together, few enough that the tasks' overhead (a
+#: core batch and a core call per decision each) stays small.
+RAY_TASKS_PER_WORKER = 4
+
+
+def ray_chunks(
+    suite: Suite, specs: Sequence[ControllerSpec], workers: int
+) -> list[tuple[int, int, int, int]]:
+    """How the Ray bench splits a suite: ``(group, spec, start, stop)`` per task.
+
+    Every (group, controller) is cut into the same number k of near-equal chunks of
+    episodes (at most :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK` each), k the
+    smallest count that gives at least :data:`RAY_TASKS_PER_WORKER` tasks per worker,
+    raised (by less than ``workers``) to a whole number of tasks per worker when that is
+    possible. The tasks are listed costliest first (episodes x duration, plus core calls),
+    so that the long ones do not start last.
+
+    Parameters
+    ----------
+    suite : Suite
+        The suite.
+    specs : sequence of ControllerSpec
+        The rows.
+    workers : int
+        Tasks that run at once.
+    """
+    workers = max(1, int(workers))
+    pairs = len(suite.groups) * len(specs)
+    target = RAY_TASKS_PER_WORKER * workers
+    k = max(1, -(-target // max(1, pairs)))
+    k = next((j for j in range(k, k + workers) if (pairs * j) % workers == 0), k)
+    tasks: list[tuple[float, int, tuple[int, int, int, int]]] = []
+    for gi, g in enumerate(suite.groups):
+        size = min(chunk_size(), max(1, -(-g.episodes // k)))
+        for si, s in enumerate(specs):
+            steps = decisions_per_episode(g.duration, float(s.config.get("decision_period", 1.0)))
+            for start, stop in episode_chunks(g.episodes, size):
+                # One decision costs about as much Python as 1 s of one episode's stepping.
+                cost = (stop - start) * g.duration + steps
+                tasks.append((-cost, len(tasks), (gi, si, start, stop)))
+    return [t for _, _, t in sorted(tasks)]
+
+
+#: Policies loaded in this (worker) process, by file and SHA-256.
+_WORKER_POLICIES: dict[tuple[str, str], "Policy"] = {}
+
+
+def _worker_policy(path: str, sha256: Optional[str]) -> "Policy":
+    """The policy at ``path``, loaded once per worker process; checks that the file is
+    the one the driver loaded."""
+    digest = _sha256(Path(path)) if Path(path).is_file() else ""
+    if sha256 is not None and digest != sha256:
+        from uuv_gym.commands.report import UserError
+
+        found = "missing" if not digest else f"a different file (SHA-256 {digest[:12]}...)"
+        raise UserError(
+            f"--policy {path}: {found} on this Ray node; the driver loaded SHA-256 "
+            f"{sha256[:12]}... (every node needs the same policy files at the same path)"
+        )
+    key = (path, digest)
+    if key not in _WORKER_POLICIES:
+        from uuv_gym.commands.bench import _load_policy
+
+        _WORKER_POLICIES[key] = _load_policy(path)
+    return _WORKER_POLICIES[key]
+
+
+def ray_task(
+    group: Group,
+    spec: ControllerSpec,
+    start: int,
+    stop: int,
+    threads: int,
+    policy_file: Optional[str],
+) -> tuple[EpisodeResults, float]:
+    """One Ray task of the bench: :func:`run_chunk` in a worker, the policy (if any)
+    loaded there from ``policy_file``; returns the results and the task's wall time."""
+    t0 = time.perf_counter()
+    if policy_file is not None:
+        spec = replace(spec, policy=_worker_policy(policy_file, spec.info.get("sha256")))
+    r = run_chunk(group, spec, start, stop, threads)
+    return r, time.perf_counter() - t0
+
+
+def _portable(spec: ControllerSpec) -> tuple[ControllerSpec, Optional[str]]:
+    """A spec to send to a Ray worker (without the loaded policy) and its policy file."""
+    if spec.policy is None:
+        return spec, None
+    path = spec.policy.path
+    if path is None or not Path(path).is_file():
+        raise ValueError(
+            f"controller {spec.label!r}: the Ray bench loads policies from their files in "
+            "the workers, and this policy has none (load it with "
+            "uuv_gym.policy.load_policy)"
+        )
+    return replace(spec, policy=None), str(Path(path).resolve())
+
+
+def _worker_ready() -> int:
+    """A no-op task (its import of this module is the work); returns the worker's pid."""
+    return os.getpid()
+
+
+def ray_warm_up(session: "RaySession") -> tuple[float, int]:
+    """Starts the session's workers before the bench's tasks: one no-op task per CPU
+    slot, submitted together (so Ray starts a worker process for each and every worker
+    imports the package). Part of Ray's start-up; takes milliseconds once the workers
+    run.
+
+    Returns
+    -------
+    tuple of (float, int)
+        Wall time [s] and the number of distinct worker processes that answered.
+    """
+    from uuv_gym.commands.ray_engine import run_tasks
+
+    slots = max(1, session.cpus // max(1, session.threads))
+    t0 = time.perf_counter()
+    pids = run_tasks(session, _worker_ready, [()] * slots, max_retries=3)
+    return time.perf_counter() - t0, len(set(pids))
+
+
+def _run_suite_ray(
+    suite: Suite,
+    specs: Sequence[ControllerSpec],
+    session: "RaySession",
+    progress: Optional[TextIO],
+    timings: Optional[TextIO],
+) -> list[list[EpisodeResults]]:
+    """:func:`run_suite` as Ray tasks (after :func:`check_runs`)."""
+    from uuv_gym.commands.ray_engine import run_tasks
+
+    portable = [_portable(s) for s in specs]
+    workers = max(1, session.cpus // max(1, session.threads))
+    plan = ray_chunks(suite, specs, workers)
+    calls = [
+        (suite.groups[gi], portable[si][0], start, stop, session.threads, portable[si][1])
+        for gi, si, start, stop in plan
+    ]
+    labels = [
+        f"{suite.groups[gi].name}/{specs[si].label}[{start}:{stop}]"
+        for gi, si, start, stop in plan
+    ]
+    warm, started = ray_warm_up(session)
+    if timings is not None:
+        print(
+            f"bench: Ray: {started} worker process{'es' if started != 1 else ''} ready in "
+            f"{warm:.2f} s (start-up, not counted in the stepping time)",
+            file=timings,
+            flush=True,
+        )
+    t_all = time.perf_counter()
+    done = run_tasks(session, ray_task, calls, max_retries=3, progress=progress,
+                     unit=" chunks", labels=labels)
+    wall = time.perf_counter() - t_all
+    parts: dict[tuple[int, int], list[tuple[int, EpisodeResults, float]]] = {}
+    for (gi, si, start, _), (r, seconds) in zip(plan, done):
+        parts.setdefault((gi, si), []).append((start, r, seconds))
+    out: list[list[EpisodeResults]] = []
+    for gi, g in enumerate(suite.groups):
+        row: list[EpisodeResults] = []
+        for si, s in enumerate(specs):
+            chunks = sorted(parts[(gi, si)], key=lambda c: c[0])
+            r = concat_results([c[1] for c in chunks])
+            if timings is not None:
+                print(
+                    f"bench: {g.name}/{s.label}: {g.episodes} episodes, {r.decisions} "
+                    f"decisions of {s.config.get('decision_period', 1.0):g} s in "
+                    f"{len(chunks)} Ray tasks, {sum(c[2] for c in chunks):.2f} s of task "
+                    "time",
+                    file=timings,
+                    flush=True,
+                )
+            row.append(r)
+        out.append(row)
+    if timings is not None:
+        print(
+            f"bench: suite {suite.name!r}: {wall:.2f} s of stepping ({len(plan)} Ray tasks "
+            f"on {workers} workers of {session.threads} thread"
+            f"{'s' if session.threads != 1 else ''})",
             file=timings,
             flush=True,
         )
