@@ -4,6 +4,7 @@ Usage::
 
     uuv-gym bench --suite NAME|FILE.toml [--controllers smc,smc_do,opsmc_do]
                   [--policy PATH|zero ...] [--episodes N] [--seed S] [--out DIR]
+                  [--ray [auto|HOST:PORT] [--workers N]]
     uuv-gym bench --list
 
 Suites
@@ -156,6 +157,33 @@ episodes x duration exceed ``max_suite_seconds``. Errors in the suite, the
 arguments, a policy file or ``--out`` are one line on stderr with exit status 2; Ctrl-C
 stops the run with exit status 130; the output files appear together or not at all.
 
+Ray (``--ray [ADDRESS]``)
+------------------------
+The groups x controllers x chunks of episodes run as Ray tasks
+(:mod:`uuv_gym.commands.ray_engine`): ``--ray`` alone starts a local Ray instance with
+``--workers N`` CPUs (default: all cores) and stops it at the end; ``--ray auto`` or
+``--ray HOST:PORT`` joins a running cluster (``ray start --head`` on the first machine,
+``ray start --address=HEAD:6379`` on the others; every node needs the same ``uuv-gym``
+and the policy files at the same path). Ray is the optional extra ``ray``. The output
+files are byte for byte the local run's: the options are not recorded, a task runs the
+local bench's chunk runner (:func:`run_chunk`) on its episodes, and the per-episode
+arrays are put together in episode order. Each task steps its batch on 1 thread and
+reserves 1 CPU (so ``--threads`` does not apply; ``--workers`` is the parallelism).
+Every (group, controller) is cut into chunks so that each worker gets at least
+:data:`RAY_TASKS_PER_WORKER` tasks (:func:`ray_chunks`), except a policy row, which keeps
+the local batches of up to :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK` episodes: a
+network's actions depend, at the level of float rounding, on how many rows it is
+evaluated on at once (torch's MKL matrix product takes another path for up to 10 rows;
+the actions then differ by about 1e-7, which the closed loop can amplify), and the
+classical controllers' do not. A policy is loaded in each worker from its file (once
+per worker process), which must have the SHA-256 the driver read. Everything that can
+be checked is checked in the driver before Ray starts (:func:`check_runs`: decisions per
+episode, the env configuration, the policy's spaces); a task that fails still ends the
+command with one line naming the task (``group/controller[start:stop]``) and the cause.
+Ray's start-up (``ray.init`` and the start of the worker processes, several seconds) is
+reported on its own ``bench: Ray:`` lines on stderr, apart from the stepping time. ``scripts/bench_ray_overhead.py`` measures the Ray bench's stepping against the
+plain bench's in one process.
+
 Performance: each batch is stepped across all cores
 (``--threads``, default ``os.cpu_count()``); the default ``disturbance`` suite
 (100 episodes x 3000 s x 3 controllers, 9e6 control periods in 900 core calls) steps in
@@ -169,6 +197,7 @@ controller whose episodes end early (``smc``) costs as much as one whose do not.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 import time
@@ -547,8 +576,14 @@ def run(args: argparse.Namespace) -> int:
                         file=sys.stderr,
                         flush=True,
                     )
-                    results = run_suite(suite, specs, progress=progress,
-                                        timings=sys.stderr, session=session)
+                    try:
+                        results = run_suite(suite, specs, progress=progress,
+                                            timings=sys.stderr, session=session)
+                    except RuntimeError:
+                        # The failure is reported once, below: Ray would also log every
+                        # other failed task's traceback when its result is dropped.
+                        os.environ["RAY_IGNORE_UNHANDLED_ERRORS"] = "1"
+                        raise
             else:
                 results = run_suite(
                     suite, specs, num_threads=args.threads, progress=progress,

@@ -49,6 +49,7 @@ __all__ = [
     "run_chunk",
     "run_group",
     "run_suite",
+    "split_episodes",
     "zero_spec",
 ]
 
@@ -343,6 +344,15 @@ def episode_chunks(episodes: int, size: int) -> list[tuple[int, int]]:
     return [(a, min(episodes, a + size)) for a in range(0, episodes, max(1, int(size)))]
 
 
+def split_episodes(episodes: int, parts: int) -> list[tuple[int, int]]:
+    """``(start, stop)`` of ``min(parts, episodes)`` consecutive chunks whose sizes differ
+    by at most one (the larger ones first)."""
+    parts = max(1, min(int(parts), episodes))
+    q, r = divmod(episodes, parts)
+    bounds = [i * q + min(i, r) for i in range(parts + 1)]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
 def chunk_size(chunk: Optional[int] = None) -> int:
     """Envs per core batch: ``chunk`` (default :data:`~uuv_gym.commands.limits.
     MAX_BENCH_CHUNK`), at most the core's ``max_envs``."""
@@ -542,12 +552,17 @@ def ray_chunks(
 ) -> list[tuple[int, int, int, int]]:
     """How the Ray bench splits a suite: ``(group, spec, start, stop)`` per task.
 
-    Every (group, controller) is cut into the same number k of near-equal chunks of
-    episodes (at most :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK` each), k the
-    smallest count that gives at least :data:`RAY_TASKS_PER_WORKER` tasks per worker,
-    raised (by less than ``workers``) to a whole number of tasks per worker when that is
-    possible. The tasks are listed costliest first (episodes x duration, plus core calls),
-    so that the long ones do not start last.
+    A policy row keeps the local bench's batches (:func:`run_group`'s chunks of
+    :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK` episodes): a network's actions
+    depend on the batch they are computed in at the level of float rounding (torch's MKL
+    matrix product takes another path for up to 10 rows; actions then differ by about
+    1e-7), and the Ray bench writes the local bench's bytes. Every other (group,
+    controller) -- their numbers do not depend on the batching -- is cut into the same
+    number k of chunks (:func:`split_episodes`; at most one per episode, at least enough
+    for :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK`), k the smallest count that gives at least
+    :data:`RAY_TASKS_PER_WORKER` tasks per worker in all, raised (by less than
+    ``workers``) to a whole number of tasks per worker when that is possible. The policy
+    tasks come first (they are the longest), then the others by episodes x duration.
 
     Parameters
     ----------
@@ -559,19 +574,26 @@ def ray_chunks(
         Tasks that run at once.
     """
     workers = max(1, int(workers))
-    pairs = len(suite.groups) * len(specs)
-    target = RAY_TASKS_PER_WORKER * workers
-    k = max(1, -(-target // max(1, pairs)))
-    k = next((j for j in range(k, k + workers) if (pairs * j) % workers == 0), k)
-    tasks: list[tuple[float, int, tuple[int, int, int, int]]] = []
+    whole = [s.policy is not None for s in specs]
+    fixed = sum(
+        len(episode_chunks(g.episodes, chunk_size())) for g in suite.groups for w in whole if w
+    )
+    split = len(suite.groups) * whole.count(False)
+    k = 1
+    if split:
+        k = max(1, -(-(RAY_TASKS_PER_WORKER * workers - fixed) // split))
+        k = next((j for j in range(k, k + workers) if (fixed + split * j) % workers == 0), k)
+    tasks: list[tuple[tuple[bool, float], int, tuple[int, int, int, int]]] = []
     for gi, g in enumerate(suite.groups):
-        size = min(chunk_size(), max(1, -(-g.episodes // k)))
-        for si, s in enumerate(specs):
-            steps = decisions_per_episode(g.duration, float(s.config.get("decision_period", 1.0)))
-            for start, stop in episode_chunks(g.episodes, size):
-                # One decision costs about as much Python as 1 s of one episode's stepping.
-                cost = (stop - start) * g.duration + steps
-                tasks.append((-cost, len(tasks), (gi, si, start, stop)))
+        for si in range(len(specs)):
+            if whole[si]:
+                spans = episode_chunks(g.episodes, chunk_size())
+            else:
+                parts = max(k, -(-g.episodes // chunk_size()))
+                spans = split_episodes(g.episodes, parts)
+            for start, stop in spans:
+                key = (not whole[si], -(stop - start) * g.duration)
+                tasks.append((key, len(tasks), (gi, si, start, stop)))
     return [t for _, _, t in sorted(tasks)]
 
 
