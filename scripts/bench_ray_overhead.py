@@ -96,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"ray first run: {ray[0]:.2f} s  ratio {ray[0] / p_med:.2f}")
     r_med = statistics.median(ray)
     print(f"ray median: {r_med:.2f} s (min {min(ray):.2f} s)  ratio {r_med / p_med:.2f}")
-    print(f"target: ratio <= 1.5 (Ray start-up {session.startup_seconds:.2f} s not counted)")
+    print(f"target: ratio <= 1.5 (Ray's start-up, {session.startup_seconds:.2f} s + "
+          f"{warm:.2f} s, not counted)")
     if not ok:
         print("error: the Ray results differ from the plain ones", file=sys.stderr)
     return 0 if ok else 1

@@ -220,16 +220,23 @@ def test_two_groups_bytes_equal_local(shared_ray: list[tuple[Any, ...]],
 
 
 def test_trained_policy_bytes_equal_local(shared_ray: list[tuple[Any, ...]],
-                                          tmp_path: Path) -> None:
+                                          tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("stable_baselines3")
     suite = tmp_path / "short.toml"
     suite.write_text(SHORT)
     model = MODELS / "residual_ppo.zip"
     argv = ["--suite", str(suite), "--controllers", "opsmc_do", "--policy", str(model)]
     assert run_cli(*argv, "--out", str(tmp_path / "local")) == 0
+    capsys.readouterr()
     assert run_cli(*argv, "--ray", "--out", str(tmp_path / "ray")) == 0
     assert_same_outputs(tmp_path / "local", tmp_path / "ray")
     assert "residual_ppo" in (tmp_path / "ray" / "results.md").read_text()
+    err = capsys.readouterr().err
+    assert "bench: Ray: 2 worker processes, 1 policy loaded, ready in" in err
+    # The policy row keeps the local batch: one task; opsmc_do's 5 episodes are split.
+    assert "bench: helix/residual_ppo: 5 episodes, 100 decisions of 1 s in 1 Ray task," in err
+    assert "bench: helix/opsmc_do: 5 episodes, 10 decisions of 10 s in 5 Ray tasks" in err
 
 
 def _copy_policy(src: str, dst: Path) -> Path:
@@ -260,8 +267,8 @@ def test_policy_changed_after_loading_is_one_line_error(
     err = capsys.readouterr().err.splitlines()
     msg = [line for line in err if line.startswith("uuv-gym bench: error:")]
     assert len(msg) == 1 and err[-1] == msg[0], err
-    # Whichever task fails first: paper-line or paper-curve.
-    assert re.search(r"paper-\w+/residual_ppo\[0:1\] failed: UserError: --policy", msg[0])
+    # The workers load the policy when they start, before the bench's tasks.
+    assert re.search(r"error: Ray worker start-up [12]/2 failed: UserError: --policy ", msg[0])
     assert "a different file (SHA-256" in msg[0] and "same path" in msg[0]
     assert out.is_dir() and not any(out.iterdir())  # created up front, left empty
 

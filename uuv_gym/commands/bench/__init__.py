@@ -174,15 +174,16 @@ Every (group, controller) is cut into chunks so that each worker gets at least
 the local batches of up to :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK` episodes: a
 network's actions depend, at the level of float rounding, on how many rows it is
 evaluated on at once (torch's MKL matrix product takes another path for up to 10 rows;
-the actions then differ by about 1e-7, which the closed loop can amplify), and the
-classical controllers' do not. A policy is loaded in each worker from its file (once
+the actions then differ by about 1e-7, which the closed loop can amplify), while the
+other rows' numbers do not depend on the batching. A policy is loaded in each worker from its file (once
 per worker process), which must have the SHA-256 the driver read. Everything that can
 be checked is checked in the driver before Ray starts (:func:`check_runs`: decisions per
 episode, the env configuration, the policy's spaces); a task that fails still ends the
 command with one line naming the task (``group/controller[start:stop]``) and the cause.
 Ray's start-up (``ray.init`` and the start of the worker processes, several seconds) is
-reported on its own ``bench: Ray:`` lines on stderr, apart from the stepping time. ``scripts/bench_ray_overhead.py`` measures the Ray bench's stepping against the
-plain bench's in one process.
+reported on its own ``bench: Ray:`` lines on stderr, apart from the stepping time.
+``scripts/bench_ray_overhead.py`` measures the Ray bench's stepping against the plain
+bench's in one process.
 
 Performance: each batch is stepped across all cores
 (``--threads``, default ``os.cpu_count()``); the default ``disturbance`` suite
@@ -453,7 +454,10 @@ def build_specs(controllers: Sequence[str], policies: Sequence[str]) -> list[Con
     return specs
 
 
-_HOST_PORT = re.compile(r"^(?:[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]):(\d{1,5})$")
+#: ``HOST:PORT`` of ``--ray``: a host name or IPv4 address, or an IPv6 address in brackets.
+_HOST_PORT = re.compile(
+    r"^(?:[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]):(\d{1,5})$"
+)
 
 
 def ray_address(text: Optional[str]) -> Optional[str]:

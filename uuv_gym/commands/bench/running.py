@@ -216,7 +216,9 @@ def run_chunk(
 ) -> EpisodeResults:
     """Runs episodes ``start`` to ``stop - 1`` of a group with one controller as one Rust
     batch (episode i is env ``i - start`` of the batch seeded ``seed + start``, so the
-    numbers do not depend on how a group is split). The one stepping loop of the bench:
+    numbers do not depend on how a group is split, except a policy's, whose network acts
+    on the whole batch at once: see :func:`ray_chunks`). The one stepping loop of the
+    bench:
     :func:`run_group` and the Ray tasks of :func:`run_suite` both call it.
 
     Parameters
@@ -304,7 +306,8 @@ def run_group(
     chunk: Optional[int] = None,
 ) -> EpisodeResults:
     """Runs every episode of a group with one controller, in Rust batches of at most
-    ``chunk`` envs (:func:`run_chunk`; the results do not depend on the chunking).
+    ``chunk`` envs (:func:`run_chunk`; the results do not depend on the chunking, up to
+    a policy network's rounding).
 
     Parameters
     ----------
@@ -559,10 +562,11 @@ def ray_chunks(
     1e-7), and the Ray bench writes the local bench's bytes. Every other (group,
     controller) -- their numbers do not depend on the batching -- is cut into the same
     number k of chunks (:func:`split_episodes`; at most one per episode, at least enough
-    for :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK`), k the smallest count that gives at least
-    :data:`RAY_TASKS_PER_WORKER` tasks per worker in all, raised (by less than
-    ``workers``) to a whole number of tasks per worker when that is possible. The policy
-    tasks come first (they are the longest), then the others by episodes x duration.
+    for batches of :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK`), k the smallest
+    count that gives at least :data:`RAY_TASKS_PER_WORKER` tasks per worker in all,
+    raised (by less than ``workers``) to a whole number of tasks per worker when that is
+    possible. The policy tasks come first (they are the longest), then the others by
+    episodes x duration.
 
     Parameters
     ----------
@@ -652,27 +656,45 @@ def _portable(spec: ControllerSpec) -> tuple[ControllerSpec, Optional[str]]:
     return replace(spec, policy=None), str(Path(path).resolve())
 
 
-def _worker_ready() -> int:
-    """A no-op task (its import of this module is the work); returns the worker's pid."""
+def _worker_ready(policies: Sequence[tuple[str, Optional[str]]]) -> int:
+    """A worker's start-up task: importing this module, loading the policies (file,
+    SHA-256); returns the worker's pid."""
+    for path, sha256 in policies:
+        _worker_policy(path, sha256)
     return os.getpid()
 
 
-def ray_warm_up(session: "RaySession") -> tuple[float, int]:
-    """Starts the session's workers before the bench's tasks: one no-op task per CPU
-    slot, submitted together (so Ray starts a worker process for each and every worker
-    imports the package). Part of Ray's start-up; takes milliseconds once the workers
-    run.
+def ray_warm_up(
+    session: "RaySession", policies: Sequence[tuple[str, Optional[str]]] = ()
+) -> tuple[float, int]:
+    """Starts the session's workers before the bench's tasks: one start-up task per CPU
+    slot, submitted together (so Ray starts a worker process for each), in which the
+    worker imports the package and loads the policies, as the local bench does before
+    its stepping. Part of Ray's start-up; takes milliseconds once the workers run.
+
+    Parameters
+    ----------
+    session : RaySession
+        The Ray instance.
+    policies : sequence of (str, str or None)
+        Policy files and their SHA-256.
 
     Returns
     -------
     tuple of (float, int)
         Wall time [s] and the number of distinct worker processes that answered.
+
+    Raises
+    ------
+    RuntimeError
+        When a worker cannot load a policy (naming the cause).
     """
     from uuv_gym.commands.ray_engine import run_tasks
 
     slots = max(1, session.cpus // max(1, session.threads))
     t0 = time.perf_counter()
-    pids = run_tasks(session, _worker_ready, [()] * slots, max_retries=3)
+    pids = run_tasks(session, _worker_ready, [(list(policies),)] * slots, max_retries=3,
+                     labels=[f"Ray worker start-up {i + 1}/{slots}" for i in range(slots)])
     return time.perf_counter() - t0, len(set(pids))
 
 
@@ -697,11 +719,13 @@ def _run_suite_ray(
         f"{suite.groups[gi].name}/{specs[si].label}[{start}:{stop}]"
         for gi, si, start, stop in plan
     ]
-    warm, started = ray_warm_up(session)
+    files = list(dict.fromkeys((f, s.info.get("sha256")) for s, f in portable if f))
+    warm, started = ray_warm_up(session, files)
     if timings is not None:
+        loaded = f", {len(files)} polic{'ies' if len(files) != 1 else 'y'} loaded," if files else ""
         print(
-            f"bench: Ray: {started} worker process{'es' if started != 1 else ''} ready in "
-            f"{warm:.2f} s (start-up, not counted in the stepping time)",
+            f"bench: Ray: {started} worker process{'es' if started != 1 else ''}{loaded} "
+            f"ready in {warm:.2f} s (start-up, not counted in the stepping time)",
             file=timings,
             flush=True,
         )
@@ -722,8 +746,8 @@ def _run_suite_ray(
                 print(
                     f"bench: {g.name}/{s.label}: {g.episodes} episodes, {r.decisions} "
                     f"decisions of {s.config.get('decision_period', 1.0):g} s in "
-                    f"{len(chunks)} Ray tasks, {sum(c[2] for c in chunks):.2f} s of task "
-                    "time",
+                    f"{len(chunks)} Ray task{'s' if len(chunks) != 1 else ''}, "
+                    f"{sum(c[2] for c in chunks):.2f} s of task time",
                     file=timings,
                     flush=True,
                 )
