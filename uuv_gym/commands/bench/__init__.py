@@ -583,19 +583,17 @@ def run(args: argparse.Namespace) -> int:
                     try:
                         results = run_suite(suite, specs, progress=progress,
                                             timings=sys.stderr, session=session)
-                    except RuntimeError:
-                        # The failure is reported once, below: Ray would also log every
-                        # other failed task's traceback when its result is dropped.
+                    except RuntimeError as exc:  # a task failed (named in the message)
+                        # Reported once: Ray would also log the traceback of every other
+                        # failed task when its result is dropped.
                         os.environ["RAY_IGNORE_UNHANDLED_ERRORS"] = "1"
-                        raise
+                        raise UserError(one_line(exc)) from None
             else:
                 results = run_suite(
                     suite, specs, num_threads=args.threads, progress=progress,
                     timings=sys.stderr,
                 )
         except ValueError as exc:
-            raise UserError(one_line(exc)) from None
-        except RuntimeError as exc:  # a Ray task that failed, or a run that did not end
             raise UserError(one_line(exc)) from None
         record = {
             "suite": args.suite,
