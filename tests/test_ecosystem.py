@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
+import shlex
 import subprocess
 import sys
 import textwrap
@@ -132,3 +134,267 @@ def test_rllib_rejects_bad_numbers() -> None:
     with pytest.raises(ValueError, match=r"invalid --minibatch: got 512; allowed: at most"):
         train_rllib.check_args(train_rllib.parser().parse_args(["--train-batch", "256"]))
     assert train_rllib.main(["--iterations", "0"]) == 2
+
+
+# -- the README's snippets -------------------------------------------------------------
+
+README = ROOT / "README.md"
+SECTION = "## Use with RL Zoo, RLlib, CleanRL, SBX and RecordVideo"
+
+
+def _section() -> str:
+    text = README.read_text()
+    start = text.index(SECTION)
+    end = text.index("\n## ", start + len(SECTION))
+    return text[start:end]
+
+
+def _blocks(lang: str) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", _section(), re.S)
+
+
+def _python_block(needle: str) -> str:
+    """The one Python block of the section that contains ``needle``."""
+    found = [b for b in _blocks("python") if needle in b]
+    assert len(found) == 1, f"{len(found)} Python blocks contain {needle!r}"
+    return found[0]
+
+
+def _bash_commands(needle: str) -> list[list[str]]:
+    """The commands (continuation lines joined, split as the shell would) of the bash
+    blocks that contain ``needle``."""
+    cmds = []
+    for block in _blocks("bash"):
+        if needle in block:
+            for cmd in block.replace("\\\n", " ").strip().splitlines():
+                cmds.append(shlex.split(cmd))
+    assert cmds, f"no bash block contains {needle!r}"
+    return cmds
+
+
+# -- RecordVideo -----------------------------------------------------------------------
+
+
+def test_record_video_snippet(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The README's RecordVideo snippet writes a 300-frame MP4 headless."""
+    pytest.importorskip("moviepy")
+    iio = pytest.importorskip("imageio.v3")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    exec(compile(_python_block("RecordVideo("), "README:RecordVideo", "exec"), {})
+    frames = iio.imread(tmp_path / "videos" / "paper-curve-episode-0.mp4", index=None)
+    assert frames.shape == (300, 300, 600, 3)
+    # Not blank: the track is drawn on a white canvas.
+    assert frames[-1].min() < 128 and frames[-1].max() > 200
+
+
+# -- CleanRL ---------------------------------------------------------------------------
+
+
+def test_cleanrl_style_ppo_loop() -> None:
+    """The README's CleanRL env set-up under a CleanRL-style PPO loop (rollout, GAE,
+    clipped surrogate), with the next-step reset steps masked out of the loss."""
+    torch = pytest.importorskip("torch")
+    from torch import nn
+    from torch.distributions.normal import Normal
+
+    ns: dict[str, Any] = {}
+    exec(compile(_python_block("gym.wrappers.vector.RecordEpisodeStatistics"),
+                 "README:CleanRL", "exec"), ns)
+    envs, next_obs = ns["envs"], ns["next_obs"]
+    n, obs_dim = next_obs.shape
+    act_dim = envs.single_action_space.shape[0]
+    assert type(envs.unwrapped).__name__ == "TrackResidualVectorEnv" and n == 16
+
+    torch.manual_seed(0)
+    critic = nn.Sequential(nn.Linear(obs_dim, 64), nn.Tanh(), nn.Linear(64, 1))
+    actor_mean = nn.Sequential(nn.Linear(obs_dim, 64), nn.Tanh(), nn.Linear(64, act_dim))
+    actor_logstd = nn.Parameter(torch.full((1, act_dim), -1.5))
+    params = [*critic.parameters(), *actor_mean.parameters(), actor_logstd]
+    optimizer = torch.optim.Adam(params, lr=3e-4, eps=1e-5)
+
+    num_steps, gamma, gae_lambda = 640, 0.99, 0.95  # one 600-decision episode per env
+    obs = torch.zeros((num_steps, n, obs_dim))
+    actions = torch.zeros((num_steps, n, act_dim))
+    logprobs = torch.zeros((num_steps, n))
+    rewards = torch.zeros((num_steps, n))
+    dones = torch.zeros((num_steps, n))
+    values = torch.zeros((num_steps, n))
+    episodes: list[tuple[float, int]] = []
+    next_o = torch.as_tensor(next_obs, dtype=torch.float32)
+    next_done = torch.zeros(n)
+    for step in range(num_steps):
+        obs[step], dones[step] = next_o, next_done
+        with torch.no_grad():
+            dist = Normal(actor_mean(next_o), actor_logstd.exp().expand(n, act_dim))
+            action = dist.sample()
+            logprobs[step] = dist.log_prob(action).sum(1)
+            values[step] = critic(next_o).flatten()
+        actions[step] = action
+        o, r, term, trunc, infos = envs.step(action.numpy())
+        rewards[step] = torch.as_tensor(r, dtype=torch.float32)
+        next_o = torch.as_tensor(o, dtype=torch.float32)
+        next_done = torch.as_tensor(np.logical_or(term, trunc), dtype=torch.float32)
+        if "episode" in infos:
+            for i in np.flatnonzero(infos["_episode"]):
+                episodes.append((float(infos["episode"]["r"][i]), int(infos["episode"]["l"][i])))
+    # Every env ran one full episode (600 decisions, truncated), recorded once.
+    assert len(episodes) == n and {length for _, length in episodes} == {600}
+    assert all(np.isfinite(ret) for ret, _ in episodes)
+    # Next-step autoreset: the step after an episode end is a reset step (reward 0).
+    reset_steps = dones.bool()
+    assert int(reset_steps.sum()) == n and bool((rewards[reset_steps] == 0).all())
+
+    with torch.no_grad():
+        next_value = critic(next_o).flatten()
+    advantages = torch.zeros_like(rewards)
+    lastgaelam = torch.zeros(n)
+    for t in reversed(range(num_steps)):
+        nextnonterminal = 1.0 - (next_done if t == num_steps - 1 else dones[t + 1])
+        nextvalues = next_value if t == num_steps - 1 else values[t + 1]
+        delta = rewards[t] + gamma * nextvalues * nextnonterminal - values[t]
+        lastgaelam = delta + gamma * gae_lambda * nextnonterminal * lastgaelam
+        advantages[t] = lastgaelam
+    returns = advantages + values
+    keep = ~reset_steps.flatten()  # the reset steps' actions were ignored
+    b_obs = obs.reshape(-1, obs_dim)[keep]
+    b_act = actions.reshape(-1, act_dim)[keep]
+    b_logp, b_adv, b_ret = (x.flatten()[keep] for x in (logprobs, advantages, returns))
+    b_adv = (b_adv - b_adv.mean()) / (b_adv.std() + 1e-8)
+    dist = Normal(actor_mean(b_obs), actor_logstd.exp().expand(len(b_obs), act_dim))
+    ratio = (dist.log_prob(b_act).sum(1) - b_logp).exp()
+    pg_loss = torch.max(-b_adv * ratio, -b_adv * ratio.clamp(0.8, 1.2)).mean()
+    v_loss = 0.5 * ((critic(b_obs).flatten() - b_ret) ** 2).mean()
+    loss = pg_loss + 0.5 * v_loss
+    before = [p.detach().clone() for p in params]
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    assert torch.isfinite(loss)
+    # The first update leaves the ratio at 1 (same policy): the surrogate is -mean(adv) = 0.
+    assert abs(pg_loss.item()) < 1e-5
+    assert any(not torch.equal(a, p.detach()) for a, p in zip(before, params))
+    envs.close()
+
+
+# -- RL Zoo ----------------------------------------------------------------------------
+
+
+def _zoo_entries() -> list[tuple[str, str, dict[str, Any]]]:
+    yaml = pytest.importorskip("yaml")
+    out = []
+    for path in sorted(ZOO.glob("*.yml")):
+        for env_id, hp in yaml.safe_load(path.read_text()).items():
+            out.append((path.stem, env_id, hp))
+    return out
+
+
+#: Keys of a zoo entry that rl_zoo3 consumes itself (the rest go to the SB3 constructor).
+ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs"}
+
+
+def _baseline_env_kwargs(env_id: str) -> dict[str, Any]:
+    """The SB3 baselines' environment arguments for ``env_id``: from
+    ``uuv_gym.commands.training`` when present, else the training scripts'."""
+    mode = {"uuv_gym/TrackResidual-v0": "residual", "uuv_gym/TrackGains-v0": "gains"}[env_id]
+    try:
+        from uuv_gym.commands import training  # type: ignore[attr-defined]
+    except ImportError:
+        sys.path.insert(0, str(BASELINES))
+        try:
+            script = importlib.import_module(f"train_{mode}")
+        finally:
+            sys.path.remove(str(BASELINES))
+        return dict(script.ENV_KWARGS)
+    return dict(training.train_env_kwargs(mode))
+
+
+def test_zoo_files_cover_the_baselines() -> None:
+    entries = {(algo, env_id) for algo, env_id, _ in _zoo_entries()}
+    assert entries == {
+        ("ppo", "uuv_gym/TrackResidual-v0"),
+        ("ppo", "uuv_gym/TrackGains-v0"),
+        ("sac", "uuv_gym/TrackResidual-v0"),
+    }
+
+
+@pytest.mark.parametrize("algo,env_id", [
+    ("ppo", "uuv_gym/TrackResidual-v0"),
+    ("ppo", "uuv_gym/TrackGains-v0"),
+    ("sac", "uuv_gym/TrackResidual-v0"),
+])
+def test_zoo_hyperparameters_are_the_baselines(algo: str, env_id: str) -> None:
+    """Each zoo entry has the baselines' environment arguments, VecNormalize, and
+    builds its SB3 model; with ``uuv_gym.commands.training`` present, its n_envs and
+    model arguments are that module's defaults."""
+    pytest.importorskip("stable_baselines3")
+    import stable_baselines3
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    hp = next(h for a, e, h in _zoo_entries() if (a, e) == (algo, env_id))
+    assert hp["normalize"] is True and hp["policy"] == "MlpPolicy"
+    assert hp["env_kwargs"] == _baseline_env_kwargs(env_id)
+    model_kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
+    model_kwargs["policy_kwargs"] = eval(model_kwargs["policy_kwargs"])  # as rl_zoo3 does
+    try:
+        from uuv_gym.commands import training  # type: ignore[attr-defined]
+    except ImportError:
+        pass
+    else:
+        mode = "residual" if "Residual" in env_id else "gains"
+        defaults = training.default_hyperparameters(f"sb3:{algo}", mode)
+        assert hp["n_envs"] == defaults["n_envs"]
+        for key, value in defaults["model"].items():
+            assert model_kwargs.get(key) == value, key
+    env = DummyVecEnv([lambda: gym.make(env_id, **hp["env_kwargs"])] * hp["n_envs"])
+    cls = getattr(stable_baselines3, algo.upper())
+    model = cls(hp["policy"], VecNormalize(env, gamma=hp["gamma"]), seed=0, **model_kwargs)
+    assert model.policy is not None
+    env.close()
+
+
+@pytest.mark.heavy
+def test_zoo_train_enjoy_record_video(tmp_path: Path) -> None:
+    """The README's RL Zoo commands, each in a fresh interpreter, into a temporary log
+    folder: train writes the model and its VecNormalize statistics, enjoy plays one
+    600-decision episode, the record-video wrapper writes a 300-frame MP4."""
+    pytest.importorskip("rl_zoo3")
+    pytest.importorskip("moviepy")
+    iio = pytest.importorskip("imageio.v3")
+    log = tmp_path / "zoo"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)}
+    outputs = []
+    commands = _bash_commands("rl_zoo3.train") + _bash_commands("rl_zoo3.record_video")
+    assert [c[2] if c[1] == "-m" else "record_video" for c in commands] == [
+        "rl_zoo3.train", "rl_zoo3.enjoy", "record_video"]
+    for cmd in commands:
+        assert cmd[0] == "python"
+        cmd = [sys.executable] + [a.replace("runs/zoo", str(log)) for a in cmd[1:]]
+        res = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                             timeout=600, check=False)
+        assert res.returncode == 0, f"{cmd}\n{res.stdout[-2000:]}\n{res.stderr[-2000:]}"
+        outputs.append(res.stdout)
+    run = log / "ppo" / "uuv_gym-TrackResidual-v0_1"
+    assert (run / "uuv_gym-TrackResidual-v0.zip").is_file()
+    assert (run / "uuv_gym-TrackResidual-v0" / "vecnormalize.pkl").is_file()
+    assert "Episode Length 600" in outputs[1]
+    video = log / "videos" / "final-model-ppo-uuv_gym-TrackResidual-v0-step-0-to-step-300.mp4"
+    assert iio.imread(video, index=None).shape == (300, 300, 600, 3)
+
+
+# -- SBX -------------------------------------------------------------------------------
+
+
+@pytest.mark.heavy
+def test_sbx_snippet() -> None:
+    """The README's SBX snippet learns its 4096 steps; the policy acts on the batch."""
+    pytest.importorskip("sbx")
+    ns: dict[str, Any] = {}
+    exec(compile(_python_block("from sbx import PPO"), "README:SBX", "exec"), ns)
+    model, venv = ns["model"], ns["venv"]
+    assert model.num_timesteps == 4096
+    assert model.policy_kwargs["ortho_init"] is True
+    action, _ = model.predict(venv.reset(), deterministic=True)
+    assert action.shape == (16, 3) and np.isfinite(action).all()
+    venv.close()
