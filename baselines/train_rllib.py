@@ -152,10 +152,17 @@ def check_args(args: argparse.Namespace) -> None:
         raise ValueError(f"invalid --lr: got {args.lr!r}; allowed: a finite number > 0")
 
 
+def observation_filter(env: Any, spaces: Any = None, device: Any = None) -> Any:
+    """The EnvRunners' observation normalisation (RLlib calls it with the vector env,
+    the spaces and the device): running mean and std, clipped at 10 as VecNormalize."""
+    from ray.rllib.connectors.env_to_module import MeanStdFilter
+
+    return MeanStdFilter(clip_by_value=10.0)
+
+
 def build_config(args: argparse.Namespace) -> Any:
     """The :class:`~ray.rllib.algorithms.ppo.PPOConfig` of ``args`` (new API stack)."""
     from ray.rllib.algorithms.ppo import PPOConfig
-    from ray.rllib.connectors.env_to_module import MeanStdFilter
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
     env_config = {**ENV_KWARGS[args.mode], "num_threads": args.threads}
@@ -170,9 +177,7 @@ def build_config(args: argparse.Namespace) -> Any:
             # The id's vector_entry_point builds the whole batch in one Rust core.
             gym_env_vectorize_mode="vector_entry_point",
             rollout_fragment_length=fragment,
-            env_to_module_connector=lambda env, spaces, device: MeanStdFilter(
-                clip_by_value=10.0
-            ),
+            env_to_module_connector=observation_filter,
         )
         .training(
             train_batch_size_per_learner=args.train_batch,
