@@ -127,6 +127,18 @@ def test_rllib_one_iteration(ray_local: Any, tmp_path: Path, capsys: pytest.Capt
     assert torch.isfinite(dist_inputs).all()
 
 
+@pytest.mark.parametrize("mode,env_id", [
+    ("residual", "uuv_gym/TrackResidual-v0"),
+    ("gains", "uuv_gym/TrackGains-v0"),
+])
+def test_rllib_env_is_the_baselines(mode: str, env_id: str) -> None:
+    """train_rllib trains on the SB3 baselines' environment arguments and the
+    module-prefixed form of their id."""
+    train_rllib = _load_script("train_rllib")
+    assert train_rllib.ENV_KWARGS[mode] == _baseline_env_kwargs(env_id)
+    assert train_rllib.ENV_IDS[mode] == f"uuv_gym:{env_id}"
+
+
 def test_rllib_rejects_bad_numbers() -> None:
     train_rllib = _load_script("train_rllib")
     with pytest.raises(ValueError, match=r"invalid --envs-per-runner: got 0; allowed"):
