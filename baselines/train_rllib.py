@@ -27,7 +27,8 @@ The environment arguments are the SB3 baselines' (``baselines/train_residual.py`
 decisions, ``residual_scale`` 2000 or ``gain_range`` 4. PPO's settings follow the SB3
 PPO baseline where RLlib has the same knob (4096 steps per update, minibatches of 512,
 10 epochs, learning rate 3e-4, gamma 0.99, GAE lambda 0.95, clip 0.2, no entropy
-bonus, 64x64 tanh networks for policy and value); observations are normalised by
+bonus, value-loss weight 0.5, gradients clipped at a global norm of 0.5, no KL term,
+64x64 tanh networks for policy and value); observations are normalised by
 RLlib's ``MeanStdFilter`` connector (clipped at 10, as VecNormalize does). RLlib's
 default module has no ``log_std_init``; rewards are not normalised.
 
@@ -189,6 +190,12 @@ def build_config(args: argparse.Namespace) -> Any:
             clip_param=0.2,
             entropy_coeff=0.0,
             use_kl_loss=False,
+            # SB3's value-loss weight and gradient clipping; no clipping of the value
+            # loss (RLlib's default clips it at 10, SB3 does not).
+            vf_loss_coeff=0.5,
+            grad_clip=0.5,
+            grad_clip_by="global_norm",
+            vf_clip_param=float("inf"),
         )
         .rl_module(
             model_config=DefaultModelConfig(
