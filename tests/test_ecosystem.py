@@ -67,11 +67,17 @@ def test_module_prefixed_id_in_a_fresh_interpreter() -> None:
                          vectorization_mode="vector_entry_point")
         e = gym.make("uuv_gym:uuv_gym/TrackGains-v0")
         print("prefixed:", type(v).__name__, v.num_envs, type(e.unwrapped).__name__)
+        try:
+            gym.spec("uuv_gym:uuv_gym/TrackResidual-v0")
+        except gym.error.NamespaceNotFound:
+            print("spec: no prefix")
         """
     )
     assert res.returncode == 0, res.stderr
     assert "plain: NamespaceNotFound" in res.stdout
     assert "prefixed: TrackResidualVectorEnv 3 TrackGainsEnv" in res.stdout
+    # gym.spec does not import the module (the README says so for rl_zoo3).
+    assert "spec: no prefix" in res.stdout
 
 
 # -- RLlib -----------------------------------------------------------------------------
@@ -125,6 +131,24 @@ def test_rllib_one_iteration(ray_local: Any, tmp_path: Path, capsys: pytest.Capt
     # A diagonal Gaussian over the 3 residuals: means and log-stds.
     assert tuple(dist_inputs.shape) == (1, 6)
     assert torch.isfinite(dist_inputs).all()
+
+
+@pytest.mark.heavy
+def test_rllib_plain_id_fails_in_the_workers(ray_local: Any) -> None:
+    """The friction the README documents: with the plain id the remote EnvRunners
+    cannot make the env (NamespaceNotFound there), which RLlib reports as an
+    IndexError while it collects the spaces."""
+    from ray import cloudpickle
+
+    train_rllib = _load_script("train_rllib")
+    cloudpickle.register_pickle_by_value(train_rllib)
+    train_rllib.ENV_IDS["residual"] = "uuv_gym/TrackResidual-v0"
+    args = train_rllib.parser().parse_args([
+        "--iterations", "1", "--num-env-runners", "1", "--envs-per-runner", "2",
+        "--train-batch", "64", "--minibatch", "32", "--epochs", "1",
+    ])
+    with pytest.raises(IndexError):
+        train_rllib.train(args)
 
 
 @pytest.mark.parametrize("mode,env_id", [
