@@ -1,9 +1,10 @@
 """The README's "Use with ..." recipes: RL Zoo, RLlib, CleanRL-style loops, SBX and
 Gymnasium's RecordVideo, each run for real on a tiny budget.
 
-Recipes whose tool is missing are skipped. The slow ones (the rl_zoo3 train/enjoy/
-record-video round trip, a few minutes of CPU on a shared 2-core machine) carry the
-``heavy`` marker and run with ``pytest -m heavy``.
+Recipes whose tool is missing are skipped. The README's snippets and RL Zoo commands are
+read from README.md and run as they stand. The slow ones (the rl_zoo3 train/enjoy/
+record-video round trip in fresh interpreters, the SBX snippet, RLlib with the plain
+id) carry the ``heavy`` marker and run with ``pytest -m heavy``.
 """
 
 from __future__ import annotations
