@@ -236,8 +236,10 @@ def train(args: argparse.Namespace) -> list[IterationResult]:
     algo = build_config(args).build_algo()
     rows: list[IterationResult] = []
     try:
-        envs = runner_envs(algo, remote=args.num_env_runners > 0)
-        print(f"env runners: {len(envs)} x {envs[0]} ({ENV_IDS[args.mode]})", flush=True)
+        remote = args.num_env_runners > 0
+        envs = runner_envs(algo, remote=remote)
+        where = "env runners" if remote else "env runner in the driver"
+        print(f"{where}: {len(envs)} x {envs[0]} ({ENV_IDS[args.mode]})", flush=True)
         for i in range(1, args.iterations + 1):
             t0 = time.perf_counter()
             result = algo.train()
