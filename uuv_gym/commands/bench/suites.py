@@ -6,13 +6,18 @@ See :mod:`uuv_gym.commands.bench` for the suites' definitions and the TOML forma
 from __future__ import annotations
 
 import io
-import tomllib
+import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
 from uuv_gym import _core
 from uuv_gym.commands.limits import PAPER_DURATION
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, from PyPI (a dependency there only)
+    import tomli as tomllib
 
 __all__ = [
     "BUILTIN_SUITES",
