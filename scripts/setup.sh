@@ -10,4 +10,8 @@ if [ ! -x .venv/bin/python ]; then
   "$py" -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
+# The editable install writes uuv_gym/_core.abi3.so; a version-specific module left by
+# another build (_core.cpython-311-x86_64-linux-gnu.so copied from cargo) would shadow it,
+# since Python prefers that suffix.
+rm -f uuv_gym/_core.*.so
 .venv/bin/python -m pip install --quiet -e ".[${extras}]"

@@ -7,8 +7,9 @@ Usage::
 
 Checks, each printed as one line (``ok`` or ``FAIL`` with the reason):
 
-- ``install``: where ``uuv_gym`` and its native module ``_core`` were imported from
-  (with ``--expect-abi3``, the module must be the stable-ABI build ``_core.abi3.so``).
+- ``install``: ``uuv_gym`` is imported from this environment's ``sys.prefix`` (an
+  installed wheel, not a source tree or an editable install); with ``--expect-abi3`` its
+  native module must be the stable-ABI build ``_core.abi3.so``.
 - ``imports``: every module of the package imports; a module whose optional dependency
   (matplotlib, stable-baselines3, Ray, ...) is not installed is listed as skipped, any
   other missing module (such as a standard-library module this Python lacks) fails.
@@ -125,6 +126,12 @@ def check_install(expect_abi3: bool, fp: dict[str, Any]) -> str:
     import uuv_gym
     from uuv_gym import _core
 
+    package_dir = Path(uuv_gym.__file__).resolve().parent
+    require(
+        package_dir.is_relative_to(Path(sys.prefix).resolve()),
+        f"uuv_gym imported from {package_dir}, not from this environment ({sys.prefix}): "
+        "a source tree or an editable install, not the installed wheel",
+    )
     core_file = Path(str(_core.__file__))
     require(
         not expect_abi3 or core_file.name == "_core.abi3.so",
@@ -137,7 +144,7 @@ def check_install(expect_abi3: bool, fp: dict[str, Any]) -> str:
     fp["numpy"] = numpy.__version__
     fp["gymnasium"] = gymnasium.__version__
     return (
-        f"uuv_gym {uuv_gym.__version__} from {Path(uuv_gym.__file__).parent}, "
+        f"uuv_gym {uuv_gym.__version__} from {package_dir}, "
         f"{core_file.name}; numpy {numpy.__version__}, gymnasium {gymnasium.__version__}"
     )
 
@@ -194,7 +201,10 @@ def check_simulate(fp: dict[str, Any]) -> str:
             rel <= REFERENCE_RTOL,
             f"metric {key}: core {other!r}, NumPy reference {val!r} ({rel:.2e} relative)",
         )
-    return f"iae_ye {r.metrics['iae_ye']:.6f} m s; {REFERENCE_DURATION:.0f}-s run vs NumPy reference: {worst:.1e} relative"
+    return (
+        f"iae_ye {r.metrics['iae_ye']:.6f} m s; {REFERENCE_DURATION:.0f}-s run vs NumPy "
+        f"reference: {worst:.1e} relative"
+    )
 
 
 def check_env(fp: dict[str, Any]) -> str:
@@ -213,7 +223,8 @@ def check_env(fp: dict[str, Any]) -> str:
     require(env.observation_space.contains(obs), "reset observation outside observation_space")
     rewards = []
     for _ in range(5):
-        obs, reward, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape, np.float32))
+        action = np.zeros_like(env.action_space.sample())
+        obs, reward, terminated, truncated, _ = env.step(action)
         require(env.observation_space.contains(obs), "step observation outside observation_space")
         require(math.isfinite(float(reward)), f"non-finite reward {reward!r}")
         rewards.append(float(reward))
@@ -239,8 +250,10 @@ def check_make_vec(fp: dict[str, Any]) -> str:
     singles = [gym.make(ENV_ID) for _ in range(N_VEC)]
     obs, _ = venv.reset(seed=0)
     single_obs = np.stack([e.reset(seed=i)[0] for i, e in enumerate(singles)])
-    require(np.array_equal(obs, single_obs), "reset(seed=0): env i differs from a single env seeded i")
-    action = np.zeros((N_VEC,) + venv.single_action_space.shape, np.float32)
+    require(
+        np.array_equal(obs, single_obs), "reset(seed=0): env i differs from a single env seeded i"
+    )
+    action = np.zeros_like(venv.action_space.sample())
     seen = [obs]
     copy = None
     for step in range(VEC_STEPS):
@@ -269,7 +282,10 @@ def check_make_vec(fp: dict[str, Any]) -> str:
     for e in singles:
         e.close()
     fp["vector_sha256"] = sha256_arrays(seen)
-    return f"{type(venv).__name__}, {N_VEC} envs x {VEC_THREADS} threads: equals single envs and its pickled copy"
+    return (
+        f"{type(venv).__name__}, {N_VEC} envs x {VEC_THREADS} threads: equals single envs "
+        "and its pickled copy"
+    )
 
 
 def check_bench(workdir: Path, fp: dict[str, Any]) -> str:
@@ -322,7 +338,10 @@ def check_bench(workdir: Path, fp: dict[str, Any]) -> str:
     blob = json.dumps(results, sort_keys=True).encode()
     fp["bench_sha256"] = hashlib.sha256(blob).hexdigest()
     iae = sum(episodes["iae_ye"]) / len(episodes["iae_ye"])
-    return f"group {group['name']}: 3 controllers x 4 episodes, mean IAE y_e (opsmc_do) {iae:.3f} m s"
+    return (
+        f"group {group['name']}: 3 controllers x 4 episodes, mean IAE y_e (opsmc_do) "
+        f"{iae:.3f} m s"
+    )
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -359,7 +378,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 print(f"ok   {name} ({time.perf_counter() - start:.2f} s): {detail}", flush=True)
     if args.fingerprint is not None:
         args.fingerprint.write_text(json.dumps(fp, indent=1, sort_keys=True) + "\n")
-    print(f"wheel smoke, Python {fp['python']}: {'passed' if not failures else f'{failures} failed'}")
+    verdict = "passed" if not failures else f"{failures} failed"
+    print(f"wheel smoke, Python {fp['python']}: {verdict}")
     return 0 if failures == 0 else 1
 
 
