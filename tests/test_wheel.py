@@ -11,10 +11,16 @@ site-packages comes first; the smoke test checks that ``uuv_gym`` is imported fr
 fresh environment. After ``scripts/setup.sh`` (an editable build by the same maturin and
 interpreter) cargo's cache makes the build a matter of seconds; from a cold cache it is
 a full release build (1-2 min on two cores).
+
+Two static checks need no build: the supported range of CPythons is the same in
+Cargo.toml, pyproject.toml and scripts/build_wheels.sh, and the package uses no
+3.11-only standard-library name without a version guard (CI runs 3.11 only, so this
+catches the usual 3.10 break, ``import tomllib``, before build_wheels.sh would).
 """
 
 from __future__ import annotations
 
+import ast
 import os
 import re
 import site
@@ -34,6 +40,20 @@ ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ROOT / "scripts" / "wheel_smoke.py"
 CHECKS = ("install", "imports", "simulate", "env", "make_vec", "bench")
 NEWEST_TESTED = (3, 13)
+# Standard-library names from Python 3.11 on that the package might reach for; on 3.10
+# (the oldest supported) each needs a version guard or a fallback. The complete check is
+# scripts/build_wheels.sh, which imports every module under CPython 3.10.
+NEW_MODULES = {"tomllib": "tomli"}
+NEW_NAMES = {
+    "typing": {
+        "Self", "LiteralString", "Never", "assert_never", "reveal_type",
+        "dataclass_transform", "Required", "NotRequired", "TypeVarTuple", "Unpack",
+        "assert_type", "get_overloads", "clear_overloads",
+    },
+    "enum": {"StrEnum", "ReprEnum", "verify", "member", "nonmember", "global_enum"},
+    "datetime": {"UTC"},
+    "hashlib": {"file_digest"},
+}
 
 
 def _env() -> dict[str, str]:
@@ -164,3 +184,48 @@ def test_supported_pythons_agree() -> None:
     m = re.search(r'^pythons="([^"]+)"$', script, re.M)
     assert m, "build_wheels.sh lacks its default pythons"
     assert m[1].split() == [f"{a}.{b}" for a, b in expected]
+
+
+def _guarded(node: ast.AST, parents: dict[ast.AST, ast.AST]) -> bool:
+    """Whether ``node`` sits under ``if sys.version_info ...``/``if TYPE_CHECKING`` or in
+    a ``try`` with an ``ImportError`` handler."""
+    child, parent = node, parents.get(node)
+    while parent is not None:
+        if isinstance(parent, ast.If) and child in parent.body:
+            test = ast.unparse(parent.test)
+            if "version_info" in test or "TYPE_CHECKING" in test:
+                return True
+        if isinstance(parent, ast.Try) and child in parent.body:
+            names = {ast.unparse(h.type) for h in parent.handlers if h.type is not None}
+            if names & {"ImportError", "ModuleNotFoundError"}:
+                return True
+        child, parent = parent, parents.get(parent)
+    return False
+
+
+def test_package_avoids_unguarded_python311_names() -> None:
+    """The installed package runs on CPython 3.10: no unguarded 3.11-only imports."""
+    found = []
+    for path in sorted((ROOT / "uuv_gym").rglob("*.py")):
+        tree = ast.parse(path.read_text(), str(path))
+        parents = {c: n for n in ast.walk(tree) for c in ast.iter_child_nodes(n)}
+        for node in ast.walk(tree):
+            where = f"{path.relative_to(ROOT)}:{getattr(node, 'lineno', '?')}"
+            if type(node).__name__ == "TryStar":
+                found.append(f"{where}: except* (Python 3.11)")
+            if isinstance(node, ast.Import):
+                mods = [a.name.split(".")[0] for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                mods = [node.module.split(".")[0]]
+                new = NEW_NAMES.get(node.module, set()) & {a.name for a in node.names}
+                if new and not _guarded(node, parents):
+                    found.append(f"{where}: from {node.module} import {sorted(new)} (3.11+)")
+            else:
+                continue
+            for mod in mods:
+                if mod in NEW_MODULES and not _guarded(node, parents):
+                    found.append(
+                        f"{where}: import {mod} (3.11+; on 3.10 use {NEW_MODULES[mod]} "
+                        "under a sys.version_info guard)"
+                    )
+    assert not found, "3.11-only names used without a guard:\n" + "\n".join(found)
