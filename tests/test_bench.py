@@ -406,7 +406,8 @@ def test_trained_model_loads_and_evaluates(tiny: Path, tmp_path: Path) -> None:
                        algo="ppo", timesteps=128, seed=0)
     assert path == tmp_path / "models" / "tiny_ppo.zip" and path.is_file()
     meta = json.loads((tmp_path / "models" / "tiny_ppo.json").read_text())
-    assert meta == {"algo": "ppo", "env_id": "uuv_gym/TrackResidual-v0", "mode": "residual",
+    assert meta == {"backend": "sb3", "trainer": "sb3:ppo",
+                    "algo": "ppo", "env_id": "uuv_gym/TrackResidual-v0", "mode": "residual",
                     "env_kwargs": env_kwargs, "vecnormalize": "tiny_ppo.vecnormalize.pkl",
                     "timesteps": 128, "seed": 0}
     assert (tmp_path / "models" / "tiny_ppo.vecnormalize.pkl").is_file()

@@ -5,12 +5,16 @@ A policy saved by :func:`save_policy` under the name ``<name>`` is three files s
 side:
 
 ``<name>.zip``
-    The Stable-Baselines3 model (``PPO`` or ``SAC``, ``model.save``).
+    The Stable-Baselines3 or SBX model (``PPO``, ``SAC`` or ``TD3``, ``model.save``).
 ``<name>.json``
     Metadata, a JSON object with the keys
 
     ========================  ============================================================
-    ``algo``                  ``"ppo"`` or ``"sac"``
+    ``backend``               ``"sb3"`` (Stable-Baselines3, torch) or ``"sbx"`` (SBX,
+                              JAX); files without it are ``"sb3"``
+    ``algo``                  ``"ppo"``, ``"sac"`` or ``"td3"``
+    ``trainer``               ``"<backend>:<algo>"`` (optional, written by
+                              :func:`save_policy`)
     ``env_id``                ``"uuv_gym/TrackResidual-v0"`` or ``"uuv_gym/TrackGains-v0"``
                               (``"uuv_gym/TrackDirect-v0"`` loads too)
     ``mode``                  ``"residual"`` or ``"gains"`` (``"direct"``), the id's mode
@@ -27,14 +31,13 @@ side:
 
 :func:`load_policy` accepts ``<name>``, ``<name>.zip`` or ``<name>.json`` and returns a
 :class:`Policy` whose :meth:`Policy.act` maps a batch of raw observations (as the core
-returns them) to deterministic actions, normalising the observations exactly as
-``VecNormalize.normalize_obs`` does (``clip((obs - mean) / sqrt(var + epsilon),
--clip_obs, clip_obs)`` as float32, only when ``norm_obs`` was set). No environment is
-needed: the statistics are read from the pickle. Loading unpickles files (the SB3 zip and
-the statistics), so only load policies from trusted sources.
+returns them) to deterministic actions, normalising the observations with the saved
+``VecNormalize`` itself (unpickled without a VecEnv, ``training=False``, its
+``normalize_obs``). Loading unpickles files (the model zip and the statistics), so only
+load policies from trusted sources.
 
-This module needs the ``rl`` extra (``stable-baselines3``); it is imported only when a
-policy is saved or loaded.
+This module needs the ``rl`` extra (``stable-baselines3``), and ``sbx-rl`` for SBX
+models; they are imported only when a policy is saved or loaded.
 """
 
 from __future__ import annotations
@@ -52,18 +55,54 @@ from uuv_gym.envs import MODES
 
 __all__ = [
     "ALGOS",
+    "BACKENDS",
     "ObsNormalizer",
     "Policy",
     "PolicyMetadata",
     "load_policy",
+    "model_class",
     "policy_paths",
     "save_policy",
 ]
 
-#: Supported SB3 algorithms (metadata ``algo``).
-ALGOS: tuple[str, ...] = ("ppo", "sac")
+#: Supported algorithms (metadata ``algo``).
+ALGOS: tuple[str, ...] = ("ppo", "sac", "td3")
+
+#: Supported backends (metadata ``backend``): Stable-Baselines3 (torch) and SBX (JAX).
+BACKENDS: tuple[str, ...] = ("sb3", "sbx")
 
 PathLike = Union[str, Path]
+
+
+def model_class(backend: str, algo: str) -> Any:
+    """The model class of a backend and algorithm (imports SB3 or SBX).
+
+    Raises
+    ------
+    ValueError
+        For an unknown backend or algorithm.
+    ImportError
+        When the backend's package is not installed (the message says how to get it).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(
+            f"invalid backend: got {backend!r}; allowed: " + ", ".join(repr(b) for b in BACKENDS)
+        )
+    if algo not in ALGOS:
+        raise ValueError(
+            f"invalid algo: got {algo!r}; allowed: " + ", ".join(repr(a) for a in ALGOS)
+        )
+    if backend == "sb3":
+        import stable_baselines3 as sb3
+
+        return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
+    try:
+        import sbx
+    except ImportError as exc:
+        raise ImportError(
+            f"SBX models need the sbx extra (pip install 'uuv-gym[sbx]'): {exc}"
+        ) from exc
+    return {"ppo": sbx.PPO, "sac": sbx.SAC, "td3": sbx.TD3}[algo]
 
 
 def policy_paths(path: PathLike) -> tuple[Path, Path, Path]:
@@ -120,6 +159,12 @@ class PolicyMetadata:
     vecnormalize: Optional[str]
     timesteps: Optional[int]
     seed: Optional[int]
+    backend: str = "sb3"
+
+    @property
+    def trainer(self) -> str:
+        """``"<backend>:<algo>"``."""
+        return f"{self.backend}:{self.algo}"
 
     @staticmethod
     def from_dict(d: Mapping[str, Any], source: str) -> "PolicyMetadata":
@@ -133,7 +178,7 @@ class PolicyMetadata:
         if not isinstance(d, Mapping):
             raise ValueError(f"{source}: expected a JSON object, got {type(d).__name__}")
         required = ("algo", "env_id", "env_kwargs")
-        known = required + ("mode", "vecnormalize", "timesteps", "seed")
+        known = required + ("mode", "vecnormalize", "timesteps", "seed", "backend", "trainer")
         for k in d:
             if k not in known:
                 raise ValueError(
@@ -147,6 +192,18 @@ class PolicyMetadata:
             raise ValueError(
                 f"{source}: invalid algo: got {algo!r}; allowed: "
                 + ", ".join(repr(a) for a in ALGOS)
+            )
+        backend = d.get("backend", "sb3")
+        if backend not in BACKENDS:
+            raise ValueError(
+                f"{source}: invalid backend: got {backend!r}; allowed: "
+                + ", ".join(repr(b) for b in BACKENDS)
+            )
+        trainer = d.get("trainer", f"{backend}:{algo}")
+        if trainer != f"{backend}:{algo}":
+            raise ValueError(
+                f"{source}: invalid trainer: got {trainer!r}; backend {backend!r} and algo "
+                f"{algo!r} make {backend + ':' + algo!r}"
             )
         env_id = d["env_id"]
         if env_id not in MODES:
@@ -185,11 +242,14 @@ class PolicyMetadata:
             vecnormalize=vn,
             timesteps=ints["timesteps"],
             seed=ints["seed"],
+            backend=str(backend),
         )
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object written to ``<name>.json``."""
         return {
+            "backend": self.backend,
+            "trainer": self.trainer,
             "algo": self.algo,
             "env_id": self.env_id,
             "mode": self.mode,
@@ -200,71 +260,69 @@ class PolicyMetadata:
         }
 
 
-@dataclass(frozen=True)
 class ObsNormalizer:
-    """Observation normalisation of a saved ``VecNormalize`` (without its VecEnv).
+    """Observation normalisation by a saved ``VecNormalize`` (without its VecEnv).
 
-    Attributes
+    Calling it is ``VecNormalize.normalize_obs`` of the wrapped object, with
+    ``training=False`` (the statistics never change).
+
+    Parameters
     ----------
-    mean, var : ndarray of float64, shape (obs_dim,)
-        Running mean and variance of the observations (``obs_rms``).
-    clip_obs : float
-        Clip of the normalised observation.
-    epsilon : float
-        Added to the variance.
-    norm_obs : bool
-        Whether observations are normalised at all.
+    vecnormalize : stable_baselines3.common.vec_env.VecNormalize
+        Unpickled (``venv`` None) or live statistics.
+    source : str
+        For error messages.
+
+    Raises
+    ------
+    ValueError
+        For an object that is not a ``VecNormalize`` or dict observation statistics
+        (not used by uuv-gym).
     """
 
-    mean: NDArray[np.float64]
-    var: NDArray[np.float64]
-    clip_obs: float
-    epsilon: float
-    norm_obs: bool
+    def __init__(self, vecnormalize: Any, source: str = "VecNormalize") -> None:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        if not isinstance(vecnormalize, VecNormalize):
+            raise ValueError(
+                f"{source}: not VecNormalize statistics (got {type(vecnormalize).__name__})"
+            )
+        if isinstance(vecnormalize.obs_rms, dict):
+            raise ValueError(f"{source}: dict observation spaces are not supported")
+        vecnormalize.training = False
+        self.vecnormalize: Any = vecnormalize
 
     @staticmethod
     def from_vecnormalize(vn: Any, source: str = "VecNormalize") -> "ObsNormalizer":
-        """Reads the statistics of a ``VecNormalize`` object (loaded or live).
-
-        Raises
-        ------
-        ValueError
-            For dict observation spaces (not used by uuv-gym) or missing attributes.
-        """
-        try:
-            rms = vn.obs_rms
-            norm_obs = bool(vn.norm_obs)
-            clip_obs = float(vn.clip_obs)
-            epsilon = float(vn.epsilon)
-        except AttributeError as exc:
-            raise ValueError(f"{source}: not VecNormalize statistics ({exc})") from None
-        if isinstance(rms, dict):
-            raise ValueError(f"{source}: dict observation spaces are not supported")
-        return ObsNormalizer(
-            mean=np.array(rms.mean, dtype=np.float64),
-            var=np.array(rms.var, dtype=np.float64),
-            clip_obs=clip_obs,
-            epsilon=epsilon,
-            norm_obs=norm_obs,
-        )
+        """Wraps a ``VecNormalize`` (loaded or live); see the class."""
+        return ObsNormalizer(vn, source)
 
     @staticmethod
     def load(path: PathLike) -> "ObsNormalizer":
-        """Reads a ``VecNormalize.save`` pickle (no VecEnv needed)."""
+        """Unpickles a ``VecNormalize.save`` file (no VecEnv needed)."""
         with open(path, "rb") as f:
             vn = pickle.load(f)
-        return ObsNormalizer.from_vecnormalize(vn, str(path))
+        return ObsNormalizer(vn, str(path))
+
+    @property
+    def norm_obs(self) -> bool:
+        """Whether observations are normalised at all."""
+        return bool(self.vecnormalize.norm_obs)
+
+    @property
+    def mean(self) -> NDArray[np.float64]:
+        """Running mean of the observations (``obs_rms.mean``)."""
+        return np.asarray(self.vecnormalize.obs_rms.mean, dtype=np.float64)
+
+    @property
+    def var(self) -> NDArray[np.float64]:
+        """Running variance of the observations (``obs_rms.var``)."""
+        return np.asarray(self.vecnormalize.obs_rms.var, dtype=np.float64)
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        """Normalises a batch as ``VecNormalize.normalize_obs`` does."""
-        if not self.norm_obs:
-            return obs
-        z = np.clip(
-            (obs - self.mean) / np.sqrt(self.var + self.epsilon),
-            -self.clip_obs,
-            self.clip_obs,
-        )
-        return z.astype(np.float32)
+        """``VecNormalize.normalize_obs(obs)`` (a new array)."""
+        out: NDArray[np.float32] = self.vecnormalize.normalize_obs(obs)
+        return out
 
 
 class Policy:
@@ -272,7 +330,7 @@ class Policy:
 
     Parameters
     ----------
-    model : stable_baselines3 BaseAlgorithm
+    model : stable_baselines3 or sbx BaseAlgorithm
         The model.
     metadata : PolicyMetadata
         Its metadata.
@@ -356,7 +414,7 @@ class Policy:
 
     def __repr__(self) -> str:
         return (
-            f"Policy({self.name!r}, {self.metadata.algo}, {self.metadata.env_id}, "
+            f"Policy({self.name!r}, {self.metadata.trainer}, {self.metadata.env_id}, "
             f"normalized={self.normalizer is not None})"
         )
 
@@ -370,12 +428,13 @@ def save_policy(
     algo: Optional[str] = None,
     timesteps: Optional[int] = None,
     seed: Optional[int] = None,
+    backend: Optional[str] = None,
 ) -> Path:
     """Saves a trained model with its observation statistics and metadata.
 
     Parameters
     ----------
-    model : stable_baselines3.PPO or stable_baselines3.SAC
+    model : SB3 or SBX PPO, SAC or TD3
         The trained model.
     vecnormalize : VecNormalize, VecEnv or None
         The training ``VecNormalize`` (or a VecEnv wrapping one; searched with
@@ -388,11 +447,13 @@ def save_policy(
     env_kwargs : mapping
         Its constructor arguments (JSON values; tuples become lists).
     algo : str, optional
-        ``"ppo"`` or ``"sac"``; default from the model's class name.
+        ``"ppo"``, ``"sac"`` or ``"td3"``; default from the model's class name.
     timesteps : int, optional
         Training steps; default ``model.num_timesteps``.
     seed : int, optional
         Training seed; default ``model.seed``.
+    backend : str, optional
+        ``"sb3"`` or ``"sbx"``; default from the model's module (``sbx.*`` is SBX).
 
     Returns
     -------
@@ -402,11 +463,13 @@ def save_policy(
     Raises
     ------
     ValueError
-        For an unknown algo or env id, or env_kwargs that are not JSON values.
+        For an unknown backend, algo or env id, or env_kwargs that are not JSON values.
     """
     zip_path, json_path, vn_path = policy_paths(path)
     if algo is None:
         algo = type(model).__name__.lower()
+    if backend is None:
+        backend = "sbx" if type(model).__module__.split(".")[0] == "sbx" else "sb3"
     if timesteps is None:
         nt = getattr(model, "num_timesteps", None)
         timesteps = int(nt) if nt is not None else None
@@ -427,6 +490,7 @@ def save_policy(
             vn_name = vn_path.name
     meta = PolicyMetadata.from_dict(
         {
+            "backend": backend,
             "algo": algo,
             "env_id": env_id,
             "env_kwargs": _jsonable(dict(env_kwargs), "env_kwargs"),
@@ -452,7 +516,7 @@ def load_policy(path: PathLike, device: str = "cpu") -> Policy:
     path : str or Path
         ``<name>``, ``<name>.zip`` or ``<name>.json``.
     device : str
-        Torch device of the model.
+        Torch device of an SB3 model (SBX models run on JAX's default device).
 
     Returns
     -------
@@ -478,10 +542,11 @@ def load_policy(path: PathLike, device: str = "cpu") -> Policy:
     except json.JSONDecodeError as exc:
         raise ValueError(f"{json_path}: invalid JSON ({exc})") from None
     meta = PolicyMetadata.from_dict(raw, str(json_path))
-    from stable_baselines3 import PPO, SAC
-
-    cls: Any = {"ppo": PPO, "sac": SAC}[meta.algo]
-    model = cls.load(str(zip_path), device=device)
+    cls = model_class(meta.backend, meta.algo)
+    if meta.backend == "sb3":
+        model = cls.load(str(zip_path), device=device)
+    else:
+        model = cls.load(str(zip_path))
     normalizer: Optional[ObsNormalizer] = None
     if meta.vecnormalize is not None:
         vn_path = json_path.parent / meta.vecnormalize

@@ -133,6 +133,7 @@ def policy_spec(policy: "Policy", label: Optional[str] = None, given: str = "") 
         "kind": "policy",
         "path": given or (str(policy.path) if policy.path else policy.name),
         "name": policy.name,
+        "backend": meta.backend,
         "algo": meta.algo,
         "env_id": meta.env_id,
         "timesteps": meta.timesteps,
