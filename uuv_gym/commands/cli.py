@@ -73,6 +73,11 @@ SUBCOMMANDS: dict[str, Subcommand] = {
         "uuv_gym.commands.bench",
         "evaluate controllers and trained policies on named, seeded test suites",
     ),
+    "experiment": Subcommand(
+        "uuv_gym.commands.experiment",
+        "train a grid of trainers x modes x seeds on Ray, evaluate and compare with "
+        "opsmc_do (rliable statistics); resumable",
+    ),
 }
 
 
