@@ -101,11 +101,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 from uuv_gym.commands.experiment.config import (
     BUILTIN_EXPERIMENTS,
@@ -120,7 +119,6 @@ from uuv_gym.commands.experiment.leaderboard import (
     format_runs_csv,
 )
 from uuv_gym.commands.experiment.runs import (
-    FAULT_ENV,
     RunSpec,
     curve_rows,
     evaluate_baseline,
@@ -133,7 +131,13 @@ from uuv_gym.commands.experiment.runs import (
 )
 from uuv_gym.commands.report import OutputDir, UserError, one_line
 
-__all__ = ["add_arguments", "run", "run_experiment"]
+if TYPE_CHECKING:  # pragma: no cover
+    from uuv_gym.commands.ray_engine import RaySession
+
+__all__ = ["MAX_RETRIES", "add_arguments", "run", "run_experiment"]
+
+#: Ray's retries of a run whose worker died.
+MAX_RETRIES = 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -181,6 +185,7 @@ def run_experiment(
     workers: Optional[int] = None,
     address: Optional[str] = None,
     progress: bool = True,
+    session: Optional["RaySession"] = None,
 ) -> dict[str, Any]:
     """Runs (or resumes) an experiment and writes its leaderboard.
 
@@ -196,6 +201,10 @@ def run_experiment(
         Ray cluster to join.
     progress : bool
         Draw a progress bar of finished runs on stderr.
+    session : RaySession, optional
+        A started Ray session to use (from
+        :func:`~uuv_gym.commands.ray_engine.ray_session`; ``workers`` and ``address``
+        are then ignored); default: start one for the runs to train, stopped at the end.
 
     Returns
     -------
@@ -236,7 +245,8 @@ def run_experiment(
              f"{time.perf_counter() - t0:.1f} s")
         trained: list[str] = []
         if todo:
-            trained = _train(exp, todo, out_dir, done, workers, address, progress)
+            trained = _train(exp, todo, out_dir, done, workers, address, progress,
+                             session)
         results = [done[r.key] for r in runs]
         board = build_leaderboard(exp, spec, runs, results, baseline, select_baseline,
                                   library_versions())
@@ -250,11 +260,30 @@ def run_experiment(
 
 def _train(exp: Experiment, todo: list[RunSpec], out_dir: Path,
            done: dict[str, dict[str, Any]], workers: Optional[int],
-           address: Optional[str], progress: bool) -> list[str]:
+           address: Optional[str], progress: bool,
+           session: Optional["RaySession"]) -> list[str]:
     """Runs the unfinished runs as Ray tasks, storing each as it finishes."""
-    from uuv_gym.commands.ray_engine import ray_session, run_tasks
+    from uuv_gym.commands.ray_engine import ray_session
 
-    extra_env = {FAULT_ENV: os.environ[FAULT_ENV]} if FAULT_ENV in os.environ else None
+    if session is not None:
+        if session.threads != exp.threads:
+            raise UserError(
+                f"the given Ray session runs {session.threads} thread(s) per task; the "
+                f"experiment's train.threads is {exp.threads}"
+            )
+        return _train_on(exp, todo, out_dir, done, progress, session)
+    with ray_session(address, workers, exp.threads) as s:
+        _say(f"Ray {'local instance' if address is None else 'cluster ' + address}: "
+             f"{s.cpus} CPUs, {exp.threads} thread(s) per run, started in "
+             f"{s.startup_seconds:.1f} s")
+        return _train_on(exp, todo, out_dir, done, progress, s)
+
+
+def _train_on(exp: Experiment, todo: list[RunSpec], out_dir: Path,
+              done: dict[str, dict[str, Any]], progress: bool,
+              session: "RaySession") -> list[str]:
+    from uuv_gym.commands.ray_engine import run_tasks
+
     trained: list[str] = []
 
     def on_done(i: int, returned: dict[str, Any]) -> None:
@@ -265,22 +294,18 @@ def _train(exp: Experiment, todo: list[RunSpec], out_dir: Path,
         _say(f"{run.key}: trained {returned['result']['timesteps']} steps in "
              f"{w['train']:.1f} s, evaluated in {w['evaluate']:.1f} s")
 
-    with ray_session(address, workers, exp.threads, extra_env) as session:
-        _say(f"Ray {'local instance' if address is None else 'cluster ' + address}: "
-             f"{session.cpus} CPUs, {exp.threads} thread(s) per run, started in "
-             f"{session.startup_seconds:.1f} s")
-        t0 = time.perf_counter()
-        try:
-            run_tasks(session, run_task, [(task_args(exp, r, out_dir),) for r in todo],
-                      max_retries=3, progress=sys.stderr if progress else None,
-                      unit=" runs", labels=[r.key for r in todo], on_done=on_done)
-        except RuntimeError as exc:
-            raise UserError(
-                f"{one_line(exc)} ({len(trained)} run(s) of this call finished and are "
-                "kept; rerun to resume)"
-            ) from None
-        _say(f"{len(todo)} run(s) in {time.perf_counter() - t0:.1f} s on "
-             f"{session.cpus} CPUs (not counting Ray's start-up)")
+    t0 = time.perf_counter()
+    try:
+        run_tasks(session, run_task, [(task_args(exp, r, out_dir),) for r in todo],
+                  max_retries=MAX_RETRIES, progress=sys.stderr if progress else None,
+                  unit=" runs", labels=[r.key for r in todo], on_done=on_done)
+    except RuntimeError as exc:
+        raise UserError(
+            f"{one_line(exc)} ({len(trained)} run(s) of this call finished and are "
+            "kept; rerun to resume)"
+        ) from None
+    _say(f"{len(todo)} run(s) in {time.perf_counter() - t0:.1f} s on "
+         f"{session.cpus} CPUs (not counting Ray's start-up)")
     return trained
 
 

@@ -15,8 +15,9 @@ failed run leaves no ``result.json`` and is trained again by the next rerun. The
 returns the files' bytes rather than writing them, so workers on other machines need no
 shared file system.
 
-Fault injection (for the tests): when the environment variable :data:`FAULT_ENV` names
-a run's key (``sb3:ppo-residual-s1``), the first attempt of that run trains, writes the
+Fault injection (for the tests): when the driver's environment variable
+:data:`FAULT_ENV` names a run's key (``sb3:ppo-residual-s1``; the driver passes it on in
+the task's arguments), the first attempt of that run trains, writes the
 marker file ``.fault-injected`` in the run's folder and ends its worker process with
 ``os._exit(1)`` before evaluating; Ray retries the task (``max_retries``), and the retry
 sees the marker and runs to the end. (The marker needs the output folder on a file
@@ -232,7 +233,8 @@ def evaluate_baseline(suite: Suite, num_threads: Optional[int] = None) -> dict[s
 
 
 def task_args(exp: Experiment, run: RunSpec, out: Path) -> dict[str, Any]:
-    """The argument of :func:`run_task` for one run (plain data)."""
+    """The argument of :func:`run_task` for one run (plain data; ``fault`` is set when
+    the driver's :data:`FAULT_ENV` names the run)."""
     return {
         "key": run.key,
         "dirname": run.dirname,
@@ -240,6 +242,7 @@ def task_args(exp: Experiment, run: RunSpec, out: Path) -> dict[str, Any]:
         "config": run.config,
         "threads": exp.threads,
         "out": str(out.resolve()),
+        "fault": os.environ.get(FAULT_ENV) == run.key,
     }
 
 
@@ -251,7 +254,7 @@ def _evaluate(policy: Any, label: str, suite: Suite, threads: int) -> dict[str, 
 
 def _inject_fault(args: Mapping[str, Any]) -> None:
     """``os._exit(1)`` on the first attempt of the run named by :data:`FAULT_ENV`."""
-    if os.environ.get(FAULT_ENV) != args["key"]:
+    if not args.get("fault"):
         return
     marker = Path(args["out"]) / "runs" / args["dirname"] / FAULT_MARKER
     if marker.exists():
