@@ -75,8 +75,8 @@ def test_builtin_experiments_equal_their_copies_in_baselines() -> None:
     for name in cfg.BUILTIN_EXPERIMENTS:
         copy = ROOT / "baselines" / "experiments" / f"{name}.toml"
         assert copy.read_text(encoding="utf-8") == cfg.builtin_text(name), name
-    assert sorted(p.stem for p in (ROOT / "baselines" / "experiments").glob("*.toml")) \
-        >= sorted(cfg.BUILTIN_EXPERIMENTS)
+    stems = {p.stem for p in (ROOT / "baselines" / "experiments").glob("*.toml")}
+    assert stems >= set(cfg.BUILTIN_EXPERIMENTS)
 
 
 def test_builtin_experiments_resolve() -> None:
@@ -324,3 +324,25 @@ def test_stored_numbers_are_plain_lists() -> None:
     rec = evaluate_baseline(suite, num_threads=1)["disturbance"]
     assert all(type(v) is float for v in rec["iae_ye"]) and len(rec["iae_ye"]) == 2
     assert np.isfinite(rec["iae_ye"]).all()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None,
+                    reason="needs stable-baselines3")
+@pytest.mark.parametrize("old,new,parts", [
+    ("n_epochs = 1", "n_epochs = 1, n_epoch = 2",
+     ["trainer[0].hyperparameters", "'n_epoch'", "allowed:", "n_epochs"]),
+    ("n_epochs = 1", "n_epochs = 1, policy_kwargs = { net = [8] }",
+     ["trainer[0].hyperparameters", "'net'", "net_arch"]),
+    ("max_episode_steps = 64", "max_episode_step = 64",
+     ["unknown key 'trainer[0].hyperparameters.env.max_episode_step'", "max_episode_steps"]),
+    ("model = { n_steps = 128, batch_size = 64, n_epochs = 1 }", "model = 5",
+     ["trainer[0].hyperparameters", "5", "a mapping"]),
+])
+def test_hyperparameters_are_checked_before_anything_runs(
+    tmp_path: Path, old: str, new: str, parts: list[str]
+) -> None:
+    p = _write(tmp_path, SMALL.replace(old, new, 1))
+    with pytest.raises(UserError) as err:
+        cfg.load_experiment(str(p))
+    for part in parts:
+        assert part in str(err.value), (part, str(err.value))

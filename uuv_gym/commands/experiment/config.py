@@ -327,7 +327,9 @@ def experiment_from_dict(d: Any, source: str = "built-in",
             raise _fail(f"{p}.hyperparameters", hp, "a table")
         defaults = training.default_hyperparameters(tid, mode)
         _check_keys(hp, f"{p}.hyperparameters", tuple(defaults))
-        blocks.append(TrainerBlock(tid, mode, tuple(seeds), ts, _plain(hp)))
+        hp = _plain(hp)
+        _check_trainer(training, tid, mode, hp, n_envs, p)
+        blocks.append(TrainerBlock(tid, mode, tuple(seeds), ts, hp))
 
     ev = _check_keys(top["evaluate"], "evaluate", ("suites", "episodes"), ("suites",))
     episodes = (None if "episodes" not in ev
@@ -361,6 +363,49 @@ def experiment_from_dict(d: Any, source: str = "built-in",
 
     return Experiment(name, description, timesteps, n_envs, threads, tuple(blocks),
                       evaluate, select, source)
+
+
+#: The package each backend needs, and the extra that installs it.
+_BACKEND_PACKAGES: dict[str, tuple[str, str]] = {
+    "sb3": ("stable_baselines3", "rl"),
+    "sbx": ("sbx", "sbx"),
+}
+
+
+def _check_trainer(training: Any, tid: str, mode: str, hp: Mapping[str, Any],
+                   n_envs: Optional[int], path: str) -> None:
+    """Checks, before anything runs, that a trainer's backend is installed and that its
+    hyperparameter overrides are ones the trainer takes: the keys of ``env`` are env
+    arguments, and those of ``model`` (and ``model.policy_kwargs``) arguments of the
+    algorithm (and its policy), as :func:`~uuv_gym.commands.training.train_one` will
+    check them (the backend is imported for that only when ``model`` is overridden)."""
+    import importlib.util
+
+    from uuv_gym import _core
+
+    backend = tid.split(":")[0]
+    module, extra = _BACKEND_PACKAGES.get(backend, (backend, "experiment"))
+    if importlib.util.find_spec(module) is None:
+        raise UserError(
+            f"{path}.id {tid!r} needs {module}, which is not installed; install the extra "
+            f"with: pip install 'uuv-gym[{extra}]'"
+        )
+    env = hp.get("env", {})
+    if not isinstance(env, Mapping):
+        raise _fail(f"{path}.hyperparameters.env", env, "a table of env arguments")
+    for k in env:
+        if k not in _core.ENV_ARGS:
+            raise UserError(
+                f"unknown key '{path}.hyperparameters.env.{k}'; allowed: "
+                + ", ".join(_core.ENV_ARGS)
+            )
+    try:
+        resolved = training.resolve_hyperparameters(tid, mode, hp, n_envs)
+        if "model" in hp:
+            b, algo = training.parse_trainer(tid)
+            training.model_kwargs(b, algo, resolved["model"], 3)
+    except ValueError as exc:
+        raise UserError(f"invalid {path}.hyperparameters: {one_line(exc)}") from None
 
 
 def _check_held_out(sel: Suite, suites: Sequence[Suite], offset: int) -> None:

@@ -223,17 +223,17 @@ def build_leaderboard(
             for label in labels:
                 mine = [r for r in run_records if r["label"] == label]
                 eps = [r["evaluation"][suite.name][g.name] for r in mine]
-                changes = np.column_stack([
+                scores = np.column_stack([
                     run_changes(_matrix(eps, k), base[k]) for k in METRIC_KEYS
                 ])
-                agg = aggregate_with_intervals(changes)
+                agg = aggregate_with_intervals(scores)
                 metrics: dict[str, Any] = {}
                 for j, k in enumerate(METRIC_KEYS):
                     x = _matrix(eps, k)
                     metrics[k] = {
                         **agg[j],
                         "probability_of_improvement": probability_of_improvement(x, base[k]),
-                        "per_run_change_pct": [finite_or_none(v) for v in changes[:, j]],
+                        "per_run_change_pct": [finite_or_none(v) for v in scores[:, j]],
                         "baseline_mean": float(np.mean(base[k])),
                         "runs_mean": float(np.mean(x)),
                     }
