@@ -346,3 +346,36 @@ def test_hyperparameters_are_checked_before_anything_runs(
         cfg.load_experiment(str(p))
     for part in parts:
         assert part in str(err.value), (part, str(err.value))
+
+
+@needs_ray
+def test_ctrl_c_leaves_no_result_and_no_leaderboard(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+
+    exp = _write(tmp_path, SMALL.replace("timesteps = 256", "timesteps = 100000"))
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in [str(ROOT), os.environ.get("PYTHONPATH", "")] if p))
+    p = subprocess.Popen(
+        [sys.executable, "-m", "uuv_gym", "experiment", str(exp), "--out", str(out),
+         "--workers", "1", "--no-progress"],
+        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env,
+    )
+    assert p.stderr is not None
+    seen = []
+    for line in p.stderr:  # wait until the runs are submitted
+        seen.append(line)
+        if "Ray local instance" in line:
+            break
+    import time
+
+    time.sleep(3.0)
+    p.send_signal(signal.SIGINT)
+    rest = p.stderr.read()
+    assert p.wait(timeout=120) == 130, "".join(seen) + rest
+    assert "uuv-gym experiment: interrupted" in rest
+    assert "Traceback" not in rest
+    assert not list(out.rglob("result.json"))
+    assert not list(out.glob("leaderboard*")) and not list(out.glob(".uuv-gym-staging*"))
