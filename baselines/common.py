@@ -1,45 +1,40 @@
-"""Shared pieces of the SB3 training scripts (``train_residual.py``, ``train_gains.py``).
+"""Shared command line of the training scripts (``train_residual.py``, ``train_gains.py``).
 
-Every script trains on :func:`uuv_gym.sb3.make_vec_env` (one Rust batch) wrapped in
-``VecMonitor`` and ``VecNormalize``, saves the model with its normalisation statistics
-and metadata through :func:`uuv_gym.policy.save_policy`, draws the learning curve, and
-evaluates the result on a held-out ``uuv-gym bench`` suite (fixed seeds that training,
-which draws its episodes from ``--seed``, never uses).
+The training itself is :func:`uuv_gym.commands.training.train_one` (the same code as
+``uuv-gym experiment``): one Rust batch wrapped in ``VecMonitor`` and ``VecNormalize``,
+the model saved with its normalisation statistics and metadata, the learning curve. This
+module adds the argument parser, TensorBoard logs when tensorboard is installed, and the
+evaluation on a held-out ``uuv-gym bench`` suite (fixed seeds that training, which draws
+its episodes from ``--seed``, never uses).
 """
 
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
-import numpy as np
-
-from uuv_gym.commands.report import atomic_write, csv_text, json_text
-
-#: Scenario distribution used for training: the default random mix of the environments
-#: (all path and disturbance families, 0.5-1.5x the paper's amplitudes, +-20 %
-#: perturbation, random initial offsets), 600-s episodes of 1-s decisions.
-TRAIN_ENV: dict[str, Any] = {
-    "scenario": "random",
-    "decision_period": 1.0,
-    "max_episode_steps": 600,
-}
+from uuv_gym.commands.ray_engine import thread_env
+from uuv_gym.commands.training import BACKENDS, TrainResult, train_one
 
 
-def base_parser(description: str, timesteps: int, n_envs: int) -> argparse.ArgumentParser:
-    """Arguments every training script takes."""
+def base_parser(description: str, default_timesteps: str) -> argparse.ArgumentParser:
+    """Arguments every training script takes (``--n-envs`` and ``--timesteps`` default to
+    the trainer's own values)."""
     p = argparse.ArgumentParser(description=description)
-    p.add_argument("--timesteps", type=int, default=timesteps, help="training env steps")
+    p.add_argument("--backend", choices=BACKENDS, default="sb3",
+                   help="sb3 (Stable-Baselines3, torch) or sbx (SBX, JAX)")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help=f"training env steps (default: {default_timesteps})")
     p.add_argument("--seed", type=int, default=0, help="seed of training and the agent")
-    p.add_argument("--n-envs", type=int, default=n_envs, help="envs in the Rust batch")
-    p.add_argument("--threads", type=int, default=1, help="Rust threads for the batch")
+    p.add_argument("--n-envs", type=int, default=None,
+                   help="envs in the Rust batch (default: the trainer's, 16 PPO, 4 SAC/TD3)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch, JAX (when not set in the environment) and Rust threads")
     p.add_argument("--out", default="runs", help="output folder (model, logs, curve)")
     p.add_argument("--name", default=None, help="model name (default: from the script)")
     p.add_argument(
@@ -50,29 +45,7 @@ def base_parser(description: str, timesteps: int, n_envs: int) -> argparse.Argum
     return p
 
 
-def make_env(env_id: str, n_envs: int, seed: int, threads: int, env_kwargs: dict[str, Any]) -> Any:
-    """The training VecEnv: Rust batch -> VecMonitor -> VecNormalize."""
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-
-    from uuv_gym.sb3 import make_vec_env
-
-    venv: Any = make_vec_env(env_id, n_envs=n_envs, seed=seed, num_threads=threads,
-                             **env_kwargs)
-    venv = VecMonitor(venv)
-    return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=0.99)
-
-
-def progress_available() -> bool:
-    """Whether SB3's progress bar can be shown (needs tqdm and rich)."""
-    try:
-        import rich  # noqa: F401
-        import tqdm  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def tensorboard_dir(out: Path) -> str | None:
+def tensorboard_dir(out: Path) -> Optional[str]:
     """TensorBoard log folder when tensorboard is installed, else None."""
     try:
         import tensorboard  # noqa: F401
@@ -81,72 +54,7 @@ def tensorboard_dir(out: Path) -> str | None:
     return str(out / "tb")
 
 
-class CurveRecorder:
-    """SB3 callback collecting (timesteps, episode return, IAE y_e per second) per
-    finished episode, from the Monitor info and the env's metrics."""
-
-    def __init__(self) -> None:
-        from stable_baselines3.common.callbacks import BaseCallback
-
-        rec = self
-
-        class _CB(BaseCallback):  # type: ignore[misc]
-            def _on_step(self) -> bool:
-                for info in self.locals.get("infos", []):
-                    ep = info.get("episode")
-                    if ep is not None:
-                        m = info.get("metrics", {})
-                        dur = max(float(ep["l"]), 1.0)
-                        rec.rows.append(
-                            (
-                                int(self.num_timesteps),
-                                float(ep["r"]),
-                                float(m.get("iae_ye", float("nan"))) / dur,
-                            )
-                        )
-                return True
-
-        self.rows: list[tuple[int, float, float]] = []
-        self.callback = _CB()
-
-
-def save_curve(rows: list[tuple[int, float, float]], out: Path, title: str) -> None:
-    """Writes curve.csv and curve.png (episode return and IAE y_e per decision, with a
-    moving average)."""
-    atomic_write(out / "curve.csv",
-                 csv_text(["timesteps", "episode_return", "iae_ye_per_step"], rows))
-    if not rows:
-        return
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    a = np.asarray(rows, dtype=float)
-    k = max(1, len(a) // 30)
-    kernel = np.ones(k) / k
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for ax, col, label in (
-        (axes[0], 1, "episode return"),
-        (axes[1], 2, "IAE y_e / episode length [m]"),
-    ):
-        ax.plot(a[:, 0], a[:, col], ".", ms=2, alpha=0.3, color="tab:blue")
-        if len(a) >= k:
-            ax.plot(a[k - 1 :, 0], np.convolve(a[:, col], kernel, mode="valid"), color="tab:red",
-                    label=f"moving mean ({k} episodes)")
-            ax.legend(fontsize=8)
-        ax.set_xlabel("timesteps")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write(out / "curve.png", buf.getvalue())
-
-
-def evaluate(model_path: Path, suite: str, episodes: int | None, out: Path) -> dict[str, Any] | None:
+def evaluate(model_path: Path, suite: str, episodes: Optional[int], out: Path) -> Optional[dict[str, Any]]:
     """Runs ``uuv-gym bench --suite SUITE --controllers opsmc_do --policy MODEL`` and
     returns its results.json (exits with the bench's status if it fails: the bench has
     printed its one-line error)."""
@@ -165,41 +73,30 @@ def evaluate(model_path: Path, suite: str, episodes: int | None, out: Path) -> d
     return result
 
 
-def train(
-    algo: str,
-    env_id: str,
-    env_kwargs: dict[str, Any],
-    args: argparse.Namespace,
-    model_kwargs: dict[str, Any],
-    name: str,
-) -> Path:
-    """Trains, saves, draws the curve and evaluates; returns the model path."""
-    import torch
-    from stable_baselines3 import PPO, SAC
+def train(trainer: str, mode: str, args: argparse.Namespace, name: str,
+          timesteps: int) -> TrainResult:
+    """Trains with :func:`~uuv_gym.commands.training.train_one` into ``OUT/NAME/``
+    (model, statistics, metadata, ``NAME.train.json``, curve.csv, curve.png), then
+    evaluates on the held-out suite into ``OUT/NAME/bench``.
 
-    from uuv_gym.policy import save_policy
-
-    torch.set_num_threads(max(1, (os.cpu_count() or 1)))
+    Exits with status 2 and a one-line message for invalid arguments.
+    """
+    for k, v in thread_env(args.threads).items():
+        os.environ.setdefault(k, v)  # before JAX is imported
     out = Path(args.out) / name
-    out.mkdir(parents=True, exist_ok=True)
-    venv = make_env(env_id, args.n_envs, args.seed, args.threads, env_kwargs)
-    cls = {"ppo": PPO, "sac": SAC}[algo]
-    model = cls("MlpPolicy", venv, seed=args.seed, verbose=0,
-                tensorboard_log=tensorboard_dir(out), **model_kwargs)
-    rec = CurveRecorder()
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=rec.callback,
-                progress_bar=not args.no_progress and progress_available())
-    wall = time.perf_counter() - t0
-    print(f"trained {algo} on {env_id} for {args.timesteps} steps in {wall:.0f} s", flush=True)
-    model_path = out / f"{name}.zip"
-    save_policy(model, venv, model_path, env_id=env_id, env_kwargs=env_kwargs, algo=algo,
-                timesteps=args.timesteps, seed=args.seed)
-    save_curve(rec.rows, out, f"{name}: {algo.upper()} on {env_id}")
-    atomic_write(out / "train.json", json_text(
-        {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs,
-         "model_kwargs": {k: str(v) for k, v in model_kwargs.items()},
-         "timesteps": args.timesteps, "seed": args.seed, "n_envs": args.n_envs,
-         "wall_seconds": round(wall, 1)}))
-    evaluate(model_path, args.eval_suite, args.eval_episodes, out / "bench")
-    return model_path
+    tb = tensorboard_dir(out)
+    try:
+        result = train_one(
+            trainer, mode, seed=args.seed, timesteps=timesteps, out=out, name=name,
+            n_envs=args.n_envs, threads=args.threads, progress=not args.no_progress,
+            curve_png=True,
+            hyperparameters={"model": {"tensorboard_log": tb}} if tb else None,
+        )
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    print(f"trained {trainer} on {mode} for {result.timesteps} steps in "
+          f"{result.wall_seconds:.0f} s ({result.timesteps / result.wall_seconds:.0f} "
+          f"steps/s): {result.model_path}", flush=True)
+    evaluate(result.model_path, args.eval_suite, args.eval_episodes, out / "bench")
+    return result
