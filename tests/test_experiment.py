@@ -379,3 +379,29 @@ def test_ctrl_c_leaves_no_result_and_no_leaderboard(tmp_path: Path) -> None:
     assert "Traceback" not in rest
     assert not list(out.rglob("result.json"))
     assert not list(out.glob("leaderboard*")) and not list(out.glob(".uuv-gym-staging*"))
+
+
+@needs_ray
+def test_a_failed_run_does_not_stop_the_others(tmp_path: Path, session: Any,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    exp = _write(tmp_path)
+    out = tmp_path / "out"
+    runs = plan_runs(cfg.load_experiment(str(exp)))
+    # Seed 1's run fails inside the trainer (a seed beyond the trainer's range, passed
+    # past the validation by tampering with the planned configuration).
+    real = plan_runs
+
+    def tampered(e: Any) -> list[Any]:
+        rs = real(e)
+        rs[1].config["seed"] = 2**40
+        return rs
+
+    monkeypatch.setattr("uuv_gym.commands.experiment.plan_runs", tampered)
+    with pytest.raises(UserError) as err:
+        run_experiment(str(exp), out, progress=False, session=session)
+    msg = str(err.value)
+    assert "1 of 2 run(s) failed" in msg and "sb3:ppo-residual-s1: ValueError" in msg
+    assert "rerun to retry" in msg
+    assert (out / "runs" / runs[0].dirname / "result.json").is_file()
+    assert not (out / "runs" / runs[1].dirname).exists()
+    assert not (out / "leaderboard.json").exists()

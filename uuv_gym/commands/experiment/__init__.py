@@ -159,7 +159,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _say(text: str) -> None:
-    print(f"experiment: {text}", file=sys.stderr, flush=True)
+    """A line on stderr (through tqdm, so that it does not break a progress bar)."""
+    line = f"experiment: {text}"
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        print(line, file=sys.stderr, flush=True)
+        return
+    tqdm.write(line, file=sys.stderr)
 
 
 def _stage_best_models(out: Path, board: dict[str, Any], staged: OutputDir) -> None:
@@ -285,9 +292,14 @@ def _train_on(exp: Experiment, todo: list[RunSpec], out_dir: Path,
     from uuv_gym.commands.ray_engine import run_tasks
 
     trained: list[str] = []
+    failed: list[str] = []
 
     def on_done(i: int, returned: dict[str, Any]) -> None:
         run = todo[i]
+        if "error" in returned:
+            failed.append(f"{run.key}: {one_line(returned['error'], 300)}")
+            _say(f"{run.key} failed:\n{returned['traceback']}")
+            return
         done[run.key] = store_run(out_dir, run, returned)
         trained.append(run.key)
         w = returned["result"]["wall_seconds"]
@@ -306,6 +318,12 @@ def _train_on(exp: Experiment, todo: list[RunSpec], out_dir: Path,
         ) from None
     _say(f"{len(todo)} run(s) in {time.perf_counter() - t0:.1f} s on "
          f"{session.cpus} CPUs (not counting Ray's start-up)")
+    if failed:
+        raise UserError(
+            f"{len(failed)} of {len(todo)} run(s) failed ({'; '.join(failed)}); the "
+            f"{len(trained)} finished run(s) are stored in {out_dir / 'runs'}, no "
+            "leaderboard was written; rerun to retry the failed runs"
+        )
     return trained
 
 

@@ -32,6 +32,7 @@ import os
 import shutil
 import tempfile
 import time
+import traceback
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -268,6 +269,10 @@ def run_task(args: Mapping[str, Any]) -> dict[str, Any]:
     """Trains one run, evaluates it on the suites and returns its result and files
     (the Ray task; also callable directly).
 
+    An exception of the run (a trainer's ``ValueError``, a diverging loss, ...) is
+    returned rather than raised, so that one failed run does not cancel the others; a
+    worker that dies is Ray's to retry.
+
     Parameters
     ----------
     args : mapping
@@ -277,8 +282,16 @@ def run_task(args: Mapping[str, Any]) -> dict[str, Any]:
     -------
     dict
         ``result``: the content of result.json; ``files``: file name -> bytes (the
-        model, its metadata and statistics, curve.csv).
+        model, its metadata and statistics, curve.csv); or ``error``: the exception's
+        type and message, and ``traceback``.
     """
+    try:
+        return _run(args)
+    except Exception as exc:  # noqa: BLE001 - reported by the driver, with the run's key
+        return {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+
+
+def _run(args: Mapping[str, Any]) -> dict[str, Any]:
     from uuv_gym.commands.training import train_one
     from uuv_gym.policy import load_policy
 
