@@ -200,7 +200,9 @@ def session() -> Iterator[Any]:
 
 
 def _files(out: Path) -> dict[str, bytes]:
-    names = ["leaderboard.json", "leaderboard.md", "leaderboard.csv", "runs.csv"]
+    names = ["leaderboard.json", "leaderboard.md", "leaderboard.csv", "runs.csv",
+             "profile_disturbance_disturbance.png", "learning_curves.png",
+             "best-models/sb3-ppo-residual.json"]
     return {n: (out / n).read_bytes() for n in names}
 
 

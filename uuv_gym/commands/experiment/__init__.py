@@ -240,6 +240,10 @@ def run_experiment(
     todo = [r for r in runs if r.key not in done]
     _say(f"{exp.name}: {len(runs)} runs, {len(done)} finished, {len(todo)} to train "
          f"(in {out_dir})")
+    if todo and session is None:
+        from uuv_gym.commands.ray_engine import import_ray
+
+        import_ray()  # Ray's extra, checked before anything runs
     with OutputDir(out_dir) as staged:  # --out checked before anything runs
         t0 = time.perf_counter()
         try:

@@ -71,13 +71,13 @@ __all__ = [
 #: Bootstrap resamples of the IQM and mean intervals.
 BOOTSTRAP_REPS = 5000
 #: Bootstrap resamples of the performance profiles' bands.
-PROFILE_REPS = 500
+PROFILE_REPS = 250
 #: Seed of NumPy's global generator before every bootstrap (rliable uses it).
 BOOTSTRAP_SEED = 20240
 #: Interval coverage.
 CONFIDENCE = 0.95
 #: Thresholds of the performance profiles: reduction against opsmc_do [%].
-PROFILE_TAUS: NDArray[np.float64] = np.linspace(-100.0, 100.0, 81)
+PROFILE_TAUS: NDArray[np.float64] = np.linspace(-100.0, 100.0, 51)
 
 STATS_MISSING = (
     "rliable is not installed; install the extra with: pip install 'uuv-gym[stats]' "
