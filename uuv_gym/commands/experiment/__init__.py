@@ -326,7 +326,8 @@ def _train_on(exp: Experiment, todo: list[RunSpec], out_dir: Path,
         raise UserError(
             f"{len(failed)} of {len(todo)} run(s) failed ({'; '.join(failed)}); the "
             f"{len(trained)} finished run(s) are stored in {out_dir / 'runs'}, no "
-            "leaderboard was written; rerun to retry the failed runs"
+            "leaderboard was written; rerun to retry the failed runs (or drop their seeds "
+            "from the experiment file: the other runs' results are reused)"
         )
     return trained
 
@@ -339,7 +340,13 @@ def _stage_outputs(out_dir: Path, exp: Experiment, runs: list[RunSpec],
 
     if board["best_models"] is not None:
         with OutputDir(out_dir / "best-models") as best:
-            _stage_best_models(out_dir, board, best)
+            try:
+                _stage_best_models(out_dir, board, best)
+            except (OSError, ValueError) as exc:
+                raise UserError(
+                    f"cannot copy a best model from {out_dir / 'runs'}: {one_line(exc)} "
+                    "(delete that run's result.json to train it again)"
+                ) from None
             best.commit()
     staged.write_text("leaderboard.json", format_json(board))
     staged.write_text("leaderboard.md", format_markdown(board))
