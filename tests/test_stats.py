@@ -207,5 +207,9 @@ def test_leaderboard_by_hand_and_deterministic(tmp_path: Path) -> None:
     assert a["best_models"]["sb3:ppo-residual"]["seed"] == 2
     assert a["best_models"]["sbx:sac-gains"]["seed"] == 6
     assert [r["selected"] for r in a["runs"]] == [False, False, True, False, True]
+    # Training wall times 1, 2, 3 s for 10 steps each: 30 steps in 6 s.
+    assert a["training"][0]["train_seconds_mean"] == 2.0
+    assert a["training"][0]["steps_per_second"] == 5.0
+    assert "## Training" in format_markdown(a)
     assert len(format_runs_csv(a).splitlines()) == 1 + 5
     assert len(format_csv(a).splitlines()) == 1 + 2 * len(METRIC_KEYS)

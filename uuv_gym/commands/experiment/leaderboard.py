@@ -247,6 +247,21 @@ def build_leaderboard(
             groups.append({"suite": suite.name, "group": g.name, "episodes": g.episodes,
                            "rows": rows})
 
+    training = []
+    for label in labels:
+        mine = [r for r in run_records if r["label"] == label]
+        tr = np.asarray([r["wall_seconds"]["train"] for r in mine], dtype=np.float64)
+        ev = np.asarray([r["wall_seconds"]["evaluate"] for r in mine], dtype=np.float64)
+        steps = np.asarray([r["timesteps"] for r in mine], dtype=np.float64)
+        training.append({
+            "label": label, "trainer": mine[0]["trainer"], "mode": mine[0]["mode"],
+            "runs": len(mine), "timesteps_mean": float(steps.mean()),
+            "train_seconds_mean": float(tr.mean()),
+            "train_seconds_total": float(tr.sum()),
+            "steps_per_second": float(steps.sum() / tr.sum()) if tr.sum() > 0 else None,
+            "evaluate_seconds_mean": float(ev.mean()),
+        })
+
     return {
         "format": FORMAT,
         "name": exp.name,
@@ -275,6 +290,7 @@ def build_leaderboard(
         "baseline": {"controller": BASELINE, "evaluation": baseline,
                      "select": select_baseline},
         "groups": groups,
+        "training": training,
         "best_models": best if exp.select is not None else None,
         "runs": run_records,
     }
@@ -335,6 +351,21 @@ def format_markdown(board: Mapping[str, Any]) -> str:
             for r in g["rows"]
         ]
         lines += markdown_table(head, rows) + [""]
+
+    lines += [
+        "## Training", "",
+        "Wall times of `model.learn` and of the evaluation per run (each run on "
+        f"{exp['train']['threads']} thread(s)); steps/s = all steps / all training time.",
+        "",
+    ]
+    rows = [
+        [t["trainer"], t["mode"], str(t["runs"]), fmt_g(t["timesteps_mean"]),
+         f"{t['train_seconds_mean']:.1f}", fmt_g(t["steps_per_second"]),
+         f"{t['evaluate_seconds_mean']:.1f}"]
+        for t in board["training"]
+    ]
+    lines += markdown_table(["trainer", "mode", "runs", "timesteps", "train [s] (mean)",
+                             "steps/s", "evaluate [s] (mean)"], rows) + [""]
 
     lines += ["## Runs", ""]
     group_cols = [(g["suite"], g["group"]) for g in board["groups"]]
