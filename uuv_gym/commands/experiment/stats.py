@@ -11,17 +11,20 @@ group's episodes, the same for every run) and ``b[e]`` the ``opsmc_do`` baseline
 Per-run change [%] (:func:`run_changes`), the score of the aggregates
     ``c[s] = 100 * (mean_e x[s, e] - mean_e b[e]) / mean_e b[e]``, the change of the
     run's episode mean against the baseline's episode mean on the same episodes (the
-    bench's ``change_vs_opsmc_do_pct`` of that run). The score matrix is ``c`` as an
-    (S, 1) matrix: runs x one task (the group).
+    bench's ``change_vs_opsmc_do_pct`` of that run). The score matrix of a (group,
+    trainer-mode) is ``C[s, m] = c[s]`` of metric m: runs x the six metrics, each metric
+    a column (rliable's task axis).
 IQM and mean over seeds (:func:`aggregate_with_intervals`)
-    ``rliable.metrics.aggregate_iqm`` (the 25 % trimmed mean, ``scipy.stats.trim_mean``)
-    and ``aggregate_mean`` of ``c``, each with a 95 % stratified-bootstrap interval
+    Per column of ``C``: the IQM (``rliable.metrics.aggregate_iqm`` of the column, the
+    25 % trimmed mean ``scipy.stats.trim_mean(c, 0.25)``, computed by
+    :func:`iqm_columns`) and the mean, each with a 95 % stratified-bootstrap interval
     (``rliable.library.get_interval_estimates``, percentile method,
-    :data:`BOOTSTRAP_REPS` resamples of the seeds). rliable draws its resamples from
-    NumPy's global generator; it is seeded with :data:`BOOTSTRAP_SEED` before every
-    (group, metric, trainer-mode) estimate and restored afterwards, so each interval
-    depends only on its own scores. With fewer than 4 seeds the IQM trims nothing and
-    equals the mean.
+    :data:`BOOTSTRAP_REPS` resamples; the stratified bootstrap resamples the seeds
+    within each column, so every metric's interval is the bootstrap of its own S
+    scores). rliable draws its resamples from NumPy's global generator; it is seeded
+    with :data:`BOOTSTRAP_SEED` before every (group, trainer-mode) estimate and restored
+    afterwards, so the numbers are reproducible and do not depend on the order of the
+    estimates. With fewer than 4 seeds the IQM trims nothing and equals the mean.
 Probability of improvement (:func:`probability_of_improvement`)
     ``rliable.metrics.probability_of_improvement`` on per-episode metrics, with every
     episode a task: the runs' ``-x`` (S, E) against the baseline's ``-b`` (1, E) (negated
@@ -33,8 +36,9 @@ Performance profiles (:func:`performance_profile`)
     Per-episode reductions ``r[s, e] = 100 * (b[e] - x[s, e]) / b[e]`` [%] (the negated
     per-episode change; episodes with ``b[e] = 0`` are left out), an (S, E) matrix; the
     profile at tau is the fraction of (seed, episode) pairs with ``r > tau``
-    (``rliable.library.create_performance_profile``, score distributions), with a 95 %
-    stratified-bootstrap band over the seeds (:data:`PROFILE_REPS` resamples).
+    (``rliable.library.create_performance_profile``, score distributions, at
+    :data:`PROFILE_TAUS`), with a 95 % stratified-bootstrap band (the seeds resampled
+    within every episode, :data:`PROFILE_REPS` resamples).
 
 rliable is the optional extra ``stats`` (``pip install 'uuv-gym[stats]'``); it is
 imported when the statistics are computed.
