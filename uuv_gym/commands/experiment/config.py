@@ -15,7 +15,7 @@ The built-in experiments (``tiny``, ``paper-rl``) are TOML files inside this pac
 from __future__ import annotations
 
 import re
-import tomllib
+import sys
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -23,6 +23,11 @@ from typing import Any, Mapping, Optional, Sequence
 
 from uuv_gym.commands.bench.suites import BUILTIN_SUITES, Suite, load_suite
 from uuv_gym.commands.report import UserError, one_line
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, from PyPI (a dependency there only)
+    import tomli as tomllib
 
 __all__ = [
     "BUILTIN_EXPERIMENTS",
