@@ -38,6 +38,31 @@ SB3 and SBX get the same hyperparameters. Their defaults differ where it matters
 - ``log_std_init`` does nothing in SAC or TD3 unless gSDE is on (SAC's actor outputs a
   state-dependent log std); the SAC defaults therefore do not set it.
 
+SAC tuning
+----------
+Residual SAC trials (``sbx:sac`` unless noted, 100 k steps, seed 0, evaluated with
+``uuv-gym bench --suite disturbance --controllers opsmc_do --policy M --episodes 20``;
+change of the mean IAE x_e / y_e / z_e vs opsmc_do; wall times on a loaded machine):
+
+==========================================  =======================  ===================
+setting                                     IAE x_e / y_e / z_e      steps/s (loaded)
+==========================================  =======================  ===================
+committed residual_sac (sb3, 300 k steps)   +264 % / -42 % / +266 %  --
+sb3 defaults (gradient_steps 2)             +672 % / +17 % / +300 %  528
+sbx defaults (gradient_steps 2)             +1501 % / +85 % / +293 % 948
+sb3, target_entropy -9                      +769 % / +22 % / +367 %  390
+sbx, w_xe 0.05, w_ze 2.0 (reward)           +840 % / +151 % / +350 % 548
+sbx, gradient_steps 8                       +219 % / -19 % / +238 %  306
+sbx, gradient_steps 16                      +211 % / -2 % / +598 %   408
+sbx, residual_scale (50, 2000, 50)          +5 % / +169 % / +1 %     810
+sbx, residual_scale (50, 2000, 50), gs 8    +70 % / +0 % / +14 %     562
+==========================================  =======================  ===================
+
+None is a Pareto improvement at 100 k steps. The x_e and z_e losses come from small
+biases of the deterministic surge and heave residuals (a mean residual of 0.03 x 2000 N
+in surge nearly triples |x_e|), which the default reward weighs little. More updates
+per transition help most, so the default is ``gradient_steps=8``.
+
 Threads
 -------
 ``threads`` sets ``torch.set_num_threads`` and the Rust batch's ``num_threads``. JAX
@@ -155,7 +180,10 @@ _SAC: dict[str, Any] = {
         "gamma": 0.99,
         "tau": 0.005,
         "train_freq": 4,
-        "gradient_steps": 2,
+        # 8 gradient steps per 4 vector steps of 4 envs: 0.5 updates per transition (the
+        # committed residual_sac had 2, 0.125 per transition, and learnt too little; see
+        # "SAC tuning" in the module docstring).
+        "gradient_steps": 8,
         "learning_starts": 2_000,
         "policy_kwargs": {"net_arch": [64, 64]},
     },
