@@ -9,6 +9,11 @@ Modules
     ``uuv-gym bench``, split into ``suites`` (built-in suites, TOML, validation),
     ``running`` (controller rows, bounded core batches), ``statistics`` (bootstrap) and
     ``report`` (results.json/csv/md, box plots).
+:mod:`uuv_gym.commands.experiment`
+    ``uuv-gym experiment``, split into ``config`` (TOML, validation, built-ins), ``runs``
+    (hashed, resumable Ray tasks), ``stats`` (rliable), ``leaderboard`` and ``plots``.
+:mod:`uuv_gym.commands.training`
+    The SB3/SBX trainers shared by ``experiment`` and the ``baselines/`` scripts.
 :mod:`uuv_gym.commands.reproduce`, :mod:`uuv_gym.commands.sweep`, :mod:`uuv_gym.commands.perf`
     ``uuv-gym reproduce``, ``uuv-gym sweep``, ``uuv-gym perf`` (with ``--soak``).
 :mod:`uuv_gym.commands.report`
