@@ -63,6 +63,34 @@ biases of the deterministic surge and heave residuals (a mean residual of 0.03 x
 in surge nearly triples |x_e|), which the default reward weighs little. More updates
 per transition help most, so the default is ``gradient_steps=8``.
 
+Speed
+-----
+Marginal training steps/s in residual mode at one thread (``N2 - N1`` steps over the
+difference of the ``learn`` times of an N1- and an N2-step run in one process, so
+start-up and JIT compiles drop out), default hyperparameters; measured on the shared
+2-core machine at a load average of 2-4, so indicative only:
+
+=========  ======  ===================  =============  ============================
+trainer    n_envs  gradient_steps       steps/s        JIT compile per new model
+=========  ======  ===================  =============  ============================
+sb3:ppo    16      --                   9.0 k          --
+sbx:ppo    16      --                   7.6 k          about 4.5 s
+sb3:sac    4       8 (2)                320 (1.19 k)   --
+sbx:sac    4       8 (2)                830 (1.53 k)   about 3.5 s
+sb3:td3    4       2                    1.8 k          --
+=========  ======  ===================  =============  ============================
+
+SBX SAC is not slowed by re-compiles during training (three XLA compilations at the
+start, none later) nor by float64 (observations and actions are float32; JAX casts the
+float64 normalised rewards of ``VecNormalize`` to float32 with x64 off). Its costs are a
+compile per new model (not shared between models: a ``TrainState`` holds the fresh
+module's ``apply_fn`` as static data, so the jit cache misses), about 1 ms of JAX
+dispatch per action selection (``jax.random.split`` and the jitted sample, independent
+of ``n_envs``, so more envs amortise it) and about 5 ms per ``train`` call at
+``gradient_steps=2`` (sampling SB3's replay buffer, conversion, dispatch); each extra
+gradient step adds about 1.5 ms. Short runs therefore look slow (the compile dominates),
+and SBX gains on SB3 as ``gradient_steps`` grows (2.6x at 8).
+
 Threads
 -------
 ``threads`` sets ``torch.set_num_threads`` and the Rust batch's ``num_threads``. JAX
@@ -78,7 +106,7 @@ Determinism (CPU)
   parameters (tested). Torch's CPU kernels are deterministic for a fixed thread count;
   with several threads, reductions may be split differently and the results drift.
 - SBX (JAX/XLA on the CPU) trained twice with the same seed in one process gives
-  identical parameters too (tested for SBX PPO): JAX's random numbers are counter-based
+  identical parameters and learning curves too (tested for SBX PPO): JAX's random numbers are counter-based
   (``jax.random.PRNGKey(seed)``) and XLA's CPU code is deterministic for a fixed
   compilation. Identity across machines, XLA versions or thread settings is not
   promised by JAX.
@@ -103,6 +131,7 @@ from typing import Any, Callable, Mapping, Optional
 import numpy as np
 
 from uuv_gym.commands.report import atomic_write, csv_text, json_text
+from uuv_gym.policy import model_class, save_policy
 
 __all__ = [
     "BACKENDS",
@@ -115,8 +144,10 @@ __all__ = [
     "default_hyperparameters",
     "env_id",
     "make_env",
+    "model_kwargs",
     "parse_trainer",
     "progress_available",
+    "resolve_hyperparameters",
     "save_curve",
     "train_env_kwargs",
     "train_one",
@@ -455,17 +486,6 @@ def save_curve(
 # -- models -------------------------------------------------------------------------------
 
 
-def algorithm_class(backend: str, algo: str) -> Any:
-    """The algorithm class of a backend (imports SB3 or SBX)."""
-    if backend == "sb3":
-        import stable_baselines3 as sb3
-
-        return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
-    import sbx
-
-    return {"ppo": sbx.PPO, "sac": sbx.SAC, "td3": sbx.TD3}[algo]
-
-
 def _activation(backend: str, name: Any) -> Callable[..., Any]:
     _check_choice("policy_kwargs.activation_fn", name, _ACTIVATIONS)
     if backend == "sb3":
@@ -496,7 +516,7 @@ def model_kwargs(backend: str, algo: str, model: Mapping[str, Any], n_actions: i
     ValueError
         For an unknown or reserved key (listing the allowed ones) or a bad activation.
     """
-    cls = algorithm_class(backend, algo)
+    cls = model_class(backend, algo)
     allowed = _allowed(cls.__init__, _RESERVED_MODEL_KEYS)
     for k in model:
         if k not in allowed:
@@ -658,12 +678,11 @@ def train_one(
     import torch
 
     torch.set_num_threads(threads)
-    from uuv_gym.policy import save_policy
 
     venv = make_env(eid, hp["n_envs"], seed, threads, env_kwargs)
     try:
         kw = model_kwargs(backend, algo, hp["model"], int(venv.action_space.shape[0]))
-        cls = algorithm_class(backend, algo)
+        cls = model_class(backend, algo)
         extra: dict[str, Any] = {"device": "cpu"} if backend == "sb3" else {}
         model = cls("MlpPolicy", venv, seed=seed, verbose=0, **extra, **kw)
         rec = CurveRecorder()
