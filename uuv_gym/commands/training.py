@@ -87,8 +87,9 @@ compile per new model (not shared between models: a ``TrainState`` holds the fre
 module's ``apply_fn`` as static data, so the jit cache misses), about 1 ms of JAX
 dispatch per action selection (``jax.random.split`` and the jitted sample, independent
 of ``n_envs``, so more envs amortise it) and about 5 ms per ``train`` call at
-``gradient_steps=2`` (sampling SB3's replay buffer, conversion, dispatch); each extra
-gradient step adds about 1.5 ms. Short runs therefore look slow (the compile dominates),
+``gradient_steps=2`` (sampling SB3's replay buffer, conversion, dispatch); these two
+under cProfile, which inflates them. Each extra gradient step adds about 1.5 ms (from
+the table). Short runs therefore look slow (the compile dominates),
 and SBX gains on SB3 as ``gradient_steps`` grows (2.6x at 8).
 
 Threads
