@@ -263,13 +263,14 @@ class PolicyMetadata:
 class ObsNormalizer:
     """Observation normalisation by a saved ``VecNormalize`` (without its VecEnv).
 
-    Calling it is ``VecNormalize.normalize_obs`` of the wrapped object, with
-    ``training=False`` (the statistics never change).
+    Calling it is ``VecNormalize.normalize_obs`` of the wrapped object, which reads the
+    statistics and never updates them.
 
     Parameters
     ----------
     vecnormalize : stable_baselines3.common.vec_env.VecNormalize
-        Unpickled (``venv`` None) or live statistics.
+        Unpickled (``venv`` None; :meth:`load` sets ``training=False``) or live
+        statistics (wrapped as they are, not copied).
     source : str
         For error messages.
 
@@ -289,7 +290,6 @@ class ObsNormalizer:
             )
         if isinstance(vecnormalize.obs_rms, dict):
             raise ValueError(f"{source}: dict observation spaces are not supported")
-        vecnormalize.training = False
         self.vecnormalize: Any = vecnormalize
 
     @staticmethod
@@ -299,10 +299,13 @@ class ObsNormalizer:
 
     @staticmethod
     def load(path: PathLike) -> "ObsNormalizer":
-        """Unpickles a ``VecNormalize.save`` file (no VecEnv needed)."""
+        """Unpickles a ``VecNormalize.save`` file: ``VecNormalize.load`` without its
+        ``set_venv``, which needs a VecEnv (``normalize_obs`` does not)."""
         with open(path, "rb") as f:
             vn = pickle.load(f)
-        return ObsNormalizer(vn, str(path))
+        norm = ObsNormalizer(vn, str(path))
+        vn.training = False
+        return norm
 
     @property
     def norm_obs(self) -> bool:
