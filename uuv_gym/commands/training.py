@@ -17,7 +17,9 @@ Hyperparameters
     {"n_envs": 16, "model": {...}, "env": {...}}
 
 ``model`` holds the algorithm's constructor arguments (``policy_kwargs`` included) and
-``env`` environment arguments on top of :func:`train_env_kwargs` (normally empty).
+``env`` environment arguments on top of :func:`train_env_kwargs` (normally empty). An
+optional fourth key, ``vecnormalize``, overrides the ``VecNormalize`` arguments
+(:data:`VECNORMALIZE_DEFAULTS`).
 A ``hyperparameters`` mapping given to :func:`train_one` is deep-merged over the
 defaults. Three JSON spellings stand for Python objects: ``policy_kwargs.activation_fn``
 is ``"tanh"`` or ``"relu"`` (the backend's function), and ``model.action_noise`` (TD3) is
@@ -58,10 +60,15 @@ sbx, residual_scale (50, 2000, 50)          +5 % / +169 % / +1 %     810
 sbx, residual_scale (50, 2000, 50), gs 8    +70 % / +0 % / +14 %     562
 ==========================================  =======================  ===================
 
-None is a Pareto improvement at 100 k steps. The x_e and z_e losses come from small
-biases of the deterministic surge and heave residuals (a mean residual of 0.03 x 2000 N
-in surge nearly triples |x_e|), which the default reward weighs little. More updates
-per transition help most, so the default is ``gradient_steps=8``.
+None is a Pareto improvement at 100 k steps. The x_e and z_e losses go with small
+biases of the deterministic surge and heave residuals, which the default reward weighs
+little: on 8 episodes of 600 s (seeds 1000-1007, no perturbation) the 100 k-step sb3
+SAC's mean residuals are +0.029 (surge) and -0.10 (heave) of 2000 N, and its mean
+|x_e| is 13.6 m against 4.9 m with zero residuals and 1.65 m for the committed PPO
+(whose mean residuals are below 0.01). Cutting the surge and heave authority
+(``residual_scale`` 50 N) removes most of the x_e and z_e loss but, at this budget, also
+the y_e gain. More updates per transition help most, so the default is
+``gradient_steps=8``.
 
 Speed
 -----
@@ -104,13 +111,14 @@ Determinism (CPU)
 - A trained model evaluated twice gives identical numbers: the bench's episodes are
   seeded and :meth:`uuv_gym.policy.Policy.act` is deterministic (tested).
 - SB3 PPO trained twice with the same seed on one torch thread gives bitwise identical
-  parameters (tested). Torch's CPU kernels are deterministic for a fixed thread count;
-  with several threads, reductions may be split differently and the results drift.
-- SBX (JAX/XLA on the CPU) trained twice with the same seed in one process gives
-  identical parameters and learning curves too (tested for SBX PPO): JAX's random numbers are counter-based
-  (``jax.random.PRNGKey(seed)``) and XLA's CPU code is deterministic for a fixed
-  compilation. Identity across machines, XLA versions or thread settings is not
-  promised by JAX.
+  parameters and learning curves (tested). With several torch threads this is not
+  tested: reductions may be split differently, and PyTorch promises reproducibility
+  only for the same platform, release and settings.
+- SBX PPO (JAX/XLA on the CPU) trained twice with the same seed in one process gives
+  identical parameters and learning curves too (tested): JAX's random numbers are
+  counter-based (``jax.random.PRNGKey(seed)``) and the same XLA program runs the same
+  way. SBX SAC is not tested. Identity across machines, XLA versions or thread
+  settings is not promised by JAX.
 - The env is deterministic given its seeds (env i of the batch is seeded ``seed + i``);
   results do not depend on the Rust thread count.
 
@@ -140,6 +148,7 @@ __all__ = [
     "TRAINERS",
     "TRAIN_ENV",
     "TRAIN_MODES",
+    "VECNORMALIZE_DEFAULTS",
     "CurveRecorder",
     "TrainResult",
     "default_hyperparameters",
@@ -164,7 +173,13 @@ TRAIN_MODES: tuple[str, ...] = ("residual", "gains")
 BACKENDS: tuple[str, ...] = ("sb3", "sbx")
 
 #: Top-level keys of a hyperparameter object.
-HYPERPARAMETER_KEYS: tuple[str, ...] = ("n_envs", "model", "env")
+HYPERPARAMETER_KEYS: tuple[str, ...] = ("n_envs", "model", "env", "vecnormalize")
+
+#: ``VecNormalize`` arguments of the training env (``hyperparameters["vecnormalize"]``
+#: overrides them; the defaults do not list the key).
+VECNORMALIZE_DEFAULTS: dict[str, Any] = {
+    "norm_obs": True, "norm_reward": True, "clip_obs": 10.0, "gamma": 0.99,
+}
 
 #: Scenario distribution used for training: the default random mix of the environments
 #: (all path and disturbance families, 0.5-1.5x the paper's amplitudes, +-20 %
@@ -361,7 +376,7 @@ def resolve_hyperparameters(
                     f"invalid hyperparameters key: got {k!r}; allowed: "
                     + ", ".join(HYPERPARAMETER_KEYS)
                 )
-        for k in ("model", "env"):
+        for k in ("model", "env", "vecnormalize"):
             if k in hyperparameters and not isinstance(hyperparameters[k], Mapping):
                 raise ValueError(
                     f"invalid hyperparameters[{k!r}]: got {hyperparameters[k]!r}; "
@@ -371,6 +386,13 @@ def resolve_hyperparameters(
     if n_envs is not None:
         hp["n_envs"] = n_envs
     hp["n_envs"] = _check_int("n_envs", hp["n_envs"], 1)
+    allowed = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
+    for k in hp.get("vecnormalize", {}):
+        if k not in allowed:
+            raise ValueError(
+                f"invalid hyperparameters['vecnormalize'] key: got {k!r}; allowed: "
+                + ", ".join(allowed)
+            )
     try:
         json.dumps(hp, allow_nan=False)
     except (TypeError, ValueError) as exc:
@@ -385,10 +407,12 @@ def resolve_hyperparameters(
 
 
 def make_env(
-    env_id: str, n_envs: int, seed: int, threads: int, env_kwargs: Mapping[str, Any]
+    env_id: str, n_envs: int, seed: int, threads: int, env_kwargs: Mapping[str, Any],
+    vecnormalize: Optional[Mapping[str, Any]] = None,
 ) -> Any:
-    """The training VecEnv: Rust batch -> ``VecMonitor`` -> ``VecNormalize`` (observations
-    and rewards normalised, observations clipped at 10, reward discount 0.99)."""
+    """The training VecEnv: Rust batch -> ``VecMonitor`` -> ``VecNormalize`` (by default
+    observations and rewards normalised, observations clipped at 10, reward discount
+    0.99; ``vecnormalize`` overrides :data:`VECNORMALIZE_DEFAULTS`)."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from uuv_gym.sb3 import make_vec_env
@@ -396,7 +420,7 @@ def make_env(
     venv: Any = make_vec_env(env_id, n_envs=n_envs, seed=seed, num_threads=threads,
                              **dict(env_kwargs))
     venv = VecMonitor(venv)
-    return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=0.99)
+    return VecNormalize(venv, **{**VECNORMALIZE_DEFAULTS, **dict(vecnormalize or {})})
 
 
 def progress_available() -> bool:
@@ -642,7 +666,7 @@ def train_one(
         Envs in the Rust batch; overrides ``hyperparameters["n_envs"]``.
     hyperparameters : mapping, optional
         Deep-merged over :func:`default_hyperparameters` (keys ``n_envs``, ``model``,
-        ``env``).
+        ``env``, ``vecnormalize``).
     threads : int
         torch threads and Rust batch threads (JAX: see the module docstring).
     progress : bool
@@ -680,7 +704,7 @@ def train_one(
 
     torch.set_num_threads(threads)
 
-    venv = make_env(eid, hp["n_envs"], seed, threads, env_kwargs)
+    venv = make_env(eid, hp["n_envs"], seed, threads, env_kwargs, hp.get("vecnormalize"))
     try:
         kw = model_kwargs(backend, algo, hp["model"], int(venv.action_space.shape[0]))
         cls = model_class(backend, algo)
