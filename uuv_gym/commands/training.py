@@ -28,8 +28,10 @@ the standard deviation of a ``NormalActionNoise``.
 SB3 and SBX get the same hyperparameters. Their defaults differ where it matters:
 
 - SBX PPO's ``ortho_init`` defaults to False (SB3: True). Without it the action layer
-  starts with Flax's LeCun-normal kernel, so the initial residuals are large and early
-  episode returns about 2x worse. The SBX PPO defaults here set ``ortho_init=True``,
+  starts with Flax's LeCun-normal kernel, so the initial residuals are large: in
+  residual mode the mean return of the first 16 episodes (9600 steps, seeds 0 and 1)
+  is -1794 and -3149 with ``ortho_init=False``, -269 and -280 with True, and -269 and
+  -289 for SB3 PPO. The SBX PPO defaults here set ``ortho_init=True``,
   which in SBX initialises the action layer orthogonally with scale 0.01 and a zero bias
   (SB3 also initialises the hidden layers orthogonally with gain sqrt(2) and the value
   head with gain 1; SBX keeps Flax's defaults for those).
@@ -54,6 +56,8 @@ sb3 defaults (gradient_steps 2)             +672 % / +17 % / +300 %  528
 sbx defaults (gradient_steps 2)             +1501 % / +85 % / +293 % 948
 sb3, target_entropy -9                      +769 % / +22 % / +367 %  390
 sbx, w_xe 0.05, w_ze 2.0 (reward)           +840 % / +151 % / +350 % 548
+sbx, gs 8, w_xe 0.05, w_ze 2.0              +89 % / +43 % / +170 %   335
+sbx, gs 8, 200 k steps                      +228 % / -18 % / +488 %  339
 sbx, gradient_steps 8                       +219 % / -19 % / +238 %  306
 sbx, gradient_steps 16                      +211 % / -2 % / +598 %   408
 sbx, residual_scale (50, 2000, 50)          +5 % / +169 % / +1 %     810
