@@ -54,7 +54,9 @@ def tensorboard_dir(out: Path) -> Optional[str]:
     return str(out / "tb")
 
 
-def evaluate(model_path: Path, suite: str, episodes: Optional[int], out: Path) -> Optional[dict[str, Any]]:
+def evaluate(
+    model_path: Path, suite: str, episodes: Optional[int], out: Path
+) -> Optional[dict[str, Any]]:
     """Runs ``uuv-gym bench --suite SUITE --controllers opsmc_do --policy MODEL`` and
     returns its results.json (exits with the bench's status if it fails: the bench has
     printed its one-line error)."""

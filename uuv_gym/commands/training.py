@@ -535,7 +535,9 @@ def _allowed(fn: Callable[..., Any], reserved: tuple[str, ...] = ()) -> tuple[st
     )
 
 
-def model_kwargs(backend: str, algo: str, model: Mapping[str, Any], n_actions: int) -> dict[str, Any]:
+def model_kwargs(
+    backend: str, algo: str, model: Mapping[str, Any], n_actions: int
+) -> dict[str, Any]:
     """Constructor arguments from ``hyperparameters["model"]``: checks every key against
     the algorithm's and its policy's signatures and converts the JSON spellings of the
     module docstring.
