@@ -46,33 +46,48 @@ SAC tuning
 ----------
 Residual SAC trials (``sbx:sac`` unless noted, 100 k steps, seed 0, evaluated with
 ``uuv-gym bench --suite disturbance --controllers opsmc_do --policy M --episodes 20``;
-change of the mean IAE x_e / y_e / z_e vs opsmc_do; wall times on a loaded machine):
+change of the mean IAE x_e / y_e / z_e vs opsmc_do):
 
-==========================================  =======================  ===================
-setting                                     IAE x_e / y_e / z_e      steps/s (loaded)
-==========================================  =======================  ===================
-committed residual_sac (sb3, 300 k steps)   +264 % / -42 % / +266 %  --
-sb3 defaults (gradient_steps 2)             +672 % / +17 % / +300 %  528
-sbx defaults (gradient_steps 2)             +1501 % / +85 % / +293 % 948
-sb3, target_entropy -9                      +769 % / +22 % / +367 %  390
-sbx, w_xe 0.05, w_ze 2.0 (reward)           +840 % / +151 % / +350 % 548
-sbx, gs 8, w_xe 0.05, w_ze 2.0              +89 % / +43 % / +170 %   335
-sbx, gs 8, 200 k steps                      +228 % / -18 % / +488 %  339
-sbx, gradient_steps 8                       +219 % / -19 % / +238 %  306
-sbx, gradient_steps 16                      +211 % / -2 % / +598 %   408
-sbx, residual_scale (50, 2000, 50)          +5 % / +169 % / +1 %     810
-sbx, residual_scale (50, 2000, 50), gs 8    +70 % / +0 % / +14 %     562
-==========================================  =======================  ===================
+=============================================  ========================  ========
+setting                                        IAE x_e / y_e / z_e       steps/s
+=============================================  ========================  ========
+committed residual_sac (sb3, 300 k steps)      +264 % / -42 % / +266 %   --
+sb3 defaults (gradient_steps 2)                +672 % / +17 % / +300 %   528
+sbx defaults (gradient_steps 2)                +1501 % / +85 % / +293 %  948
+sb3, target_entropy -9                         +769 % / +22 % / +367 %   390
+sbx, w_xe 0.05, w_ze 2.0 (reward weights)      +840 % / +151 % / +350 %  548
+sbx, gs 8                                      +219 % / -19 % / +238 %   306
+sbx, gs 16                                     +211 % / -2 % / +598 %    408
+sbx, residual_scale (50, 2000, 50)             +5 % / +169 % / +1 %      810
+sbx, residual_scale (50, 2000, 50), gs 8       +70 % / +0 % / +14 %      562
+sbx, gs 8, w_xe 0.05, w_ze 2.0                 +89 % / +43 % / +170 %    335
+sbx, gs 8, 200 k steps                         +228 % / -18 % / +488 %   339
+sbx, gs 8, ent_coef 0.005 (fixed)              +1478 % / +48 % / +165 %  347
+sbx, gs 8, norm_reward False                   +54 % / -32 % / +152 %    349
+sbx, gs 8, norm_reward False, w 0.05 / 2.0     -7.5 % / -42 % / +86 %    367
+sbx, gs 8, norm_reward False, scale 500 N      +167 % / -34 % / +182 %   599
+sbx, gs 8, norm_reward False, w 0.05 / 5.0     +54 % / +9 % / +71 %      615
+=============================================  ========================  ========
 
-None is a Pareto improvement at 100 k steps. The x_e and z_e losses go with small
+(gs: ``gradient_steps``; w: ``w_xe`` / ``w_ze``; scale 500 N: ``residual_scale``
+(500, 2000, 500); norm_reward: of the training ``VecNormalize``. Steps/s on the loaded
+shared machine, so only indicative.)
+
+ISV changes stayed within -3.4 % and +6.5 %. None is a Pareto improvement at 100 k
+steps (single seeds, so differences of a few ten per cent are noise). The x_e and z_e
+losses go with small
 biases of the deterministic surge and heave residuals, which the default reward weighs
 little: on 8 episodes of 600 s (seeds 1000-1007, no perturbation) the 100 k-step sb3
 SAC's mean residuals are +0.029 (surge) and -0.10 (heave) of 2000 N, and its mean
 |x_e| is 13.6 m against 4.9 m with zero residuals and 1.65 m for the committed PPO
 (whose mean residuals are below 0.01). Cutting the surge and heave authority
 (``residual_scale`` 50 N) removes most of the x_e and z_e loss but, at this budget, also
-the y_e gain. More updates per transition help most, so the default is
-``gradient_steps=8``.
+the y_e gain. More updates per transition help, so the default is
+``gradient_steps=8`` (set before the ``paper-rl`` run started). Later trials found more:
+SAC learns better from raw rewards than from ``VecNormalize``'s normalised ones, and with
+raw rewards heavier x_e and z_e weights make x_e no worse (-7.5 %) and halve the z_e loss;
+the best setting, not the default, is the override
+``{"vecnormalize": {"norm_reward": false}, "env": {"w_xe": 0.05, "w_ze": 2.0}}``.
 
 Speed
 -----
