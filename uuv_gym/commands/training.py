@@ -85,8 +85,8 @@ SAC's mean residuals are +0.029 (surge) and -0.10 (heave) of 2000 N, and its mea
 the y_e gain. More updates per transition help, so the default is
 ``gradient_steps=8`` (set before the ``paper-rl`` run started). Later trials found more:
 SAC learns better from raw rewards than from ``VecNormalize``'s normalised ones, and with
-raw rewards heavier x_e and z_e weights make x_e no worse (-7.5 %) and halve the z_e loss;
-the best setting, not the default, is the override
+raw rewards heavier x_e and z_e weights make x_e no worse (-7.5 %) and cut the z_e loss
+from +152 % to +86 %; the best setting, not the default, is the override
 ``{"vecnormalize": {"norm_reward": false}, "env": {"w_xe": 0.05, "w_ze": 2.0}}``.
 
 Speed
