@@ -17,7 +17,9 @@ Hyperparameters
     {"n_envs": 16, "model": {...}, "env": {...}}
 
 ``model`` holds the algorithm's constructor arguments (``policy_kwargs`` included) and
-``env`` environment arguments on top of :func:`train_env_kwargs` (normally empty).
+``env`` environment arguments on top of :func:`train_env_kwargs` (normally empty). An
+optional fourth key, ``vecnormalize``, overrides the ``VecNormalize`` arguments
+(:data:`VECNORMALIZE_DEFAULTS`).
 A ``hyperparameters`` mapping given to :func:`train_one` is deep-merged over the
 defaults. Three JSON spellings stand for Python objects: ``policy_kwargs.activation_fn``
 is ``"tanh"`` or ``"relu"`` (the backend's function), and ``model.action_noise`` (TD3) is
@@ -26,8 +28,10 @@ the standard deviation of a ``NormalActionNoise``.
 SB3 and SBX get the same hyperparameters. Their defaults differ where it matters:
 
 - SBX PPO's ``ortho_init`` defaults to False (SB3: True). Without it the action layer
-  starts with Flax's LeCun-normal kernel, so the initial residuals are large and early
-  episode returns about 2x worse. The SBX PPO defaults here set ``ortho_init=True``,
+  starts with Flax's LeCun-normal kernel, so the initial residuals are large: in
+  residual mode the mean return of the first 16 episodes (9600 steps, seeds 0 and 1)
+  is -1794 and -3149 with ``ortho_init=False``, -269 and -280 with True, and -269 and
+  -289 for SB3 PPO. The SBX PPO defaults here set ``ortho_init=True``,
   which in SBX initialises the action layer orthogonally with scale 0.01 and a zero bias
   (SB3 also initialises the hidden layers orthogonally with gain sqrt(2) and the value
   head with gain 1; SBX keeps Flax's defaults for those).
@@ -42,26 +46,77 @@ SAC tuning
 ----------
 Residual SAC trials (``sbx:sac`` unless noted, 100 k steps, seed 0, evaluated with
 ``uuv-gym bench --suite disturbance --controllers opsmc_do --policy M --episodes 20``;
-change of the mean IAE x_e / y_e / z_e vs opsmc_do; wall times on a loaded machine):
+change of the mean IAE x_e / y_e / z_e vs opsmc_do):
 
-==========================================  =======================  ===================
-setting                                     IAE x_e / y_e / z_e      steps/s (loaded)
-==========================================  =======================  ===================
-committed residual_sac (sb3, 300 k steps)   +264 % / -42 % / +266 %  --
-sb3 defaults (gradient_steps 2)             +672 % / +17 % / +300 %  528
-sbx defaults (gradient_steps 2)             +1501 % / +85 % / +293 % 948
-sb3, target_entropy -9                      +769 % / +22 % / +367 %  390
-sbx, w_xe 0.05, w_ze 2.0 (reward)           +840 % / +151 % / +350 % 548
-sbx, gradient_steps 8                       +219 % / -19 % / +238 %  306
-sbx, gradient_steps 16                      +211 % / -2 % / +598 %   408
-sbx, residual_scale (50, 2000, 50)          +5 % / +169 % / +1 %     810
-sbx, residual_scale (50, 2000, 50), gs 8    +70 % / +0 % / +14 %     562
-==========================================  =======================  ===================
+=============================================  ========================  ========
+setting                                        IAE x_e / y_e / z_e       steps/s
+=============================================  ========================  ========
+committed residual_sac (sb3, 300 k steps)      +264 % / -42 % / +266 %   --
+sb3 defaults (gradient_steps 2)                +672 % / +17 % / +300 %   528
+sbx defaults (gradient_steps 2)                +1501 % / +85 % / +293 %  948
+sb3, target_entropy -9                         +769 % / +22 % / +367 %   390
+sbx, w_xe 0.05, w_ze 2.0 (reward weights)      +840 % / +151 % / +350 %  548
+sbx, gs 8                                      +219 % / -19 % / +238 %   306
+sbx, gs 16                                     +211 % / -2 % / +598 %    408
+sbx, residual_scale (50, 2000, 50)             +5 % / +169 % / +1 %      810
+sbx, residual_scale (50, 2000, 50), gs 8       +70 % / +0 % / +14 %      562
+sbx, gs 8, w_xe 0.05, w_ze 2.0                 +89 % / +43 % / +170 %    335
+sbx, gs 8, 200 k steps                         +228 % / -18 % / +488 %   339
+sbx, gs 8, ent_coef 0.005 (fixed)              +1478 % / +48 % / +165 %  347
+sbx, gs 8, norm_reward False                   +54 % / -32 % / +152 %    349
+sbx, gs 8, norm_reward False, w 0.05 / 2.0     -7.5 % / -42 % / +86 %    367
+sbx, gs 8, norm_reward False, scale 500 N      +167 % / -34 % / +182 %   599
+sbx, gs 8, norm_reward False, w 0.05 / 5.0     +54 % / +9 % / +71 %      615
+=============================================  ========================  ========
 
-None is a Pareto improvement at 100 k steps. The x_e and z_e losses come from small
-biases of the deterministic surge and heave residuals (a mean residual of 0.03 x 2000 N
-in surge nearly triples |x_e|), which the default reward weighs little. More updates
-per transition help most, so the default is ``gradient_steps=8``.
+(gs: ``gradient_steps``; w: ``w_xe`` / ``w_ze``; scale 500 N: ``residual_scale``
+(500, 2000, 500); norm_reward: of the training ``VecNormalize``. Steps/s on the loaded
+shared machine, so only indicative.)
+
+ISV changes stayed within -3.4 % and +6.5 %. None is a Pareto improvement at 100 k
+steps (single seeds, so differences of a few ten per cent are noise). The x_e and z_e
+losses go with small
+biases of the deterministic surge and heave residuals, which the default reward weighs
+little: on 8 episodes of 600 s (seeds 1000-1007, no perturbation) the 100 k-step sb3
+SAC's mean residuals are +0.029 (surge) and -0.10 (heave) of 2000 N, and its mean
+|x_e| is 13.6 m against 4.9 m with zero residuals and 1.65 m for the committed PPO
+(whose mean residuals are below 0.01). Cutting the surge and heave authority
+(``residual_scale`` 50 N) removes most of the x_e and z_e loss but, at this budget, also
+the y_e gain. More updates per transition help, so the default is
+``gradient_steps=8`` (set before the ``paper-rl`` run started). Later trials found more:
+SAC learns better from raw rewards than from ``VecNormalize``'s normalised ones, and with
+raw rewards heavier x_e and z_e weights make x_e no worse (-7.5 %) and cut the z_e loss
+from +152 % to +86 %; the best setting, not the default, is the override
+``{"vecnormalize": {"norm_reward": false}, "env": {"w_xe": 0.05, "w_ze": 2.0}}``.
+
+Speed
+-----
+Marginal training steps/s in residual mode at one thread (``N2 - N1`` steps over the
+difference of the ``learn`` times of an N1- and an N2-step run in one process, so
+start-up and JIT compiles drop out), default hyperparameters; measured on the shared
+2-core machine at a load average of 2-4, so indicative only:
+
+=========  ======  ===================  =============  ============================
+trainer    n_envs  gradient_steps       steps/s        JIT compile per new model
+=========  ======  ===================  =============  ============================
+sb3:ppo    16      --                   9.0 k          --
+sbx:ppo    16      --                   7.6 k          about 4.5 s
+sb3:sac    4       8 (2)                320 (1.19 k)   --
+sbx:sac    4       8 (2)                830 (1.53 k)   about 3.5 s
+sb3:td3    4       2                    1.8 k          --
+=========  ======  ===================  =============  ============================
+
+SBX SAC is not slowed by re-compiles during training (three XLA compilations at the
+start, none later) nor by float64 (observations and actions are float32; JAX casts the
+float64 normalised rewards of ``VecNormalize`` to float32 with x64 off). Its costs are a
+compile per new model (not shared between models: a ``TrainState`` holds the fresh
+module's ``apply_fn`` as static data, so the jit cache misses), about 1 ms of JAX
+dispatch per action selection (``jax.random.split`` and the jitted sample, independent
+of ``n_envs``, so more envs amortise it) and about 5 ms per ``train`` call at
+``gradient_steps=2`` (sampling SB3's replay buffer, conversion, dispatch); these two
+under cProfile, which inflates them. Each extra gradient step adds about 1.5 ms (from
+the table). Short runs therefore look slow (the compile dominates),
+and SBX gains on SB3 as ``gradient_steps`` grows (2.6x at 8).
 
 Threads
 -------
@@ -75,13 +130,14 @@ Determinism (CPU)
 - A trained model evaluated twice gives identical numbers: the bench's episodes are
   seeded and :meth:`uuv_gym.policy.Policy.act` is deterministic (tested).
 - SB3 PPO trained twice with the same seed on one torch thread gives bitwise identical
-  parameters (tested). Torch's CPU kernels are deterministic for a fixed thread count;
-  with several threads, reductions may be split differently and the results drift.
-- SBX (JAX/XLA on the CPU) trained twice with the same seed in one process gives
-  identical parameters too (tested for SBX PPO): JAX's random numbers are counter-based
-  (``jax.random.PRNGKey(seed)``) and XLA's CPU code is deterministic for a fixed
-  compilation. Identity across machines, XLA versions or thread settings is not
-  promised by JAX.
+  parameters and learning curves (tested). With several torch threads this is not
+  tested: reductions may be split differently, and PyTorch promises reproducibility
+  only for the same platform, release and settings.
+- SBX PPO (JAX/XLA on the CPU) trained twice with the same seed in one process gives
+  identical parameters and learning curves too (tested): JAX's random numbers are
+  counter-based (``jax.random.PRNGKey(seed)``) and the same XLA program runs the same
+  way. SBX SAC is not tested. Identity across machines, XLA versions or thread
+  settings is not promised by JAX.
 - The env is deterministic given its seeds (env i of the batch is seeded ``seed + i``);
   results do not depend on the Rust thread count.
 
@@ -103,6 +159,7 @@ from typing import Any, Callable, Mapping, Optional
 import numpy as np
 
 from uuv_gym.commands.report import atomic_write, csv_text, json_text
+from uuv_gym.policy import model_class, save_policy
 
 __all__ = [
     "BACKENDS",
@@ -110,13 +167,16 @@ __all__ = [
     "TRAINERS",
     "TRAIN_ENV",
     "TRAIN_MODES",
+    "VECNORMALIZE_DEFAULTS",
     "CurveRecorder",
     "TrainResult",
     "default_hyperparameters",
     "env_id",
     "make_env",
+    "model_kwargs",
     "parse_trainer",
     "progress_available",
+    "resolve_hyperparameters",
     "save_curve",
     "train_env_kwargs",
     "train_one",
@@ -132,7 +192,13 @@ TRAIN_MODES: tuple[str, ...] = ("residual", "gains")
 BACKENDS: tuple[str, ...] = ("sb3", "sbx")
 
 #: Top-level keys of a hyperparameter object.
-HYPERPARAMETER_KEYS: tuple[str, ...] = ("n_envs", "model", "env")
+HYPERPARAMETER_KEYS: tuple[str, ...] = ("n_envs", "model", "env", "vecnormalize")
+
+#: ``VecNormalize`` arguments of the training env (``hyperparameters["vecnormalize"]``
+#: overrides them; the defaults do not list the key).
+VECNORMALIZE_DEFAULTS: dict[str, Any] = {
+    "norm_obs": True, "norm_reward": True, "clip_obs": 10.0, "gamma": 0.99,
+}
 
 #: Scenario distribution used for training: the default random mix of the environments
 #: (all path and disturbance families, 0.5-1.5x the paper's amplitudes, +-20 %
@@ -329,7 +395,7 @@ def resolve_hyperparameters(
                     f"invalid hyperparameters key: got {k!r}; allowed: "
                     + ", ".join(HYPERPARAMETER_KEYS)
                 )
-        for k in ("model", "env"):
+        for k in ("model", "env", "vecnormalize"):
             if k in hyperparameters and not isinstance(hyperparameters[k], Mapping):
                 raise ValueError(
                     f"invalid hyperparameters[{k!r}]: got {hyperparameters[k]!r}; "
@@ -339,6 +405,13 @@ def resolve_hyperparameters(
     if n_envs is not None:
         hp["n_envs"] = n_envs
     hp["n_envs"] = _check_int("n_envs", hp["n_envs"], 1)
+    allowed = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
+    for k in hp.get("vecnormalize", {}):
+        if k not in allowed:
+            raise ValueError(
+                f"invalid hyperparameters['vecnormalize'] key: got {k!r}; allowed: "
+                + ", ".join(allowed)
+            )
     try:
         json.dumps(hp, allow_nan=False)
     except (TypeError, ValueError) as exc:
@@ -353,10 +426,12 @@ def resolve_hyperparameters(
 
 
 def make_env(
-    env_id: str, n_envs: int, seed: int, threads: int, env_kwargs: Mapping[str, Any]
+    env_id: str, n_envs: int, seed: int, threads: int, env_kwargs: Mapping[str, Any],
+    vecnormalize: Optional[Mapping[str, Any]] = None,
 ) -> Any:
-    """The training VecEnv: Rust batch -> ``VecMonitor`` -> ``VecNormalize`` (observations
-    and rewards normalised, observations clipped at 10, reward discount 0.99)."""
+    """The training VecEnv: Rust batch -> ``VecMonitor`` -> ``VecNormalize`` (by default
+    observations and rewards normalised, observations clipped at 10, reward discount
+    0.99; ``vecnormalize`` overrides :data:`VECNORMALIZE_DEFAULTS`)."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from uuv_gym.sb3 import make_vec_env
@@ -364,7 +439,7 @@ def make_env(
     venv: Any = make_vec_env(env_id, n_envs=n_envs, seed=seed, num_threads=threads,
                              **dict(env_kwargs))
     venv = VecMonitor(venv)
-    return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=0.99)
+    return VecNormalize(venv, **{**VECNORMALIZE_DEFAULTS, **dict(vecnormalize or {})})
 
 
 def progress_available() -> bool:
@@ -455,17 +530,6 @@ def save_curve(
 # -- models -------------------------------------------------------------------------------
 
 
-def algorithm_class(backend: str, algo: str) -> Any:
-    """The algorithm class of a backend (imports SB3 or SBX)."""
-    if backend == "sb3":
-        import stable_baselines3 as sb3
-
-        return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
-    import sbx
-
-    return {"ppo": sbx.PPO, "sac": sbx.SAC, "td3": sbx.TD3}[algo]
-
-
 def _activation(backend: str, name: Any) -> Callable[..., Any]:
     _check_choice("policy_kwargs.activation_fn", name, _ACTIVATIONS)
     if backend == "sb3":
@@ -486,7 +550,9 @@ def _allowed(fn: Callable[..., Any], reserved: tuple[str, ...] = ()) -> tuple[st
     )
 
 
-def model_kwargs(backend: str, algo: str, model: Mapping[str, Any], n_actions: int) -> dict[str, Any]:
+def model_kwargs(
+    backend: str, algo: str, model: Mapping[str, Any], n_actions: int
+) -> dict[str, Any]:
     """Constructor arguments from ``hyperparameters["model"]``: checks every key against
     the algorithm's and its policy's signatures and converts the JSON spellings of the
     module docstring.
@@ -496,7 +562,7 @@ def model_kwargs(backend: str, algo: str, model: Mapping[str, Any], n_actions: i
     ValueError
         For an unknown or reserved key (listing the allowed ones) or a bad activation.
     """
-    cls = algorithm_class(backend, algo)
+    cls = model_class(backend, algo)
     allowed = _allowed(cls.__init__, _RESERVED_MODEL_KEYS)
     for k in model:
         if k not in allowed:
@@ -621,7 +687,7 @@ def train_one(
         Envs in the Rust batch; overrides ``hyperparameters["n_envs"]``.
     hyperparameters : mapping, optional
         Deep-merged over :func:`default_hyperparameters` (keys ``n_envs``, ``model``,
-        ``env``).
+        ``env``, ``vecnormalize``).
     threads : int
         torch threads and Rust batch threads (JAX: see the module docstring).
     progress : bool
@@ -658,12 +724,11 @@ def train_one(
     import torch
 
     torch.set_num_threads(threads)
-    from uuv_gym.policy import save_policy
 
-    venv = make_env(eid, hp["n_envs"], seed, threads, env_kwargs)
+    venv = make_env(eid, hp["n_envs"], seed, threads, env_kwargs, hp.get("vecnormalize"))
     try:
         kw = model_kwargs(backend, algo, hp["model"], int(venv.action_space.shape[0]))
-        cls = algorithm_class(backend, algo)
+        cls = model_class(backend, algo)
         extra: dict[str, Any] = {"device": "cpu"} if backend == "sb3" else {}
         model = cls("MlpPolicy", venv, seed=seed, verbose=0, **extra, **kw)
         rec = CurveRecorder()
