@@ -58,6 +58,13 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
+def _line_style(label: str) -> dict[str, Any]:
+    """Dashed and on top for SBX rows: SB3 and SBX with equal hyperparameters learn so
+    alike that solid lines would hide one under the other."""
+    sbx = label.startswith("sbx:")
+    return {"ls": "--" if sbx else "-", "zorder": 3 if sbx else 2}
+
+
 def profile_png(group: Mapping[str, Any], runs: Sequence[Mapping[str, Any]],
                 baseline: Mapping[str, Any]) -> bytes:
     """The performance-profile figure of one suite group.
@@ -82,7 +89,8 @@ def profile_png(group: Mapping[str, Any], runs: Sequence[Mapping[str, Any]],
             red = episode_reductions(x, baseline[k])
             prof, band = performance_profile(red, taus)
             color = f"C{i % 10}"
-            ax.plot(taus, prof, color=color, label=f"{row['label']} ({len(mine)} seeds)")
+            ax.plot(taus, prof, color=color, **_line_style(row["label"]),
+                    label=f"{row['label']} ({len(mine)} seeds)")
             ax.fill_between(taus, band[0], band[1], color=color, alpha=0.2, lw=0)
         ax.axvline(0.0, color="k", lw=0.6, ls=":")
         ax.set_title(METRIC_LABELS[k])
@@ -145,7 +153,7 @@ def learning_curves_png(curves: Mapping[str, Sequence[tuple[int, Sequence[Any]]]
             ok = np.isfinite(m).all(axis=0)
             if not ok.any():
                 continue
-            ax.plot(centers[ok], m[:, ok].mean(axis=0), color=color,
+            ax.plot(centers[ok], m[:, ok].mean(axis=0), color=color, **_line_style(label),
                     label=f"{label} ({len(runs)} seeds)")
             ax.fill_between(centers[ok], m[:, ok].min(axis=0), m[:, ok].max(axis=0),
                             color=color, alpha=0.2, lw=0)
