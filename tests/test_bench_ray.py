@@ -203,7 +203,8 @@ def test_builtin_suite_bytes_equal_local(shared_ray: list[tuple[Any, ...]], tmp_
     assert shared_ray == [(None, 2, 1)]
     assert_same_outputs(tmp_path / "local", tmp_path / "ray")
     assert "bench: Ray: a local instance with 2 CPUs, started in" in err
-    assert "worker processes ready in" in err
+    # Both start-up tasks may land on one worker when it starts fast: 1 or 2 processes.
+    assert re.search(r"bench: Ray: [12] worker process(es)? ready in", err), err
     assert "bench: stress/zero: 5 episodes, 3000 decisions of 1 s in 4 Ray tasks" in err
     assert "bench: suite 'stress':" in err and "(12 Ray tasks on 2 workers" in err
 
@@ -233,7 +234,7 @@ def test_trained_policy_bytes_equal_local(shared_ray: list[tuple[Any, ...]],
     assert_same_outputs(tmp_path / "local", tmp_path / "ray")
     assert "residual_ppo" in (tmp_path / "ray" / "results.md").read_text()
     err = capsys.readouterr().err
-    assert "bench: Ray: 2 worker processes, 1 policy loaded, ready in" in err
+    assert re.search(r"bench: Ray: [12] worker process(es)?, 1 policy loaded, ready in", err), err
     # The policy row keeps the local batch: one task; opsmc_do's 5 episodes are split.
     assert "bench: helix/residual_ppo: 5 episodes, 100 decisions of 1 s in 1 Ray task," in err
     assert "bench: helix/opsmc_do: 5 episodes, 10 decisions of 10 s in 5 Ray tasks" in err

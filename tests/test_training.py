@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -216,11 +217,19 @@ def test_train_save_load_act(trainer: str, trained: dict[str, training.TrainResu
     assert np.array_equal(pol.normalizer(obs), vn.normalize_obs(obs))
 
 
-def test_old_metadata_without_backend_loads_as_sb3() -> None:
-    meta = json.loads((ROOT / "baselines" / "models" / "residual_sac.json").read_text())
-    assert "backend" not in meta
-    pol = load_policy(ROOT / "baselines" / "models" / "residual_sac.zip")
-    assert pol.metadata.backend == "sb3" and pol.metadata.trainer == "sb3:sac"
+def test_old_metadata_without_backend_loads_as_sb3(tmp_path: Path) -> None:
+    # Metadata written before the backend field existed: the committed SB3 residual PPO
+    # with "backend" and "trainer" removed.
+    src = ROOT / "baselines" / "models"
+    meta = json.loads((src / "residual_ppo.json").read_text())
+    assert meta["backend"] == "sb3"
+    del meta["backend"], meta["trainer"]
+    for suffix in (".zip", ".vecnormalize.pkl"):
+        shutil.copy(src / f"residual_ppo{suffix}", tmp_path / f"old{suffix}")
+    meta["vecnormalize"] = "old.vecnormalize.pkl"
+    (tmp_path / "old.json").write_text(json.dumps(meta))
+    pol = load_policy(tmp_path / "old.zip")
+    assert pol.metadata.backend == "sb3" and pol.metadata.trainer == "sb3:ppo"
     assert pol.act(_obs()).shape == (5, 3)
 
 
