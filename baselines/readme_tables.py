@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 from typing import Any, Mapping
 
-from uuv_gym.commands.report import fmt_pct, markdown_table
+from uuv_gym.commands.report import fmt_g, fmt_pct, markdown_table
 
 START = "<!-- bench-tables:start -->"
 END = "<!-- bench-tables:end -->"
@@ -28,16 +28,11 @@ METRICS = (("iae_xe", "IAE x_e [m s]"), ("iae_ye", "IAE y_e [m s]"), ("iae_ze", 
            ("isv_tau_u", "ISV tau_u"), ("isv_tau_r", "ISV tau_r"), ("isv_tau_w", "ISV tau_w"))
 
 
-def _g(v: float) -> str:
-    """3 significant digits, exponents without padding (5.3e4)."""
-    return f"{v:.3g}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
-
-
 def _cell(m: Mapping[str, Any], with_ci: bool, baseline: bool) -> str:
-    text = _g(m["mean"])
+    text = fmt_g(m["mean"])
     if with_ci:
         lo, hi = m["ci95"]
-        text += f" [{_g(lo)}, {_g(hi)}]"
+        text += f" [{fmt_g(lo)}, {fmt_g(hi)}]"
     if not baseline and m.get("change_vs_opsmc_do_pct") is not None:
         text += f" ({fmt_pct(m['change_vs_opsmc_do_pct'])})"
     return text

@@ -25,6 +25,9 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 
+from uuv_gym.commands.experiment.leaderboard import selection_rank
+from uuv_gym.policy import renamed_policy_files
+
 HERE = Path(__file__).resolve().parent
 
 #: Shipped name -> (algorithm, mode) it is chosen among.
@@ -40,9 +43,8 @@ RESULT_GLOBS = ("leaderboard.md", "leaderboard.csv", "leaderboard.json", "runs.c
 
 
 def _rank(b: Mapping[str, Any]) -> tuple[int, float, str]:
-    score = b.get("iae_ye_change_pct")
-    return (0 if b["pareto"] else 1, float("inf") if score is None else float(score),
-            str(b["trainer"]))
+    """The leaderboard's selection rule, then the trainer id (a fixed tie-break)."""
+    return (*selection_rank(b["pareto"], b.get("iae_ye_change_pct")), str(b["trainer"]))
 
 
 def choose(best_models: Mapping[str, Mapping[str, Any]]) -> dict[str, Mapping[str, Any]]:
@@ -74,13 +76,8 @@ def ship(experiment: Path, results: Path, models: Path) -> None:
         size = (src / "model.zip").stat().st_size
         if size > MAX_MODEL_BYTES:
             sys.exit(f"{src / 'model.zip'}: {size} bytes, over the {MAX_MODEL_BYTES} limit")
-        meta = json.loads((src / "model.json").read_text(encoding="utf-8"))
-        if meta.get("vecnormalize"):
-            shutil.copy2(src / meta["vecnormalize"], models / f"{shipped}.vecnormalize.pkl")
-            meta["vecnormalize"] = f"{shipped}.vecnormalize.pkl"
-        shutil.copy2(src / "model.zip", models / f"{shipped}.zip")
-        (models / f"{shipped}.json").write_text(
-            json.dumps(meta, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        for fname, data in renamed_policy_files(src / "model.zip", shipped).items():
+            (models / fname).write_bytes(data)
         if (src / "model.train.json").exists():
             shutil.copy2(src / "model.train.json", models / f"{shipped}.train.json")
         print(f"{shipped}: {b['trainer']} {b['mode']} seed {b['seed']} (pareto on the "

@@ -50,24 +50,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
+from uuv_gym.commands import training
+
 #: Action mode -> registered id (module-prefixed for the Ray workers).
-ENV_IDS: dict[str, str] = {
-    "residual": "uuv_gym:uuv_gym/TrackResidual-v0",
-    "gains": "uuv_gym:uuv_gym/TrackGains-v0",
-}
+ENV_IDS: dict[str, str] = {m: f"uuv_gym:{training.env_id(m)}" for m in training.TRAIN_MODES}
 
-#: Training scenario distribution of the SB3 baselines (``baselines/common.py``).
-TRAIN_ENV: dict[str, Any] = {
-    "scenario": "random",
-    "decision_period": 1.0,
-    "max_episode_steps": 600,
-}
-
-#: Per-mode environment arguments, as in ``baselines/train_residual.py`` and
-#: ``baselines/train_gains.py``.
+#: Per-mode environment arguments: the SB3/SBX baselines' (``uuv_gym.commands.training``).
 ENV_KWARGS: dict[str, dict[str, Any]] = {
-    "residual": {**TRAIN_ENV, "baseline": "opsmc_do", "residual_scale": 2000.0},
-    "gains": {**TRAIN_ENV, "baseline": "opsmc_do", "gain_range": 4.0},
+    m: training.train_env_kwargs(m) for m in training.TRAIN_MODES
 }
 
 

@@ -331,18 +331,11 @@ ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs"}
 
 
 def _baseline_env_kwargs(env_id: str) -> dict[str, Any]:
-    """The SB3 baselines' environment arguments for ``env_id``: from
-    ``uuv_gym.commands.training`` when present, else the training scripts'."""
+    """The SB3 baselines' environment arguments for ``env_id``
+    (``uuv_gym.commands.training``)."""
+    from uuv_gym.commands import training
+
     mode = {"uuv_gym/TrackResidual-v0": "residual", "uuv_gym/TrackGains-v0": "gains"}[env_id]
-    try:
-        from uuv_gym.commands import training  # type: ignore[attr-defined]
-    except ImportError:
-        sys.path.insert(0, str(BASELINES))
-        try:
-            script = importlib.import_module(f"train_{mode}")
-        finally:
-            sys.path.remove(str(BASELINES))
-        return dict(script.ENV_KWARGS)
     return dict(training.train_env_kwargs(mode))
 
 

@@ -321,3 +321,17 @@ def test_train_residual_script(tmp_path: Path) -> None:
         capture_output=True, text=True, check=False, timeout=120,
     )
     assert bad.returncode == 2 and "--algo td3 needs --backend sb3" in bad.stderr
+
+
+def test_renamed_policy_files_load_and_act_as_the_original(tmp_path: Path) -> None:
+    from uuv_gym.policy import renamed_policy_files
+
+    src = ROOT / "baselines" / "models" / "residual_ppo.zip"
+    files = renamed_policy_files(src, "copy")
+    assert list(files) == ["copy.zip", "copy.vecnormalize.pkl", "copy.json"]
+    assert json.loads(files["copy.json"])["vecnormalize"] == "copy.vecnormalize.pkl"
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+    obs = _obs()
+    np.testing.assert_array_equal(load_policy(tmp_path / "copy.zip").act(obs),
+                                  load_policy(src).act(obs))

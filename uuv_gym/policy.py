@@ -62,6 +62,7 @@ __all__ = [
     "load_policy",
     "model_class",
     "policy_paths",
+    "renamed_policy_files",
     "save_policy",
 ]
 
@@ -420,6 +421,38 @@ class Policy:
             f"Policy({self.name!r}, {self.metadata.trainer}, {self.metadata.env_id}, "
             f"normalized={self.normalizer is not None})"
         )
+
+
+def renamed_policy_files(path: PathLike, name: str) -> dict[str, bytes]:
+    """The files of a saved policy under another name, for copying it: ``<name>.zip``,
+    ``<name>.json`` (with its ``vecnormalize`` entry renamed to follow) and
+    ``<name>.vecnormalize.pkl`` when the policy has statistics.
+
+    Parameters
+    ----------
+    path : str or Path
+        The policy (``<old>``, ``<old>.zip`` or ``<old>.json``).
+    name : str
+        The new name (a file name without folder or suffix).
+
+    Returns
+    -------
+    dict
+        File name -> content, in the order zip, statistics, metadata.
+
+    Raises
+    ------
+    FileNotFoundError
+        When a file of the policy is missing.
+    """
+    zip_path, json_path, _ = policy_paths(path)
+    meta = json.loads(json_path.read_text(encoding="utf-8"))
+    files = {f"{name}.zip": zip_path.read_bytes()}
+    if meta.get("vecnormalize"):
+        files[f"{name}.vecnormalize.pkl"] = (json_path.parent / meta["vecnormalize"]).read_bytes()
+        meta["vecnormalize"] = f"{name}.vecnormalize.pkl"
+    files[f"{name}.json"] = (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode("utf-8")
+    return files
 
 
 def save_policy(

@@ -19,7 +19,6 @@ commands fail with a :class:`~uuv_gym.commands.report.UserError` that says so.
 from __future__ import annotations
 
 import os
-import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -236,7 +235,3 @@ def run_tasks(
             bar.close()
     return results
 
-
-def in_ray_worker() -> bool:
-    """Whether this process is a Ray worker (used to pick the task's thread count)."""
-    return "UUV_GYM_TASK_THREADS" in os.environ and "ray" in sys.modules

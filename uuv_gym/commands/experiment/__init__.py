@@ -172,18 +172,15 @@ def _say(text: str) -> None:
 def _stage_best_models(out: Path, board: dict[str, Any], staged: OutputDir) -> None:
     """Copies each selected run's model files into the staged best-models folder (the
     metadata's statistics file renamed with the model)."""
+    from uuv_gym.policy import renamed_policy_files
+
     for label, b in (board["best_models"] or {}).items():
         stem = label.replace(":", "-")
-        src = out / "runs" / b["dirname"]
-        meta = json.loads((src / "model.json").read_text(encoding="utf-8"))
-        if meta.get("vecnormalize"):
-            staged.write_bytes(f"{stem}.vecnormalize.pkl",
-                               (src / meta["vecnormalize"]).read_bytes())
-            meta["vecnormalize"] = f"{stem}.vecnormalize.pkl"
-        staged.write_bytes(f"{stem}.zip", (src / "model.zip").read_bytes())
-        staged.write_text(f"{stem}.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
-        b["files"] = [f"best-models/{stem}.zip", f"best-models/{stem}.json"] + (
-            [f"best-models/{stem}.vecnormalize.pkl"] if meta.get("vecnormalize") else [])
+        files = renamed_policy_files(out / "runs" / b["dirname"] / "model.zip", stem)
+        for fname, data in files.items():
+            staged.write_bytes(fname, data)
+        b["files"] = [f"best-models/{f}" for f in
+                      (f"{stem}.zip", f"{stem}.json", f"{stem}.vecnormalize.pkl") if f in files]
 
 
 def run_experiment(

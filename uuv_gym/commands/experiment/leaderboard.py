@@ -57,6 +57,7 @@ __all__ = [
     "format_runs_csv",
     "is_pareto",
     "select_best",
+    "selection_rank",
 ]
 
 #: Format tag of leaderboard.json.
@@ -116,6 +117,13 @@ def _select_score(changes: Mapping[str, Mapping[str, Optional[float]]]) -> Optio
     return float(np.mean(np.asarray(vals, dtype=np.float64)))
 
 
+def selection_rank(pareto: bool, iae_ye_change_pct: Optional[float]) -> tuple[int, float]:
+    """The selection rule's sort key (lower is better): Pareto runs first, then the
+    lowest IAE y_e change (a run without one last)."""
+    return (0 if pareto else 1,
+            float("inf") if iae_ye_change_pct is None else float(iae_ye_change_pct))
+
+
 def select_best(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
     """The best run of every (trainer, mode) by the selection rule (module docstring).
 
@@ -135,8 +143,7 @@ def select_best(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
         s = r["select_summary"]
         if s is None:
             continue
-        score = s["iae_ye_change_pct"]
-        key = (0 if s["pareto"] else 1, float("inf") if score is None else score, i)
+        key = (*selection_rank(s["pareto"], s["iae_ye_change_pct"]), i)
         order.setdefault(r["label"], []).append((key, r))
     for label, cands in order.items():
         _, r = min(cands, key=lambda c: c[0])
