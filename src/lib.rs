@@ -28,6 +28,7 @@ pub mod env;
 pub mod error;
 pub mod filter;
 pub mod guidance;
+pub mod lanes;
 pub mod model;
 pub mod observer;
 pub mod params;

@@ -1,0 +1,515 @@
+//! Lanes of `f64` for the structure-of-arrays batch (no paper equation of its own: the
+//! closed loop of Eqs. 2, 25 and SPEC Section 8 and the kernels of [`crate::kernels`] are
+//! written once over [`Real`], which `f64` (one vehicle) and [`Lanes<N>`] (N vehicles
+//! side by side) implement with the same IEEE operations in the same order).
+//!
+//! Bitwise determinism across dispatch levels rests on three rules, kept by every
+//! implementation here:
+//! - every operation is one correctly rounded IEEE-754 operation (`+ - * /`, `sqrt`,
+//!   comparisons, `abs`, `floor`, sign copies): no fused multiply-add, no reassociation,
+//!   no approximate reciprocal;
+//! - branches become [`Real::select`] of both sides, so a lane computes exactly what the
+//!   scalar code computes for that lane's inputs;
+//! - `min`/`max` are defined by comparison and select (`a < b ? a : b`), not by the
+//!   platform's NaN-dependent instructions.
+//!
+//! Rust never contracts `a * b + c` into an FMA on its own, so the same source compiled
+//! with `#[target_feature(enable = "avx2")]` or `"avx512f"` gives the same bits as the
+//! portable build.
+
+use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
+
+/// A lane mask: one flag per lane.
+pub trait Mask: Copy {
+    /// Lane-wise and.
+    fn and(self, o: Self) -> Self;
+    /// Lane-wise or.
+    fn or(self, o: Self) -> Self;
+    /// Lane-wise not.
+    fn not(self) -> Self;
+    /// Whether any lane is set.
+    fn any(self) -> bool;
+    /// Whether every lane is set.
+    fn all(self) -> bool;
+}
+
+impl Mask for bool {
+    #[inline(always)]
+    fn and(self, o: Self) -> Self {
+        self & o
+    }
+    #[inline(always)]
+    fn or(self, o: Self) -> Self {
+        self | o
+    }
+    #[inline(always)]
+    fn not(self) -> Self {
+        !self
+    }
+    #[inline(always)]
+    fn any(self) -> bool {
+        self
+    }
+    #[inline(always)]
+    fn all(self) -> bool {
+        self
+    }
+}
+
+/// A real number, or N of them side by side. Every method is one IEEE operation per lane
+/// (see the module rules).
+pub trait Real:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+{
+    /// The mask type of comparisons.
+    type M: Mask;
+    /// Number of lanes.
+    const LANES: usize;
+    /// Every lane `x`.
+    fn splat(x: f64) -> Self;
+    /// Lane `i` (`i < LANES`).
+    fn lane(self, i: usize) -> f64;
+    /// Sets lane `i` (`i < LANES`).
+    fn set_lane(&mut self, i: usize, x: f64);
+    /// |x| (clears the sign bit).
+    fn abs(self) -> Self;
+    /// Correctly rounded square root.
+    fn sqrt(self) -> Self;
+    /// Largest integer <= x (exact).
+    fn floor(self) -> Self;
+    /// Nearest integer, ties to even (exact).
+    fn round_even(self) -> Self;
+    /// |self| with the sign bit of `sign`.
+    fn copysign(self, sign: Self) -> Self;
+    /// The sign bit, as a mask (set for -0.0 and negative values, and NaNs with the bit).
+    fn sign_bit(self) -> Self::M;
+    /// `self < o`.
+    fn lt(self, o: Self) -> Self::M;
+    /// `self <= o`.
+    fn le(self, o: Self) -> Self::M;
+    /// `self > o`.
+    fn gt(self, o: Self) -> Self::M;
+    /// `self >= o`.
+    fn ge(self, o: Self) -> Self::M;
+    /// `self == o`.
+    fn eq(self, o: Self) -> Self::M;
+    /// Whether each lane is finite.
+    fn is_finite(self) -> Self::M;
+    /// Whether each lane is NaN.
+    fn is_nan(self) -> Self::M;
+    /// `m ? a : b` per lane.
+    fn select(m: Self::M, a: Self, b: Self) -> Self;
+    /// `x * 2^k` for integer-valued `k` in [-1022, 1023] (exact, by building 2^k from
+    /// its bits; the caller keeps the result in range).
+    fn scale_pow2(self, k: Self) -> Self;
+    /// `self < o ? self : o` (the other operand when either is NaN is `o`).
+    #[inline(always)]
+    fn min_(self, o: Self) -> Self {
+        Self::select(self.lt(o), self, o)
+    }
+    /// `self > o ? self : o`.
+    #[inline(always)]
+    fn max_(self, o: Self) -> Self {
+        Self::select(self.gt(o), self, o)
+    }
+    /// `self` clamped to [lo, hi] (`lo <= hi`) as `f64::clamp` does it, NaN staying NaN.
+    #[inline(always)]
+    fn clamp_(self, lo: Self, hi: Self) -> Self {
+        Self::select(self.lt(lo), lo, Self::select(self.gt(hi), hi, self))
+    }
+}
+
+impl Real for f64 {
+    type M = bool;
+    const LANES: usize = 1;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn lane(self, _i: usize) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, _i: usize, x: f64) {
+        *self = x;
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn floor(self) -> Self {
+        f64::floor(self)
+    }
+    #[inline(always)]
+    fn round_even(self) -> Self {
+        f64::round_ties_even(self)
+    }
+    #[inline(always)]
+    fn copysign(self, sign: Self) -> Self {
+        f64::copysign(self, sign)
+    }
+    #[inline(always)]
+    fn sign_bit(self) -> bool {
+        self.is_sign_negative()
+    }
+    #[inline(always)]
+    fn lt(self, o: Self) -> bool {
+        self < o
+    }
+    #[inline(always)]
+    fn le(self, o: Self) -> bool {
+        self <= o
+    }
+    #[inline(always)]
+    fn gt(self, o: Self) -> bool {
+        self > o
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> bool {
+        self >= o
+    }
+    #[inline(always)]
+    fn eq(self, o: Self) -> bool {
+        self == o
+    }
+    #[inline(always)]
+    fn is_finite(self) -> bool {
+        f64::is_finite(self)
+    }
+    #[inline(always)]
+    fn is_nan(self) -> bool {
+        f64::is_nan(self)
+    }
+    #[inline(always)]
+    fn select(m: bool, a: Self, b: Self) -> Self {
+        if m {
+            a
+        } else {
+            b
+        }
+    }
+    #[inline(always)]
+    fn scale_pow2(self, k: Self) -> Self {
+        self * f64::from_bits(((k as i64 + 1023) as u64) << 52)
+    }
+}
+
+/// N lanes of `f64`, aligned for the vector unit. Every operation is lane by lane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(64))]
+pub struct Lanes<const N: usize>(pub [f64; N]);
+
+/// N lane flags.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LaneMask<const N: usize>(pub [bool; N]);
+
+impl<const N: usize> Mask for LaneMask<N> {
+    #[inline(always)]
+    fn and(self, o: Self) -> Self {
+        LaneMask(std::array::from_fn(|i| self.0[i] & o.0[i]))
+    }
+    #[inline(always)]
+    fn or(self, o: Self) -> Self {
+        LaneMask(std::array::from_fn(|i| self.0[i] | o.0[i]))
+    }
+    #[inline(always)]
+    fn not(self) -> Self {
+        LaneMask(self.0.map(|b| !b))
+    }
+    #[inline(always)]
+    fn any(self) -> bool {
+        self.0.iter().fold(false, |a, b| a | b)
+    }
+    #[inline(always)]
+    fn all(self) -> bool {
+        self.0.iter().fold(true, |a, b| a & b)
+    }
+}
+
+impl<const N: usize> Lanes<N> {
+    /// Lane-wise `f`.
+    #[inline(always)]
+    pub fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        Lanes(std::array::from_fn(|i| f(self.0[i])))
+    }
+    /// Lane-wise `f(self, o)`.
+    #[inline(always)]
+    pub fn zip(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        Lanes(std::array::from_fn(|i| f(self.0[i], o.0[i])))
+    }
+    #[inline(always)]
+    fn cmp(self, o: Self, f: impl Fn(f64, f64) -> bool) -> LaneMask<N> {
+        LaneMask(std::array::from_fn(|i| f(self.0[i], o.0[i])))
+    }
+}
+
+macro_rules! lane_op {
+    ($tr:ident, $f:ident, $atr:ident, $af:ident, $op:tt) => {
+        impl<const N: usize> std::ops::$tr for Lanes<N> {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                Lanes(std::array::from_fn(|i| self.0[i] $op o.0[i]))
+            }
+        }
+        impl<const N: usize> std::ops::$atr for Lanes<N> {
+            #[inline(always)]
+            fn $af(&mut self, o: Self) {
+                for i in 0..N {
+                    self.0[i] = self.0[i] $op o.0[i];
+                }
+            }
+        }
+    };
+}
+lane_op!(Add, add, AddAssign, add_assign, +);
+lane_op!(Sub, sub, SubAssign, sub_assign, -);
+lane_op!(Mul, mul, MulAssign, mul_assign, *);
+lane_op!(Div, div, DivAssign, div_assign, /);
+
+impl<const N: usize> Neg for Lanes<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        self.map(|x| -x)
+    }
+}
+
+impl<const N: usize> Real for Lanes<N> {
+    type M = LaneMask<N>;
+    const LANES: usize = N;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        Lanes([x; N])
+    }
+    #[inline(always)]
+    fn lane(self, i: usize) -> f64 {
+        self.0[i]
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, i: usize, x: f64) {
+        self.0[i] = x;
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        self.map(f64::abs)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        self.map(f64::sqrt)
+    }
+    #[inline(always)]
+    fn floor(self) -> Self {
+        self.map(f64::floor)
+    }
+    #[inline(always)]
+    fn round_even(self) -> Self {
+        self.map(f64::round_ties_even)
+    }
+    #[inline(always)]
+    fn copysign(self, sign: Self) -> Self {
+        self.zip(sign, f64::copysign)
+    }
+    #[inline(always)]
+    fn sign_bit(self) -> LaneMask<N> {
+        LaneMask(self.0.map(f64::is_sign_negative))
+    }
+    #[inline(always)]
+    fn lt(self, o: Self) -> LaneMask<N> {
+        self.cmp(o, |a, b| a < b)
+    }
+    #[inline(always)]
+    fn le(self, o: Self) -> LaneMask<N> {
+        self.cmp(o, |a, b| a <= b)
+    }
+    #[inline(always)]
+    fn gt(self, o: Self) -> LaneMask<N> {
+        self.cmp(o, |a, b| a > b)
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> LaneMask<N> {
+        self.cmp(o, |a, b| a >= b)
+    }
+    #[inline(always)]
+    fn eq(self, o: Self) -> LaneMask<N> {
+        self.cmp(o, |a, b| a == b)
+    }
+    #[inline(always)]
+    fn is_finite(self) -> LaneMask<N> {
+        LaneMask(self.0.map(f64::is_finite))
+    }
+    #[inline(always)]
+    fn is_nan(self) -> LaneMask<N> {
+        LaneMask(self.0.map(f64::is_nan))
+    }
+    #[inline(always)]
+    fn select(m: LaneMask<N>, a: Self, b: Self) -> Self {
+        Lanes(std::array::from_fn(
+            |i| if m.0[i] { a.0[i] } else { b.0[i] },
+        ))
+    }
+    #[inline(always)]
+    fn scale_pow2(self, k: Self) -> Self {
+        self.zip(k, |x, k| {
+            x * f64::from_bits(((k as i64 + 1023) as u64) << 52)
+        })
+    }
+}
+
+/// A dispatch level of the batch's lane kernels.
+#[derive(
+    serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord,
+)]
+pub enum Level {
+    /// One vehicle at a time, portable code (every architecture).
+    Scalar,
+    /// Packs of 4 vehicles in 256-bit AVX2 registers (x86-64).
+    Avx2,
+    /// Packs of 8 vehicles in 512-bit AVX-512F registers (x86-64).
+    Avx512,
+}
+
+/// The environment variable that forces a level: `scalar`, `avx2` or `avx512`.
+pub const SIMD_ENV_VAR: &str = "UUV_GYM_SIMD";
+
+impl Level {
+    /// Every level, lowest first.
+    pub const ALL: [Level; 3] = [Level::Scalar, Level::Avx2, Level::Avx512];
+
+    /// The level's name as `UUV_GYM_SIMD` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Scalar => "scalar",
+            Level::Avx2 => "avx2",
+            Level::Avx512 => "avx512",
+        }
+    }
+
+    /// Vehicles stepped together at this level.
+    pub fn lanes(self) -> usize {
+        match self {
+            Level::Scalar => 1,
+            Level::Avx2 => 4,
+            Level::Avx512 => 8,
+        }
+    }
+
+    /// Parses a level name.
+    pub fn parse(name: &str) -> crate::Result<Level> {
+        Level::ALL
+            .into_iter()
+            .find(|l| l.name() == name)
+            .ok_or_else(|| {
+                crate::CoreError::invalid(
+                    SIMD_ENV_VAR,
+                    format!("{name:?}"),
+                    "\"scalar\", \"avx2\", \"avx512\"",
+                )
+            })
+    }
+
+    /// Whether this CPU can run the level.
+    pub fn supported(self) -> bool {
+        match self {
+            Level::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// The highest level this CPU supports.
+    pub fn detected() -> Level {
+        Level::ALL
+            .into_iter()
+            .rev()
+            .find(|l| l.supported())
+            .unwrap_or(Level::Scalar)
+    }
+
+    /// The levels this CPU supports, lowest first.
+    pub fn available() -> Vec<Level> {
+        Level::ALL.into_iter().filter(|l| l.supported()).collect()
+    }
+}
+
+/// The level in use: 0 = not yet chosen, else 1 + the index in [`Level::ALL`].
+static ACTIVE: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// The level from `UUV_GYM_SIMD` when set (an error when it names no level or one this
+/// CPU lacks), else the detected one.
+pub fn level_from_env() -> crate::Result<Level> {
+    match std::env::var(SIMD_ENV_VAR) {
+        Ok(v) if !v.is_empty() => {
+            let l = Level::parse(&v)?;
+            if !l.supported() {
+                return Err(crate::CoreError::invalid(
+                    SIMD_ENV_VAR,
+                    format!("{v:?}"),
+                    format!(
+                        "a level this CPU supports: {}",
+                        Level::available()
+                            .iter()
+                            .map(|l| format!("{:?}", l.name()))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            }
+            Ok(l)
+        }
+        _ => Ok(Level::detected()),
+    }
+}
+
+/// The level the batch steps with: the one set by [`set_level`], else the one of
+/// [`level_from_env`] (the detected level when the variable is invalid; the Python
+/// module refuses to import with an invalid one).
+pub fn level() -> Level {
+    match ACTIVE.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => {
+            let l = level_from_env().unwrap_or_else(|_| Level::detected());
+            ACTIVE.store(1 + l as u8, std::sync::atomic::Ordering::Relaxed);
+            l
+        }
+        i => Level::ALL[(i - 1) as usize],
+    }
+}
+
+/// Forces the level of every later batch step (an error, changing nothing, when this CPU
+/// lacks it).
+pub fn set_level(l: Level) -> crate::Result<()> {
+    if !l.supported() {
+        return Err(crate::CoreError::invalid(
+            "level",
+            format!("{:?}", l.name()),
+            format!(
+                "a level this CPU supports: {}",
+                Level::available()
+                    .iter()
+                    .map(|l| format!("{:?}", l.name()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    }
+    ACTIVE.store(1 + l as u8, std::sync::atomic::Ordering::Relaxed);
+    Ok(())
+}
