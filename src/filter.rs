@@ -5,6 +5,7 @@
 //! The paper's Eqs. (12) and (16) need u_d', psi_d' and psi_d''; it does not say how it
 //! obtains them from the guidance outputs of Eq. (7).
 
+use crate::lanes::Real;
 use crate::model::ssa;
 
 /// Natural frequency of the command filter w_f [rad/s].
@@ -40,7 +41,7 @@ pub struct References {
 /// Filter states (psi_f, psi_f', u_f, u_f') are integrated as part of the augmented ODE;
 /// this is their derivative for held commands `psi_cmd`, `u_cmd`.
 #[inline(always)]
-pub fn filter_derivative(q: &[f64; 4], psi_cmd: f64, u_cmd: f64, dq: &mut [f64; 4]) {
+pub fn filter_derivative<R: Real>(q: &[R; 4], psi_cmd: R, u_cmd: R, dq: &mut [R; 4]) {
     let [psi_f, psi_f_dot, u_f, u_f_dot] = *q;
     *dq = [
         psi_f_dot,
@@ -52,8 +53,8 @@ pub fn filter_derivative(q: &[f64; 4], psi_cmd: f64, u_cmd: f64, dq: &mut [f64; 
 
 /// q_f'' = w_f^2 (q_cmd - q_f) - 2 zeta_f w_f q_f'.
 #[inline(always)]
-pub fn filter_accel(qf: f64, qf_dot: f64, cmd: f64) -> f64 {
-    W_F * W_F * (cmd - qf) - 2.0 * ZETA_F * W_F * qf_dot
+pub fn filter_accel<R: Real>(qf: R, qf_dot: R, cmd: R) -> R {
+    R::splat(W_F * W_F) * (cmd - qf) - R::splat(2.0 * ZETA_F * W_F) * qf_dot
 }
 
 /// Memory of the "difference" mode between samples.

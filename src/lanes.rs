@@ -75,6 +75,8 @@ pub trait Real:
     const LANES: usize;
     /// Every lane `x`.
     fn splat(x: f64) -> Self;
+    /// Lane i = `f(i)`.
+    fn from_fn(f: impl FnMut(usize) -> f64) -> Self;
     /// Lane `i` (`i < LANES`).
     fn lane(self, i: usize) -> f64;
     /// Sets lane `i` (`i < LANES`).
@@ -133,6 +135,10 @@ impl Real for f64 {
     #[inline(always)]
     fn splat(x: f64) -> Self {
         x
+    }
+    #[inline(always)]
+    fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
+        f(0)
     }
     #[inline(always)]
     fn lane(self, _i: usize) -> f64 {
@@ -295,6 +301,10 @@ impl<const N: usize> Real for Lanes<N> {
     #[inline(always)]
     fn splat(x: f64) -> Self {
         Lanes([x; N])
+    }
+    #[inline(always)]
+    fn from_fn(f: impl FnMut(usize) -> f64) -> Self {
+        Lanes(std::array::from_fn(f))
     }
     #[inline(always)]
     fn lane(self, i: usize) -> f64 {

@@ -7,6 +7,7 @@
 //! (Eq. 25), which evaluate them on the nominal [`Vehicle`]. Also the validity envelope of
 //! SPEC Section 2 (revision 2), [`in_envelope`].
 
+use crate::lanes::{Mask, Real};
 use crate::params::{Coefficients, GRAVITY, LENGTH, RHO};
 
 /// The control input tau of Eq. (2), by channel. The underactuated vehicle has no sway
@@ -95,45 +96,48 @@ pub const R: usize = 7;
 /// A vehicle: the coefficient set with its scale factors and effective inertias
 /// precomputed (SPEC Section 1). The products `r_n * coefficient` are folded once here so
 /// that each `F_*` costs a handful of multiply-adds.
+///
+/// `R` is `f64` for one vehicle; `Vehicle<Lanes<N>>` holds N vehicles' coefficients side
+/// by side ([`Vehicle::gather`]) for the batch's SIMD packs, evaluated by the same code.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
-pub struct Vehicle {
+pub struct Vehicle<R = f64> {
     /// Mass m = W / g [kg].
-    pub m: f64,
+    pub m: R,
     /// Surge inertia m11 = m - r3 X_udot [kg].
-    pub m11: f64,
+    pub m11: R,
     /// Sway inertia m22 = m - r3 Y_vdot [kg].
-    pub m22: f64,
+    pub m22: R,
     /// Heave inertia m33 = m - r3 Z_wdot [kg].
-    pub m33: f64,
+    pub m33: R,
     /// Yaw inertia I11 = I_z - r5 N_rdot [kg m^2].
-    pub i11: f64,
+    pub i11: R,
     /// 1/m11 [1/kg] (divisions folded into multiplications).
-    pub inv_m11: f64,
+    pub inv_m11: R,
     /// 1/m22 [1/kg].
-    pub inv_m22: f64,
+    pub inv_m22: R,
     /// 1/m33 [1/kg].
-    pub inv_m33: f64,
+    pub inv_m33: R,
     /// 1/I11 [1/(kg m^2)].
-    pub inv_i11: f64,
+    pub inv_i11: R,
     // Folded products (r_n * coefficient).
-    xrr: f64,
-    xvr: f64,
-    xvv: f64,
-    xww: f64,
-    cd: f64,
-    yr: f64,
-    ywr: f64,
-    yv: f64,
-    yvw: f64,
-    zrr: f64,
-    zvr: f64,
-    zw_wn: f64,
-    zvv: f64,
-    nr: f64,
-    nwr: f64,
-    nv: f64,
-    nvw: f64,
-    nprop: f64,
+    xrr: R,
+    xvr: R,
+    xvv: R,
+    xww: R,
+    cd: R,
+    yr: R,
+    ywr: R,
+    yv: R,
+    yvw: R,
+    zrr: R,
+    zvr: R,
+    zw_wn: R,
+    zvv: R,
+    nr: R,
+    nwr: R,
+    nv: R,
+    nvw: R,
+    nprop: R,
 }
 
 /// Scale factors r2, r3, r4, r5 = rho/2 L^n.
@@ -197,60 +201,93 @@ impl Vehicle {
         [self.m11, self.m22, self.m33, self.i11]
     }
 
+    /// Plant derivative of Eq. (2): writes `ds/dt` for state `s`, input
+    /// `tau` and disturbance `f = (f_u, f_v, f_w, f_r)`.
+    #[inline(always)]
+    pub fn derivative(&self, s: &[f64; 8], tau: &Tau, f: &[f64; 4], ds: &mut [f64; 8]) {
+        let (sp, cp) = crate::kernels::sin_cos(s[PSI]);
+        self.derivative_sc(s, sp, cp, &tau.to_array(), f, ds);
+    }
+}
+
+macro_rules! gather_fields {
+    ($v:ident, $($f:ident),*) => {
+        Vehicle { $($f: R::from_fn(|i| $v(i).$f),)* }
+    };
+}
+
+impl<R: Real> Vehicle<R> {
+    /// Vehicles' coefficients side by side, lane i from `v(i)`.
+    #[inline(always)]
+    pub fn gather<'a>(v: impl Fn(usize) -> &'a Vehicle) -> Self {
+        gather_fields!(
+            v, m, m11, m22, m33, i11, inv_m11, inv_m22, inv_m33, inv_i11, xrr, xvr, xvv, xww, cd,
+            yr, ywr, yv, yvw, zrr, zvr, zw_wn, zvv, nr, nwr, nv, nvw, nprop
+        )
+    }
+}
+
+impl<R: Real> Vehicle<R> {
+    /// One vehicle's coefficients in every lane.
+    #[inline(always)]
+    pub fn splat(v: &Vehicle) -> Self {
+        macro_rules! splat_fields {
+            ($($f:ident),*) => { Vehicle { $($f: R::splat(v.$f),)* } };
+        }
+        splat_fields!(
+            m, m11, m22, m33, i11, inv_m11, inv_m22, inv_m33, inv_i11, xrr, xvr, xvv, xww, cd, yr,
+            ywr, yv, yvw, zrr, zvr, zw_wn, zvv, nr, nwr, nv, nvw, nprop
+        )
+    }
+
     /// Surge hydrodynamics F_u (SPEC Section 2), with hull drag -r2 C_d0 u|u|.
     #[inline(always)]
-    pub fn f_u(&self, u: f64, v: f64, w: f64, r: f64) -> f64 {
+    pub fn f_u(&self, u: R, v: R, w: R, r: R) -> R {
         self.m * v * r + self.xrr * r * r + self.xvr * v * r + self.xvv * v * v + self.xww * w * w
             - self.cd * u * u.abs()
     }
 
     /// Sway hydrodynamics F_v.
     #[inline(always)]
-    pub fn f_v(&self, u: f64, v: f64, w: f64, r: f64) -> f64 {
+    pub fn f_v(&self, u: R, v: R, w: R, r: R) -> R {
         self.yr * u * r + self.ywr * w * r - self.m * u * r + self.yv * u * v + self.yvw * v * w
     }
 
     /// Heave hydrodynamics F_w (Z_w and Z_wn both multiply u w).
     #[inline(always)]
-    pub fn f_w(&self, u: f64, v: f64, w: f64, r: f64) -> f64 {
+    pub fn f_w(&self, u: R, v: R, w: R, r: R) -> R {
         self.zrr * r * r + self.zvr * v * r + self.zw_wn * u * w + self.zvv * v * v
     }
 
     /// Yaw hydrodynamics F_r.
     #[inline(always)]
-    pub fn f_r(&self, u: f64, v: f64, w: f64, r: f64) -> f64 {
+    pub fn f_r(&self, u: R, v: R, w: R, r: R) -> R {
         self.nr * u * r + self.nwr * w * r + self.nv * u * v + self.nvw * v * w + self.nprop * u * u
-    }
-
-    /// Plant derivative of Eq. (2): writes `ds/dt` for state `s`, input
-    /// `tau` and disturbance `f = (f_u, f_v, f_w, f_r)`.
-    #[inline(always)]
-    pub fn derivative(&self, s: &[f64; 8], tau: &Tau, f: &[f64; 4], ds: &mut [f64; 8]) {
-        let (sp, cp) = s[PSI].sin_cos();
-        self.derivative_sc(s, sp, cp, tau, f, ds);
     }
 
     /// [`Vehicle::derivative`] with sin(psi), cos(psi) given.
     #[inline(always)]
+    /// `tau` is (tau_u, tau_r, tau_w), the order of [`Tau::to_array`].
     pub fn derivative_sc(
         &self,
-        s: &[f64; 8],
-        sp: f64,
-        cp: f64,
-        tau: &Tau,
-        f: &[f64; 4],
-        ds: &mut [f64; 8],
+        s: &[R; 8],
+        sp: R,
+        cp: R,
+        tau: &[R; 3],
+        f: &[R; 4],
+        ds: &mut [R; 8],
     ) {
         let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
         let [f_u, f_v, f_w, f_r] = *f;
+        let [tau_u, tau_r, tau_w] = *tau;
         ds[X] = u * cp - v * sp;
         ds[Y] = u * sp + v * cp;
         ds[Z] = w;
         ds[PSI] = r;
-        ds[U] = (self.f_u(u, v, w, r) + tau.u + f_u) * self.inv_m11;
+        ds[U] = (self.f_u(u, v, w, r) + tau_u + f_u) * self.inv_m11;
         ds[V] = (self.f_v(u, v, w, r) + f_v) * self.inv_m22;
-        ds[W] = (self.f_w(u, v, w, r) + tau.w + f_w) * self.inv_m33;
-        ds[R] = (self.f_r(u, v, w, r) + tau.r + f_r) * self.inv_i11;
+        ds[W] = (self.f_w(u, v, w, r) + tau_w + f_w) * self.inv_m33;
+        ds[R] = (self.f_r(u, v, w, r) + tau_r + f_r) * self.inv_i11;
     }
 }
 
@@ -302,14 +339,22 @@ pub fn ssa(a: f64) -> f64 {
 /// The RK stages of one step differ in heading by h r / 2 or h r, so three of their four
 /// sin/cos evaluations reduce to a few multiply-adds.
 #[inline(always)]
-pub fn sin_cos_near(psi: f64, psi0: f64, s0: f64, c0: f64) -> (f64, f64) {
+pub fn sin_cos_near<R: Real>(psi: R, psi0: R, s0: R, c0: R) -> (R, R) {
     let d = psi - psi0;
-    if d.abs() < 0.02 {
-        let d2 = d * d;
-        let sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
-        let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
-        (s0 * cd + c0 * sd, c0 * cd - s0 * sd)
+    let near = d.abs().lt(R::splat(0.02));
+    let d2 = d * d;
+    let one = R::splat(1.0);
+    let sd =
+        d * (one - d2 / R::splat(6.0) * (one - d2 / R::splat(20.0) * (one - d2 / R::splat(42.0))));
+    let cd = one
+        - d2 / R::splat(2.0)
+            * (one
+                - d2 / R::splat(12.0) * (one - d2 / R::splat(30.0) * (one - d2 / R::splat(56.0))));
+    let rotated = (s0 * cd + c0 * sd, c0 * cd - s0 * sd);
+    if near.all() {
+        rotated
     } else {
-        psi.sin_cos()
+        let (s, c) = crate::kernels::sin_cos(psi);
+        (R::select(near, rotated.0, s), R::select(near, rotated.1, c))
     }
 }

@@ -7,7 +7,8 @@
 //! observer gain group [`ObserverGains`] is folded with kappa into [`ScaledGains`].
 
 use crate::error::{CoreError, Result};
-use crate::model::{Tau, Vehicle};
+use crate::lanes::Real;
+use crate::model::Vehicle;
 use crate::params::ObserverGains;
 
 /// How the observer's disturbance gains are scaled.
@@ -67,24 +68,25 @@ impl ScaledGains {
 /// fhat_r)`, measured `nu = (u, v, w, r)`, applied `tau`; writes `d = o'` in the same
 /// order. `F_u(uhat, v, w, r)` substitutes the estimate for its own channel only.
 #[inline(always)]
-pub fn observer_derivative(
-    veh: &Vehicle,
-    og: &ScaledGains,
-    o: &[f64; 8],
-    nu: &[f64; 4],
-    tau: &Tau,
-    d: &mut [f64; 8],
+pub fn observer_derivative<R: Real>(
+    veh: &Vehicle<R>,
+    (l, lk): (&[R; 4], &[R; 4]),
+    o: &[R; 8],
+    nu: &[R; 4],
+    tau: &[R; 3],
+    d: &mut [R; 8],
 ) {
     let [u, v, w, r] = *nu;
     let [u_hat, v_hat, w_hat, r_hat, fu_hat, fv_hat, fw_hat, fr_hat] = *o;
-    let [l_u, l_v, l_w, l_r] = og.l;
-    let [lk_u, lk_v, lk_w, lk_r] = og.lk;
+    let [l_u, l_v, l_w, l_r] = *l;
+    let [lk_u, lk_v, lk_w, lk_r] = *lk;
+    let [tau_u, tau_r, tau_w] = *tau;
     let (e_u, e_v, e_w, e_r) = (u_hat - u, v_hat - v, w_hat - w, r_hat - r);
     *d = [
-        (veh.f_u(u_hat, v, w, r) + tau.u + fu_hat) * veh.inv_m11 - l_u * e_u,
+        (veh.f_u(u_hat, v, w, r) + tau_u + fu_hat) * veh.inv_m11 - l_u * e_u,
         (veh.f_v(u, v_hat, w, r) + fv_hat) * veh.inv_m22 - l_v * e_v,
-        (veh.f_w(u, v, w_hat, r) + tau.w + fw_hat) * veh.inv_m33 - l_w * e_w,
-        (veh.f_r(u, v, w, r_hat) + tau.r + fr_hat) * veh.inv_i11 - l_r * e_r,
+        (veh.f_w(u, v, w_hat, r) + tau_w + fw_hat) * veh.inv_m33 - l_w * e_w,
+        (veh.f_r(u, v, w, r_hat) + tau_r + fr_hat) * veh.inv_i11 - l_r * e_r,
         -lk_u * e_u,
         -lk_v * e_v,
         -lk_w * e_w,

@@ -17,10 +17,12 @@
 //! [`simulate`].
 
 use crate::control::{saturate, smc, ControllerKind, Opsmc, SmcOutput};
-use crate::disturbance::{Disturbance, Process};
+use crate::disturbance::{Disturbance, Process, StageCursor};
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
+use crate::kernels;
+use crate::lanes::{Mask, Real};
 use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, PSI, U};
 use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
@@ -390,7 +392,7 @@ impl ClosedLoop {
     /// Plant state x, y, z, psi, u, v, w, r at the next sample.
     #[inline]
     pub fn state(&self) -> [f64; 8] {
-        block(&self.x, 0)
+        block(self.x.as_slice(), 0)
     }
 
     /// The whole augmented state (plant, observer, filters).
@@ -515,7 +517,7 @@ impl ClosedLoop {
                 let [psi_f, psi_f_dot, u_f, u_f_dot] = if self.k == 0 {
                     [g.psi_d, 0.0, g.u_d, 0.0]
                 } else {
-                    block(&self.x, FIL)
+                    block(self.x.as_slice(), FIL)
                 };
                 let psi_cmd = psi_f + ssa(g.psi_d - psi_f);
                 let refs = References {
@@ -533,7 +535,7 @@ impl ClosedLoop {
                 (refs, 0.0)
             }
         };
-        let fhat: [f64; 4] = block(&self.x, OBS + 4);
+        let fhat: [f64; 4] = block(self.x.as_slice(), OBS + 4);
         let used = if self.controller.uses_observer() {
             fhat
         } else {
@@ -584,6 +586,19 @@ impl ClosedLoop {
     /// flagged diverged is non-finite).
     #[inline]
     pub fn apply(&mut self, ev: &Evaluation, input: Input) -> Option<(Tau, [f64; 4])> {
+        let (tau, hold) = self.commit(ev, input)?;
+        let mut f = [[0.0; 4]];
+        integrate_pack::<f64, 1>(&mut [Some(self)], &[hold], &mut f);
+        Some((tau, f[0]))
+    }
+
+    /// The first half of [`ClosedLoop::apply`]: forms the input, records the metrics and
+    /// commits the controller's memories (or returns `None` and marks the loop diverged,
+    /// as `apply` does), leaving the integration over [t_k, t_{k+1}] to
+    /// [`integrate_pack`] with the returned [`Hold`]. The loop must be integrated before
+    /// it is used again.
+    #[inline]
+    pub fn commit(&mut self, ev: &Evaluation, input: Input) -> Option<(Tau, Hold)> {
         let smp = &ev.sample;
         let tau = match input {
             Input::Residual(d) => saturate(ev.tau_opt.zip_with(d, |o, d| o + d), self.limits),
@@ -603,87 +618,153 @@ impl ClosedLoop {
         }
         self.diff = ev.diff_next;
         self.opsmc.commit(smp.tau_base);
-        let f = self.integrate(smp.t, &tau, ev.psi_cmd, smp.guidance.u_d);
-        self.k += 1;
-        Some((tau, f))
-    }
-
-    /// Integrates the augmented ODE over [t, t + dt] under zero-order hold with n_sub
-    /// classical RK4 steps (SPEC Section 8); returns f(t).
-    #[inline]
-    fn integrate(&mut self, t: f64, tau: &Tau, psi_cmd: f64, u_cmd: f64) -> [f64; 4] {
-        let h = self.h;
-        let mut cur = self.dist.cursor(t);
-        let f0 = cur.value(&self.dist);
-        let mut f_start = f0;
-        let mut x = self.x;
-        let psi_k = x[PSI];
-        let (s_k, c_k) = psi_k.sin_cos();
-        for _ in 0..self.n_sub {
-            // The disturbance at the stage times t_j + {0, h/2, h/2, h}.
-            cur.advance(&self.dist);
-            let f_mid = cur.value(&self.dist);
-            cur.advance(&self.dist);
-            let f_end = cur.value(&self.dist);
-            let psi0 = x[PSI];
-            // One sin/cos per control period; the later steps rotate from it.
-            let (s0, c0) = if psi0 == psi_k {
-                (s_k, c_k)
-            } else {
-                sin_cos_near(psi0, psi_k, s_k, c_k)
-            };
-            let sc = |xs: &AugmentedState| sin_cos_near(xs[PSI], psi0, s0, c0);
-            let k1 = self.deriv(&x, (s0, c0), tau, psi_cmd, u_cmd, &f_start);
-            let x2 = x + k1 * (0.5 * h);
-            let k2 = self.deriv(&x2, sc(&x2), tau, psi_cmd, u_cmd, &f_mid);
-            let x3 = x + k2 * (0.5 * h);
-            let k3 = self.deriv(&x3, sc(&x3), tau, psi_cmd, u_cmd, &f_mid);
-            let x4 = x + k3 * h;
-            let k4 = self.deriv(&x4, sc(&x4), tau, psi_cmd, u_cmd, &f_end);
-            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
-            f_start = f_end;
-        }
-        self.x = x;
-        f0
-    }
-
-    /// Derivative of the augmented state: plant (Eq. 2), observer (Eq. 25) and command
-    /// filters (SPEC Section 5), with sin/cos of the state's heading given.
-    #[inline(always)]
-    fn deriv(
-        &self,
-        x: &AugmentedState,
-        (sp, cp): (f64, f64),
-        tau: &Tau,
-        psi_cmd: f64,
-        u_cmd: f64,
-        f: &[f64; 4],
-    ) -> AugmentedState {
-        let mut dx = AugmentedState::zeros();
-        let (plant, rest) = dx.as_mut_slice().split_at_mut(OBS);
-        let (obs, fil) = rest.split_at_mut(FIL - OBS);
-        let s: [f64; 8] = block(x, 0);
-        self.plant
-            .derivative_sc(&s, sp, cp, tau, f, plant.try_into().unwrap());
-        let nu: [f64; 4] = block(x, U);
-        observer_derivative(
-            &self.nominal,
-            &self.og,
-            &block(x, OBS),
-            &nu,
+        Some((
             tau,
+            Hold {
+                t: smp.t,
+                tau: tau.to_array(),
+                psi_cmd: ev.psi_cmd,
+                u_cmd: smp.guidance.u_d,
+            },
+        ))
+    }
+}
+
+/// What the integration of one control period holds constant (zero-order hold, SPEC
+/// Section 8): the sample time t_k [s], the applied input (tau_u, tau_r, tau_w) and the
+/// command-filter inputs psi_cmd, u_cmd. From [`ClosedLoop::commit`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Hold {
+    /// t_k [s].
+    pub t: f64,
+    /// Applied input, in the order of [`Tau::to_array`].
+    pub tau: [f64; 3],
+    /// Heading command of the filter.
+    pub psi_cmd: f64,
+    /// Speed command of the filter.
+    pub u_cmd: f64,
+}
+
+/// Integrates the loops of `loops` (the `Some` entries, 1 to `L`, first) side by side over their control
+/// period [t_k, t_k + dt] under zero-order hold with `holds[i]`, with n_sub classical RK4
+/// steps (SPEC Section 8), in the `L = R::LANES` lanes of `R`: plant (Eq. 2), observer
+/// (Eq. 25) and command filters (SPEC Section 5) as one ODE; the disturbance (Eq. 27) at
+/// each stage's own time; writes f(t_k) of loop i into `f0[i]` and advances each loop's
+/// sample index. Lanes past the last loop repeat loop 0 and are discarded. The loops must
+/// share dt, n_sub and the derivative mode (a batch's do).
+///
+/// One function serves [`simulate`], the env (`R = f64`, `L = 1`) and the batch's SIMD
+/// packs: every lane runs the same IEEE operations in the same order, so the results are
+/// bitwise the same at every dispatch level.
+#[inline(always)]
+pub fn integrate_pack<R: Real, const L: usize>(
+    loops: &mut [Option<&mut ClosedLoop>; L],
+    holds: &[Hold],
+    f0: &mut [[f64; 4]],
+) {
+    let n = loops.iter().take_while(|c| c.is_some()).count();
+    debug_assert!(R::LANES == L && n >= 1 && holds.len() >= n);
+    if n == 0 {
+        return;
+    }
+    let src = |i: usize| if i < n { i } else { 0 };
+    let get = |i: usize| -> &ClosedLoop {
+        match &loops[src(i)] {
+            Some(c) => c,
+            None => unreachable!("lanes map to the loops present"),
+        }
+    };
+    let (h, n_sub, filter) = {
+        let c = get(0);
+        (c.h, c.n_sub, c.derivative == DerivativeMode::Filter)
+    };
+    let hold = |f: &dyn Fn(&Hold) -> f64| R::from_fn(|i| f(&holds[src(i)]));
+    let tau: [R; 3] = std::array::from_fn(|c| hold(&|hd: &Hold| hd.tau[c]));
+    let psi_cmd = hold(&|hd: &Hold| hd.psi_cmd);
+    let u_cmd = hold(&|hd: &Hold| hd.u_cmd);
+    let plant = Vehicle::<R>::gather(|i| &get(i).plant);
+    let nominal = Vehicle::<R>::gather(|i| &get(i).nominal);
+    let l: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| get(i).og.l[c]));
+    let lk: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| get(i).og.lk[c]));
+    let mut cur: [StageCursor; L] = std::array::from_fn(|i| get(i).dist.cursor(holds[src(i)].t));
+    let value = |cur: &[StageCursor; L]| -> [R; 4] {
+        let v: [[f64; 4]; L] = std::array::from_fn(|i| cur[i].value(&get(i).dist));
+        std::array::from_fn(|c| R::from_fn(|i| v[i][c]))
+    };
+    let mut f_start = value(&cur);
+    for (i, out) in f0.iter_mut().enumerate().take(n) {
+        *out = std::array::from_fn(|c| f_start[c].lane(i));
+    }
+    let mut x: [R; N_AUG] = std::array::from_fn(|j| R::from_fn(|i| get(i).x[j]));
+    let psi_k = x[PSI];
+    let (s_k, c_k) = kernels::sin_cos(psi_k);
+    let deriv = |x: &[R; N_AUG], (sp, cp): (R, R), f: &[R; 4]| -> [R; N_AUG] {
+        let mut dx = [R::splat(0.0); N_AUG];
+        let (pl, rest) = dx.split_at_mut(OBS);
+        let (obs, fil) = rest.split_at_mut(FIL - OBS);
+        plant.derivative_sc(&block(x, 0), sp, cp, &tau, f, pl.try_into().unwrap());
+        observer_derivative(
+            &nominal,
+            (&l, &lk),
+            &block(x, OBS),
+            &block(x, U),
+            &tau,
             obs.try_into().unwrap(),
         );
-        if self.derivative == DerivativeMode::Filter {
+        if filter {
             filter_derivative(&block(x, FIL), psi_cmd, u_cmd, fil.try_into().unwrap());
         }
         dx
+    };
+    let axpy = |x: &[R; N_AUG], k: &[R; N_AUG], a: R| -> [R; N_AUG] {
+        std::array::from_fn(|j| x[j] + k[j] * a)
+    };
+    let advance = |cur: &mut [StageCursor; L]| {
+        for (i, c) in cur.iter_mut().enumerate() {
+            c.advance(&get(i).dist);
+        }
+    };
+    let half = R::splat(0.5 * h);
+    let full = R::splat(h);
+    let sixth = R::splat(h / 6.0);
+    let two = R::splat(2.0);
+    for _ in 0..n_sub {
+        // The disturbance at the stage times t_j + {0, h/2, h/2, h}.
+        advance(&mut cur);
+        let f_mid = value(&cur);
+        advance(&mut cur);
+        let f_end = value(&cur);
+        let psi0 = x[PSI];
+        // One sin/cos per control period; the later steps rotate from it.
+        let same = psi0.eq(psi_k);
+        let (s0, c0) = if same.all() {
+            (s_k, c_k)
+        } else {
+            let (s, c) = sin_cos_near(psi0, psi_k, s_k, c_k);
+            (R::select(same, s_k, s), R::select(same, c_k, c))
+        };
+        let sc = |xs: &[R; N_AUG]| sin_cos_near(xs[PSI], psi0, s0, c0);
+        let k1 = deriv(&x, (s0, c0), &f_start);
+        let x2 = axpy(&x, &k1, half);
+        let k2 = deriv(&x2, sc(&x2), &f_mid);
+        let x3 = axpy(&x, &k2, half);
+        let k3 = deriv(&x3, sc(&x3), &f_mid);
+        let x4 = axpy(&x, &k3, full);
+        let k4 = deriv(&x4, sc(&x4), &f_end);
+        x = std::array::from_fn(|j| x[j] + (k1[j] + k2[j] * two + k3[j] * two + k4[j]) * sixth);
+        f_start = f_end;
+    }
+    for (i, cl) in loops.iter_mut().take(n).flatten().enumerate() {
+        for (j, xj) in x.iter().enumerate() {
+            cl.x[j] = xj.lane(i);
+        }
+        cl.k += 1;
     }
 }
 
 /// `N` consecutive entries of the augmented state, from index `at`.
 #[inline(always)]
-fn block<const N: usize>(x: &AugmentedState, at: usize) -> [f64; N] {
+fn block<T: Copy, const N: usize>(x: &[T], at: usize) -> [T; N] {
     std::array::from_fn(|i| x[at + i])
 }
 

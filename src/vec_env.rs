@@ -7,8 +7,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::env::episode::step_pack;
 use crate::env::{Env, EnvParams, ResetPlan, StepInfo};
 use crate::error::{CoreError, Result};
+use crate::lanes::{Lanes, Level, Real};
 
 /// When a finished episode is reset.
 #[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
@@ -255,21 +257,19 @@ impl Batch {
         }
         let autoreset = self.autoreset;
         let params = self.params;
+        let level = crate::lanes::level();
         if self.num_threads == 1 || n < PARALLEL_MIN_ENVS {
             // One thread, or too little work to repay waking another (an env step costs
             // about 5 us, a wake-up tens of us): plain iteration on the calling thread.
-            for (((((env, needs), act), o), fo), res) in self
-                .envs
-                .iter_mut()
-                .zip(self.needs_reset.iter_mut())
-                .zip(actions.chunks(a))
-                .zip(obs.chunks_mut(d))
-                .zip(final_obs.chunks_mut(d))
-                .zip(out.iter_mut())
-            {
-                step_one(&params, autoreset, env, needs, act, o, fo, res)?;
-            }
-            return Ok(());
+            return step_chunk(
+                level,
+                &params,
+                autoreset,
+                (&mut self.envs, &mut self.needs_reset),
+                actions,
+                (obs, final_obs),
+                out,
+            );
         }
         // The calling thread steps the first of `num_threads` contiguous chunks itself
         // and the pool's `num_threads - 1` workers the others: no hand-off of the whole
@@ -289,17 +289,7 @@ impl Batch {
             .zip(out.chunks_mut(chunk));
         let first = parts.next();
         let run = move |(((((envs, needs), act), o), fo), res): Part<'_>| -> Result<()> {
-            for (((((env, nr), ac), ob), fob), r) in envs
-                .iter_mut()
-                .zip(needs.iter_mut())
-                .zip(act.chunks(a))
-                .zip(o.chunks_mut(d))
-                .zip(fo.chunks_mut(d))
-                .zip(res.iter_mut())
-            {
-                step_one(&params, autoreset, env, nr, ac, ob, fob, r)?;
-            }
-            Ok(())
+            step_chunk(level, &params, autoreset, (envs, needs), act, (o, fo), res)
         };
         // The first error of any chunk (an autoreset that failed) is returned.
         let error = std::sync::Mutex::new(None);
@@ -493,65 +483,155 @@ fn fnv1a(bytes: &[u8], stoppable: bool) -> Result<u64> {
     Ok(h)
 }
 
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn step_one(
+/// Steps one contiguous share of a batch at dispatch level `level`: resets the envs due
+/// for a next-step autoreset, steps the others in packs of the level's lane count
+/// ([`step_pack`]) and resets, in same-step mode, those whose episode ended.
+fn step_chunk(
+    level: Level,
     params: &EnvParams,
     autoreset: Autoreset,
-    env: &mut Env,
-    needs_reset: &mut bool,
-    action: &[f32],
-    obs: &mut [f32],
-    final_obs: &mut [f32],
-    out: &mut EnvOut,
+    envs: (&mut [Env], &mut [bool]),
+    actions: &[f32],
+    obs: (&mut [f32], &mut [f32]),
+    out: &mut [EnvOut],
+) -> Result<()> {
+    match level {
+        Level::Scalar => step_lanes::<f64, 1>(params, autoreset, envs, actions, obs, out),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the level is only set when the CPU has the feature (`Level::supported`).
+        Level::Avx2 => unsafe { step_avx2(params, autoreset, envs, actions, obs, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Level::Avx512 => unsafe { step_avx512(params, autoreset, envs, actions, obs, out) },
+        #[cfg(not(target_arch = "x86_64"))]
+        _ => step_lanes::<f64, 1>(params, autoreset, envs, actions, obs, out),
+    }
+}
+
+/// [`step_lanes`] in packs of 4 compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn step_avx2(
+    params: &EnvParams,
+    autoreset: Autoreset,
+    envs: (&mut [Env], &mut [bool]),
+    actions: &[f32],
+    obs: (&mut [f32], &mut [f32]),
+    out: &mut [EnvOut],
+) -> Result<()> {
+    step_lanes::<Lanes<4>, 4>(params, autoreset, envs, actions, obs, out)
+}
+
+/// [`step_lanes`] in packs of 8 compiled for AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn step_avx512(
+    params: &EnvParams,
+    autoreset: Autoreset,
+    envs: (&mut [Env], &mut [bool]),
+    actions: &[f32],
+    obs: (&mut [f32], &mut [f32]),
+    out: &mut [EnvOut],
+) -> Result<()> {
+    step_lanes::<Lanes<8>, 8>(params, autoreset, envs, actions, obs, out)
+}
+
+/// The body of [`step_chunk`] for lanes `R` of width `L`.
+#[inline(always)]
+fn step_lanes<R: Real, const L: usize>(
+    params: &EnvParams,
+    autoreset: Autoreset,
+    (envs, needs): (&mut [Env], &mut [bool]),
+    actions: &[f32],
+    (obs, final_obs): (&mut [f32], &mut [f32]),
+    out: &mut [EnvOut],
 ) -> Result<()> {
     let defaults = ResetPlan::default();
-    match autoreset {
-        Autoreset::NextStep => {
-            if *needs_reset {
-                env.reset(params, None, &defaults, Some(obs))?;
-                *needs_reset = false;
-                // The row of a reset holds the reset info (t, errors, envelope flag) and
-                // zero reward terms, as Gymnasium's next-step autoreset reports it.
-                let (t, errors, diverged) = env.first_sample();
-                *out = EnvOut {
-                    info: StepInfo {
-                        t,
-                        errors,
-                        diverged,
-                        ..StepInfo::default()
-                    },
-                    was_reset: true,
-                    ended: false,
-                    reset_info: (t, errors, diverged),
-                };
-                return Ok(());
+    let (a, d) = (params.mode.act_dim(), params.mode.obs_dim());
+    type Row<'r> = (&'r mut bool, &'r mut [f32], &'r mut [f32], &'r mut EnvOut);
+    let mut pack: [Option<&mut Env>; L] = std::array::from_fn(|_| None);
+    let mut acts: [&[f32]; L] = [&[]; L];
+    let mut rows: [Option<Row<'_>>; L] = std::array::from_fn(|_| None);
+    let mut m = 0;
+    let mut infos = [StepInfo::default(); L];
+    // Steps the pack and hands each env's outcome on; empties the pack.
+    let mut flush = |pack: &mut [Option<&mut Env>; L],
+                     acts: &[&[f32]; L],
+                     rows: &mut [Option<Row<'_>>; L],
+                     m: usize|
+     -> Result<()> {
+        {
+            let mut o: [&mut [f32]; L] = std::array::from_fn(|_| &mut [][..]);
+            for (slot, row) in o.iter_mut().zip(rows.iter_mut()).take(m) {
+                if let Some((_, ob, _, _)) = row {
+                    *slot = &mut ob[..];
+                }
             }
-            let info = env.step(params, action, obs);
-            *needs_reset = info.terminated || info.truncated;
-            *out = EnvOut {
-                info,
-                was_reset: false,
-                ended: *needs_reset,
-                reset_info: Default::default(),
-            };
+            step_pack::<R, L>(pack, params, &acts[..m], &mut o[..m], &mut infos[..m]);
         }
-        Autoreset::SameStep => {
-            let info = env.step(params, action, obs);
+        for ((env, row), info) in pack.iter_mut().zip(rows.iter_mut()).zip(infos).take(m) {
+            let (Some(env), Some((needs, ob, fo, res))) = (env.take(), row.take()) else {
+                continue;
+            };
             let ended = info.terminated || info.truncated;
             let mut reset_info = Default::default();
-            if ended {
-                final_obs.copy_from_slice(obs);
-                env.reset(params, None, &defaults, Some(obs))?;
-                reset_info = env.first_sample();
+            match autoreset {
+                Autoreset::NextStep => *needs = ended,
+                Autoreset::SameStep => {
+                    if ended {
+                        fo.copy_from_slice(ob);
+                        env.reset(params, None, &defaults, Some(ob))?;
+                        reset_info = env.first_sample();
+                    }
+                }
             }
-            *out = EnvOut {
+            *res = EnvOut {
                 info,
                 was_reset: false,
                 ended,
                 reset_info,
             };
         }
+        Ok(())
+    };
+    for (((((env, nr), act), ob), fo), res) in envs
+        .iter_mut()
+        .zip(needs.iter_mut())
+        .zip(actions.chunks(a))
+        .zip(obs.chunks_mut(d))
+        .zip(final_obs.chunks_mut(d))
+        .zip(out.iter_mut())
+    {
+        if autoreset == Autoreset::NextStep && *nr {
+            env.reset(params, None, &defaults, Some(ob))?;
+            *nr = false;
+            // The row of a reset holds the reset info (t, errors, envelope flag) and
+            // zero reward terms, as Gymnasium's next-step autoreset reports it.
+            let (t, errors, diverged) = env.first_sample();
+            *res = EnvOut {
+                info: StepInfo {
+                    t,
+                    errors,
+                    diverged,
+                    ..StepInfo::default()
+                },
+                was_reset: true,
+                ended: false,
+                reset_info: (t, errors, diverged),
+            };
+            continue;
+        }
+        pack[m] = Some(env);
+        acts[m] = act;
+        rows[m] = Some((nr, ob, fo, res));
+        m += 1;
+        if m == L {
+            flush(&mut pack, &acts, &mut rows, m)?;
+            m = 0;
+        }
+    }
+    if m > 0 {
+        flush(&mut pack, &acts, &mut rows, m)?;
     }
     Ok(())
 }

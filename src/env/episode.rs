@@ -17,10 +17,11 @@ use super::scenario::{
 use crate::config::PAPER_DURATION;
 use crate::disturbance::{Disturbance, Process};
 use crate::error::Result;
+use crate::lanes::Real;
 use crate::model::{ssa, Tau};
 use crate::params::{Gains, Perturbation};
 use crate::reference::PAPER_INITIAL_STATE;
-use crate::sim::{ClosedLoop, Evaluation, Input, Metrics};
+use crate::sim::{integrate_pack, ClosedLoop, Evaluation, Hold, Input, Metrics};
 
 /// Outcome of one decision.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -264,6 +265,15 @@ impl Env {
     /// Takes one decision with `action` (clipped to [-1, 1]; the caller checks it is
     /// finite and of length `act_dim`) and writes the next observation.
     pub fn step(&mut self, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
+        let mut out = [StepInfo::default()];
+        step_pack::<f64, 1>(&mut [Some(self)], p, &[action], &mut [obs], &mut out);
+        out[0]
+    }
+
+    /// The start of a decision: the clipped action and the input it sets (gain
+    /// scheduling assigns the gains here).
+    #[inline]
+    fn begin(&mut self, p: &EnvParams, action: &[f32]) -> Decision {
         let mut a = [0.0f64; 9];
         for (ai, x) in a.iter_mut().zip(action) {
             *ai = (*x as f64).clamp(-1.0, 1.0);
@@ -292,43 +302,74 @@ impl Env {
                 Input::Residual(Tau::ZERO)
             }
         };
-        let mut acc = Accum::default();
-        for j in 0..p.hold {
-            // Ctrl-C in Python (see crate::sim::set_interrupt): stop at this sample.
-            if crate::sim::interrupt_requested() {
-                break;
-            }
-            if self.diverged || !self.cl.state_valid() {
-                self.diverged = true;
-                break;
-            }
-            if j > 0 || reevaluate {
-                let ev = self.cl.evaluate();
-                if !ev_finite(&ev) {
-                    self.diverged = true;
-                    break;
-                }
-                self.ev = ev;
-            }
-            // The error bounds end the episode at the first control sample beyond them,
-            // like the validity envelope (so the decision period does not matter).
-            if out_of_bounds(&self.ev, p) {
-                break;
-            }
-            let Some((tau, _)) = self.cl.apply(&self.ev, input) else {
-                // A non-finite input ends the episode as diverged (SPEC revision 2).
-                self.diverged = true;
-                break;
-            };
-            let tau = tau.to_array();
-            if let Some(l) = p.base.tau_limits {
-                if (0..3).any(|i| tau[i].abs() >= l[i]) {
-                    self.saturated += 1;
-                }
-            }
-            self.cl.advance_process(&mut self.rng);
-            acc.add(&p.reward, &self.ev.sample.guidance, &tau);
+        Decision {
+            a,
+            input,
+            reevaluate,
+            acc: Accum::default(),
+            running: true,
+            tau: [0.0; 3],
         }
+    }
+
+    /// Control period `j` of a decision up to the integration: the envelope, evaluation
+    /// and error-bound checks, then [`ClosedLoop::commit`]. Returns the period's hold, or
+    /// `None` (and stops the decision) when the decision ends before period `j`.
+    #[inline]
+    fn before_period(&mut self, p: &EnvParams, d: &mut Decision, j: u32) -> Option<Hold> {
+        if !d.running {
+            return None;
+        }
+        d.running = false;
+        // Ctrl-C in Python (see crate::sim::set_interrupt): stop at this sample.
+        if crate::sim::interrupt_requested() {
+            return None;
+        }
+        if self.diverged || !self.cl.state_valid() {
+            self.diverged = true;
+            return None;
+        }
+        if j > 0 || d.reevaluate {
+            let ev = self.cl.evaluate();
+            if !ev_finite(&ev) {
+                self.diverged = true;
+                return None;
+            }
+            self.ev = ev;
+        }
+        // The error bounds end the episode at the first control sample beyond them,
+        // like the validity envelope (so the decision period does not matter).
+        if out_of_bounds(&self.ev, p) {
+            return None;
+        }
+        let Some((tau, hold)) = self.cl.commit(&self.ev, d.input) else {
+            // A non-finite input ends the episode as diverged (SPEC revision 2).
+            self.diverged = true;
+            return None;
+        };
+        d.running = true;
+        d.tau = tau.to_array();
+        Some(hold)
+    }
+
+    /// Control period `j` of a decision after the integration: saturation count, the
+    /// disturbance processes, the reward terms.
+    #[inline]
+    fn after_period(&mut self, p: &EnvParams, d: &mut Decision) {
+        let tau = d.tau;
+        if let Some(l) = p.base.tau_limits {
+            if (0..3).any(|i| tau[i].abs() >= l[i]) {
+                self.saturated += 1;
+            }
+        }
+        self.cl.advance_process(&mut self.rng);
+        d.acc.add(&p.reward, &self.ev.sample.guidance, &tau);
+    }
+
+    /// The end of a decision: the next sample's evaluation and checks, the reward,
+    /// termination and truncation; writes the observation.
+    #[inline]
+    fn finish(&mut self, p: &EnvParams, d: &Decision, obs: &mut [f32]) -> StepInfo {
         self.steps += 1;
         let mut out_of_bounds = false;
         if !self.diverged && self.cl.state_valid() {
@@ -345,11 +386,13 @@ impl Env {
         // The closed loop ends a run before a metric could overflow (ClosedLoop::apply).
         let metrics = self.cl.metrics();
         debug_assert!(metrics.is_finite());
-        let (terms, finite) = acc.terms(&p.reward, p.mode, &a, self.diverged || out_of_bounds);
+        let (terms, finite) = d
+            .acc
+            .terms(&p.reward, p.mode, &d.a, self.diverged || out_of_bounds);
         self.diverged |= !finite;
         let terminated = self.diverged || out_of_bounds;
         let truncated = !terminated && self.steps >= self.limit;
-        self.prev_action = a;
+        self.prev_action = d.a;
         self.done = terminated || truncated;
         self.observe(p, obs);
         let g = &self.ev.sample.guidance;
@@ -402,4 +445,83 @@ impl Env {
 fn out_of_bounds(ev: &Evaluation, p: &EnvParams) -> bool {
     let g = &ev.sample.guidance;
     g.ye.abs() > p.max_cross_track || g.ze.abs() > p.max_depth_error
+}
+
+/// A decision in progress, between its control periods.
+struct Decision {
+    a: [f64; 9],
+    input: Input,
+    reevaluate: bool,
+    acc: Accum,
+    running: bool,
+    tau: [f64; 3],
+}
+
+/// Takes one decision in each env of `envs` (the `Some` entries, 1 to `L`, first) with
+/// its action (as [`Env::step`] does, one env at a time), integrating their control
+/// periods side by side in the `L = R::LANES` lanes of `R` ([`integrate_pack`]); writes
+/// each env's observation and outcome. An env whose decision ended early (divergence,
+/// error bounds) leaves the pack; the others go on. The same function is [`Env::step`]
+/// with `R = f64`, so every dispatch level gives the same bits.
+#[inline(always)]
+pub fn step_pack<R: Real, const L: usize>(
+    envs: &mut [Option<&mut Env>; L],
+    p: &EnvParams,
+    actions: &[&[f32]],
+    obs: &mut [&mut [f32]],
+    out: &mut [StepInfo],
+) {
+    let n = envs.iter().take_while(|e| e.is_some()).count();
+    let mut dec: [Option<Decision>; L] = std::array::from_fn(|_| None);
+    for ((e, d), a) in envs.iter_mut().flatten().zip(dec.iter_mut()).zip(actions) {
+        *d = Some(e.begin(p, a));
+    }
+    let mut holds = [Hold::default(); L];
+    let mut f0 = [[0.0; 4]; L];
+    for j in 0..p.hold {
+        let mut active = [false; L];
+        let mut m = 0;
+        for (k, (e, d)) in envs.iter_mut().flatten().zip(dec.iter_mut()).enumerate() {
+            if let Some(d) = d {
+                if let Some(h) = e.before_period(p, d, j) {
+                    holds[m] = h;
+                    active[k] = true;
+                    m += 1;
+                }
+            }
+        }
+        if m == 0 {
+            break;
+        }
+        {
+            let mut loops: [Option<&mut ClosedLoop>; L] = std::array::from_fn(|_| None);
+            for (slot, e) in loops.iter_mut().zip(
+                envs.iter_mut()
+                    .flatten()
+                    .zip(active)
+                    .filter(|(_, a)| *a)
+                    .map(|(e, _)| e),
+            ) {
+                *slot = Some(&mut e.cl);
+            }
+            integrate_pack::<R, L>(&mut loops, &holds[..m], &mut f0);
+        }
+        for ((e, d), a) in envs.iter_mut().flatten().zip(dec.iter_mut()).zip(active) {
+            if let (Some(d), true) = (d, a) {
+                e.after_period(p, d);
+            }
+        }
+    }
+    for (((e, d), o), r) in envs
+        .iter_mut()
+        .flatten()
+        .zip(dec.iter())
+        .zip(obs.iter_mut())
+        .zip(out.iter_mut())
+        .take(n)
+    {
+        if let Some(d) = d {
+            *r = e.finish(p, d, o);
+        }
+    }
 }
