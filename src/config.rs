@@ -421,10 +421,12 @@ names!(
     }
 );
 names!(
-    /// Autoreset mode of the vector env: "next-step" | "same-step".
+    /// Autoreset mode of a batch: "next-step" | "same-step" | "park" (no autoreset: an
+    /// ended env waits, unstepped, for a reset with a mask).
     AutoresetName => Autoreset {
         NextStep = "next-step" => Autoreset::NextStep,
         SameStep = "same-step" => Autoreset::SameStep,
+        Park = "park" => Autoreset::Park,
     }
 );
 

@@ -25,6 +25,7 @@ use serde::Serialize;
 use crate::config;
 use crate::env::{ActionMode, StepInfo};
 use crate::error::CoreError;
+use crate::lanes::{self, Level};
 use crate::params::{Gains, COEFFICIENT_NAMES, GAIN_NAMES};
 use crate::sim::{self, Trajectory};
 use crate::vec_env::{Autoreset, Batch, EnvOut};
@@ -530,6 +531,15 @@ fn paper_gains(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 
 /// A batch of environments in the core (see `uuv_gym.vector`). The single-env classes use
 /// a batch of one.
+///
+/// Autoreset modes (`autoreset_mode` of the config): "next-step" (Gymnasium's default),
+/// "same-step", and "park" (no autoreset, for evaluations that keep each env's first
+/// episode): the step that ends an episode reports it as usual (`terminated` or
+/// `truncated`, `info["ended"]`); from the next step on the env is parked, never stepped
+/// (its action is ignored and it costs nothing) until `reset` selects it (`mask`). A
+/// parked row repeats the ended episode's final observation and its last `t`, errors,
+/// `diverged`, `metrics` and `saturated`, with zero reward and reward terms,
+/// `terminated`, `truncated`, `ended` and `was_reset` false and `info["parked"]` true.
 #[pyclass(module = "uuv_gym._core")]
 struct BatchCore {
     inner: Batch,
@@ -608,6 +618,7 @@ fn out_dict<'py>(
     d.set_item("diverged", bcol(&|o| o.info.diverged))?;
     d.set_item("ended", bcol(&|o| o.ended))?;
     d.set_item("was_reset", bcol(&|o| o.was_reset))?;
+    d.set_item("parked", bcol(&|o| o.parked))?;
     // int64, as Gymnasium batches the single env's Python int.
     d.set_item(
         "saturated",
@@ -642,7 +653,8 @@ impl BatchCore {
     /// `config` (constructor arguments, validated by the core, including the front-end
     /// names `render_mode`, `num_envs`, `num_threads` and `autoreset_mode`), env i seeded
     /// `seed + i`. `num_envs`, `num_threads` and `same_step` (autoreset "same-step" or
-    /// "next-step"), when given, override the config's.
+    /// "next-step"), when given, override the config's (its `autoreset_mode` may also be
+    /// "park", see the class docstring).
     #[new]
     #[pyo3(signature = (mode, num_envs, config, seed, num_threads=None, same_step=None))]
     #[allow(clippy::too_many_arguments)]
@@ -1068,10 +1080,70 @@ fn parse_suite<'py>(
     to_py(py, &spec)
 }
 
+/// The SIMD dispatch level of the batch: `{"active", "detected", "available", "lanes"}`
+/// (the level in use, the best one of this CPU, every one this CPU runs, lowest first,
+/// and the vehicles the active level steps together).
+#[pyfunction]
+fn simd_info(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let active = lanes::level();
+    let d = PyDict::new(py);
+    d.set_item("active", active.name())?;
+    d.set_item("detected", Level::detected().name())?;
+    let available: Vec<&str> = Level::available().iter().map(|l| l.name()).collect();
+    d.set_item("available", available)?;
+    d.set_item("lanes", active.lanes())?;
+    Ok(d)
+}
+
+/// What `set_simd` accepts, for its messages.
+fn simd_allowed() -> String {
+    let names = |v: &[Level]| {
+        v.iter()
+            .map(|l| format!("{:?}", l.name()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    format!(
+        "one of {} that this CPU supports ({}), or None (the {} or detected level)",
+        names(&Level::ALL),
+        names(&Level::available()),
+        lanes::SIMD_ENV_VAR
+    )
+}
+
+/// Forces the SIMD dispatch level of every later batch step: "scalar", "avx2" or
+/// "avx512" (one this CPU supports), or `None` for the default (`UUV_GYM_SIMD` when set,
+/// else the detected level). An invalid or unsupported level is a `ValueError` and
+/// changes nothing. Results are bitwise the same at every level.
+#[pyfunction]
+#[pyo3(signature = (level))]
+fn set_simd(level: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+    let l = match level.filter(|l| !l.is_none()) {
+        None => lanes::level_from_env().map_err(to_pyerr)?,
+        Some(obj) => {
+            let bad = || to_pyerr(CoreError::invalid("level", short_repr(obj), simd_allowed()));
+            let name = obj
+                .cast::<PyString>()
+                .map_err(|_| bad())?
+                .to_str()
+                .map_err(|_| bad())?
+                .to_owned();
+            let l = Level::parse(&name).map_err(|_| bad())?;
+            if !l.supported() {
+                return Err(bad());
+            }
+            l
+        }
+    };
+    lanes::set_level(l).map_err(to_pyerr)
+}
+
 /// The native module `uuv_gym._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
+    // An invalid or unsupported UUV_GYM_SIMD is refused at import, with its message.
+    lanes::level_from_env().map_err(to_pyerr)?;
     m.add_class::<BatchCore>()?;
     m.add_class::<StepResult>()?;
     m.add("InternalError", py.get_type::<InternalError>())?;
@@ -1083,6 +1155,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(limits, m)?)?;
     m.add_function(wrap_pyfunction!(ranges, m)?)?;
     m.add_function(wrap_pyfunction!(parse_suite, m)?)?;
+    m.add_function(wrap_pyfunction!(simd_info, m)?)?;
+    m.add_function(wrap_pyfunction!(set_simd, m)?)?;
     m.add("PAPER_DURATION", config::PAPER_DURATION)?;
     let k = config::keys();
     let front: &[&str] = &crate::env::FRONT_END_ARGS;

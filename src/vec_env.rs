@@ -1,6 +1,6 @@
 //! Many episodes stepped at once: a batch of [`Env`] values, stepped in one call across a
 //! rayon pool of `num_threads` threads, with Gymnasium's next-step or same-step
-//! autoreset. Env i owns its generator (seeded `seed + i`, as in envpool), so results do
+//! autoreset, or none (park mode, [`Autoreset::Park`]). Env i owns its generator (seeded `seed + i`, as in envpool), so results do
 //! not depend on the thread count or on scheduling.
 //!
 //! The physics is the paper's closed loop of [`crate::sim`] (Eqs. 2-28), unchanged.
@@ -17,6 +17,12 @@ pub enum Autoreset {
     NextStep,
     /// The step that ends the episode resets it and reports the final observation apart.
     SameStep,
+    /// No autoreset: an env whose episode ended is parked, not stepped again (its action
+    /// is ignored, it costs nothing) until a [`Batch::reset`] selects it. A parked row
+    /// repeats the ended episode's final observation, time, errors, envelope flag,
+    /// metrics and saturation count, with zero reward, `terminated` and `truncated`
+    /// false, and [`EnvOut::parked`] set.
+    Park,
 }
 
 /// Batches smaller than this step on the calling thread whatever `num_threads` is.
@@ -46,6 +52,8 @@ pub struct EnvOut {
     /// episode's first sample, time t [s], errors (x_e, y_e, z_e) [m], outside the
     /// envelope.
     pub reset_info: (f64, [f64; 3], bool),
+    /// Park mode: the env's episode ended at an earlier step and it was not stepped.
+    pub parked: bool,
 }
 
 /// A batch of environments with shared parameters.
@@ -524,6 +532,7 @@ fn step_one(
                     was_reset: true,
                     ended: false,
                     reset_info: (t, errors, diverged),
+                    parked: false,
                 };
                 return Ok(());
             }
@@ -534,6 +543,7 @@ fn step_one(
                 was_reset: false,
                 ended: *needs_reset,
                 reset_info: Default::default(),
+                parked: false,
             };
         }
         Autoreset::SameStep => {
@@ -550,6 +560,34 @@ fn step_one(
                 was_reset: false,
                 ended,
                 reset_info,
+                parked: false,
+            };
+        }
+        Autoreset::Park => {
+            if *needs_reset {
+                // Parked: the ended episode's last sample again, nothing stepped.
+                env.observe(params, obs);
+                let (t, errors, diverged) = env.first_sample();
+                *out = EnvOut {
+                    info: StepInfo {
+                        t,
+                        errors,
+                        diverged,
+                        metrics: env.closed_loop().metrics(),
+                        saturated: env.saturated(),
+                        ..StepInfo::default()
+                    },
+                    parked: true,
+                    ..EnvOut::default()
+                };
+                return Ok(());
+            }
+            let info = env.step(params, action, obs);
+            *needs_reset = info.terminated || info.truncated;
+            *out = EnvOut {
+                info,
+                ended: *needs_reset,
+                ..EnvOut::default()
             };
         }
     }

@@ -32,6 +32,8 @@ __all__ = [
     "paper_gains",
     "parse_suite",
     "ranges",
+    "set_simd",
+    "simd_info",
     "simulate",
 ]
 
@@ -97,6 +99,18 @@ def parse_suite(suite: Mapping[str, Any], rows: Optional[int] = None) -> dict[st
     (controllers) kept per episode, for the results-memory cap (``limits()``'s
     ``max_result_bytes``)."""
 
+def simd_info() -> dict[str, Any]:
+    """The SIMD dispatch level of the batch: ``active`` (str, the level in use),
+    ``detected`` (str, the best one of this CPU), ``available`` (list of str, the levels
+    this CPU runs, lowest first) and ``lanes`` (int, vehicles the active level steps
+    together)."""
+
+def set_simd(level: str | None) -> None:
+    """Forces the dispatch level of every later batch step: ``"scalar"``, ``"avx2"`` or
+    ``"avx512"`` (one this CPU supports), or None for the default (``UUV_GYM_SIMD`` when
+    set, else the detected level). Raises ``ValueError`` naming ``level``, the value and
+    the allowed ones (nothing changes). Results are bitwise the same at every level."""
+
 PAPER_DURATION: float
 """The paper's run length [s] (SPEC Section 3)."""
 
@@ -134,6 +148,15 @@ class BatchCore:
     ``num_threads``, ``autoreset_mode`` included: unknown names raise ``ValueError``
     listing the allowed ones); ``num_envs``, ``num_threads`` and ``same_step`` override
     the config's; env i is seeded ``seed + i``.
+
+    ``autoreset_mode`` is "next-step" (default), "same-step" or "park". Park mode resets
+    nothing by itself: the step that ends an episode reports it as usual (``terminated``
+    or ``truncated``, ``info["ended"]``); from the next step on the env is parked, not
+    stepped (its action is ignored and it costs nothing) until :meth:`reset` selects it
+    with ``mask``. A parked row repeats the ended episode's final observation and its
+    last ``t``, ``xe``, ``ye``, ``ze``, ``diverged``, ``metrics`` and ``saturated``, with
+    zero reward and reward terms, ``terminated``, ``truncated``, ``ended`` and
+    ``was_reset`` False, and ``info["parked"]`` True.
     """
 
     def __new__(

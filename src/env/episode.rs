@@ -212,6 +212,12 @@ impl Env {
         )
     }
 
+    /// Control samples of the episode so far whose applied input was at an actuator
+    /// limit (as [`StepInfo::saturated`] reports it).
+    pub fn saturated(&self) -> u64 {
+        self.saturated
+    }
+
     /// Whether the episode has ended (terminated or truncated).
     pub fn done(&self) -> bool {
         self.done

@@ -239,7 +239,8 @@ def run_chunk(
     Returns
     -------
     EpisodeResults
-        The first episode of every env (autoreset episodes after it are ignored);
+        The first episode of every env (the batch runs in the core's ``"park"``
+        autoreset mode: an env whose episode ended is not stepped again);
         ``decisions`` is the number of core calls of the batch.
 
     Raises
@@ -270,7 +271,12 @@ def run_chunk(
         np.zeros(n, dtype=np.int64),
         0,
     )
-    core = _core.BatchCore(spec.mode, n, cfg, group.seed + start, num_threads=threads)
+    # Park mode: an env whose first episode ended is not stepped again (only the first
+    # episode of every env is kept), so a batch's last decisions cost only its stragglers.
+    core = _core.BatchCore(
+        spec.mode, n, {**cfg, "autoreset_mode": "park"}, group.seed + start,
+        num_threads=threads,
+    )
     r.decisions = _run_chunk(
         core, group, spec, int(cfg["max_episode_steps"]), progress,
         r.metrics, r.diverged, r.out_of_bounds, r.t_end, r.final_errors, r.saturated,
