@@ -247,3 +247,21 @@ def test_perf_quick_runs_and_writes_json(tmp_path: Path) -> None:
     assert all(v > 0 for row in data["env"]["native"].values() for v in row.values())
     # Resident-set growth: 0 is possible for the small quick batch (reused free pages).
     assert data["env"]["single_0p1"] > 0 and data["env"]["bytes_per_env"] >= 0
+    # The dispatch level used, and every figure at every level this CPU runs.
+    from uuv_gym import _core
+
+    info = _core.simd_info()
+    simd = data["simd"]
+    assert simd["active"] == info["active"] and simd["available"] == info["available"]
+    assert simd["detected"] == info["detected"] and simd["lanes"] == info["lanes"]
+    assert set(data["levels"]) == set(info["available"])
+    for level in info["available"]:
+        sim, env = data["levels"][level]["sim"], data["levels"][level]["env"]
+        assert sim["speedup"] > 0 and sim["speedup_recorded"] > 0
+        assert set(env["native"]) == {"1", "2"}
+        assert all(v > 0 for row in env["ratio_numpy"].values() for v in row.values())
+        assert "256" in env["native"]["2"] and env["single_ratio_numpy"] > 0
+    assert data["env"]["native"] == data["levels"][info["active"]]["env"]["native"]
+    assert data["numpy"]["numpy_us_per_step"] > 0
+    assert data["targets"]["vector_256_2threads"] == 700e3
+    assert _core.simd_info() == info  # the forced levels were undone

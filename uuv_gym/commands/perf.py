@@ -1,19 +1,30 @@
 """``uuv-gym perf``: the project's benchmark command.
 
 Every figure is measured in this process, next to a baseline measured in the same run,
-so that a ratio holds even when the machine's speed drifts. Sections:
+so that a ratio holds even when the machine's speed drifts. The SIMD dispatch level in
+use (:func:`uuv_gym._core.simd_info`: ``UUV_GYM_SIMD`` or the detected one) is printed
+first; every speed is then measured at each level this CPU supports, forced with
+:func:`uuv_gym._core.set_simd` (the level in use is restored after), and the top-level
+figures of ``--json`` are the dispatch level's (``levels`` holds them all). The
+baseline is the straightforward NumPy implementation :mod:`uuv_gym._numpy_reference` of
+the paper's loop, timed once over 30 s of simulated time (1 s with
+``--quick``); every figure gets its ratio to it. Targets (:data:`TARGETS`) are shown,
+never asserted. Sections:
 
 ``sim``
     A 3000-s paper-line ``opsmc_do`` run of the Rust core (metrics only, and with every
     array recorded through :func:`uuv_gym.simulate`): wall time per run (median of
-    ``--repeats``), simulated seconds per wall second, time per control step; baseline:
-    the straightforward NumPy implementation :mod:`uuv_gym._numpy_reference` of the same
-    loop, timed over ``--ref-seconds`` of simulated time.
+    ``--repeats``), simulated seconds per wall second, time per control step, and the
+    NumPy loop's time per control step over the core's.
 ``env``
     The native vector env (TrackResidual, 1-s decisions) at N = 1, 16, 256, 4096 with 1
-    and 2 threads (env steps per second); baseline: ``gymnasium.vector.SyncVectorEnv``
-    of the same single env at N = 256. ``gym.make`` single env with 0.1-s decisions
-    (steps per second). Memory per env of a batch of 100 000 (resident set growth).
+    and 2 threads (env steps per second; the headline is N = 256 with 2 threads);
+    their ratio to the NumPy loop's cost of the same simulated time (10 control steps
+    per decision: an estimate that counts the closed loop only, since the reference has
+    no env). ``gym.make`` single env with 0.1-s decisions (steps per second, and per
+    NumPy control step). Baselines measured once: ``gymnasium.vector.SyncVectorEnv`` of
+    the same single env at N = 256, and memory per env of a batch of 100 000 (resident
+    set growth).
 
 ``--soak STEPS`` (instead of the sections)
     STEPS random-action env steps, split evenly over the three ids and both autoreset
@@ -45,11 +56,14 @@ from uuv_gym.commands.report import UserError, atomic_write, progress_bar
 
 __all__ = [
     "SOAK_IDS",
+    "TARGETS",
     "add_arguments",
+    "at_levels",
     "bench_env",
     "bench_sim",
     "cpu_name",
     "format_soak",
+    "numpy_reference",
     "run",
     "soak",
 ]
@@ -96,8 +110,50 @@ def _rss_bytes() -> int:
     return 0
 
 
-def bench_sim(repeats: int = 11, ref_seconds: float = 30.0) -> dict[str, float]:
-    """Benchmark the closed loop of ``simulate`` (single thread).
+#: Targets shown next to the figures (never asserted): native vector env steps/s at
+#: N = 256 with 2 threads and 1-s decisions, the 3000-s metrics-only run and the recorded
+#: ``simulate()`` over the NumPy loop, and resident bytes per env of a large batch.
+TARGETS: dict[str, float] = {
+    "vector_256_2threads": 700e3,
+    "sim_speedup": 200.0,
+    "recorded_speedup": 150.0,
+    "bytes_per_env": 2000.0,
+}
+
+
+def numpy_reference(ref_seconds: float = 30.0, repeats: int = 3) -> dict[str, float]:
+    """Time the NumPy reference loop (:mod:`uuv_gym._numpy_reference`) of the paper-line
+    ``opsmc_do`` run, the baseline of every ratio.
+
+    Parameters
+    ----------
+    ref_seconds : float
+        Simulated seconds per timed run (the cost is extrapolated per control step).
+    repeats : int
+        Timed runs (the median is used).
+
+    Returns
+    -------
+    dict
+        ``numpy_us_per_step`` (one control step of 0.1 s, two RK4 sub-steps) and
+        ``numpy_s_per_run`` (the 3000-s run, extrapolated).
+    """
+    from uuv_gym import _core
+    from uuv_gym._numpy_reference import simulate_reference
+
+    steps = int(round(_core.PAPER_DURATION / 0.1))
+    n_ref = int(round(ref_seconds / 0.1))
+    t_ref = _median_time(
+        lambda: simulate_reference("paper-line", "opsmc_do", t_final=ref_seconds), repeats
+    )
+    ref_step = t_ref / n_ref
+    return {"numpy_us_per_step": ref_step * 1e6, "numpy_s_per_run": ref_step * steps}
+
+
+def bench_sim(repeats: int = 11, ref_seconds: float = 30.0,
+              numpy_us_per_step: float | None = None) -> dict[str, float]:
+    """Benchmark the closed loop of ``simulate`` (single thread, at the active SIMD
+    level).
 
     Parameters
     ----------
@@ -105,16 +161,19 @@ def bench_sim(repeats: int = 11, ref_seconds: float = 30.0) -> dict[str, float]:
         Runs per figure (the median is reported).
     ref_seconds : float
         Simulated seconds for the NumPy baseline (extrapolated per control step).
+    numpy_us_per_step : float, optional
+        The NumPy loop's cost per control step [us] measured earlier in the same run
+        (:func:`numpy_reference`); measured here when None.
 
     Returns
     -------
     dict
         ``ms_per_run`` (metrics only), ``ms_per_run_recorded``, ``ns_per_step``,
-        ``sim_s_per_wall_s``, ``numpy_us_per_step``, ``numpy_s_per_run`` (extrapolated)
-        and ``speedup`` (NumPy time per step / core time per step).
+        ``sim_s_per_wall_s``, ``numpy_us_per_step``, ``numpy_s_per_run`` (extrapolated),
+        ``speedup`` (NumPy time per step / core time per step, metrics only) and
+        ``speedup_recorded`` (the same for ``simulate()`` recording every array).
     """
     from uuv_gym import _core, simulate
-    from uuv_gym._numpy_reference import simulate_reference
 
     # A paper run: PAPER_DURATION at the default dt of 0.1 s.
     steps = int(round(_core.PAPER_DURATION / 0.1))
@@ -123,20 +182,48 @@ def bench_sim(repeats: int = 11, ref_seconds: float = 30.0) -> dict[str, float]:
         lambda: _core.simulate("paper-line", "opsmc_do", record=False), repeats
     )
     t_rec = _median_time(lambda: simulate("paper-line", "opsmc_do"), repeats)
-    n_ref = int(round(ref_seconds / 0.1))
-    t_ref = _median_time(
-        lambda: simulate_reference("paper-line", "opsmc_do", t_final=ref_seconds), 3
-    )
-    ref_step = t_ref / n_ref
+    if numpy_us_per_step is None:
+        numpy_us_per_step = numpy_reference(ref_seconds)["numpy_us_per_step"]
+    ref_step = numpy_us_per_step * 1e-6
     return {
         "ms_per_run": t_run * 1e3,
         "ms_per_run_recorded": t_rec * 1e3,
         "ns_per_step": t_run / steps * 1e9,
         "sim_s_per_wall_s": _core.PAPER_DURATION / t_run,
-        "numpy_us_per_step": ref_step * 1e6,
+        "numpy_us_per_step": numpy_us_per_step,
         "numpy_s_per_run": ref_step * steps,
         "speedup": ref_step / (t_run / steps),
+        "speedup_recorded": ref_step / (t_rec / steps),
     }
+
+
+def at_levels(levels: list[str], fn: Callable[[], Any]) -> dict[str, Any]:
+    """``fn()`` at each forced SIMD level (:func:`uuv_gym._core.set_simd`), restoring
+    the level that was active before, even on an error.
+
+    Parameters
+    ----------
+    levels : list of str
+        Levels this CPU supports (``simd_info()["available"]``).
+    fn : callable
+        The measurement.
+
+    Returns
+    -------
+    dict
+        ``{level: fn()}``.
+    """
+    from uuv_gym import _core
+
+    before = _core.simd_info()["active"]
+    out: dict[str, Any] = {}
+    try:
+        for level in levels:
+            _core.set_simd(level)
+            out[level] = fn()
+    finally:
+        _core.set_simd(before)
+    return out
 
 
 def _steps_per_s(step: Callable[[NDArray[np.float32]], Any], n: int, seconds: float) -> float:
@@ -171,8 +258,9 @@ def _python_vector_steps_per_s(make: Callable[[], Any], n: int, seconds: float) 
 
 
 def bench_env(seconds: float = 1.0, sizes: tuple[int, ...] = (1, 16, 256, 4096),
-              memory_envs: int = 100_000) -> dict[str, Any]:
-    """Benchmark the environments.
+              memory_envs: int = 100_000, numpy_us_per_step: float | None = None,
+              baselines: bool = True) -> dict[str, Any]:
+    """Benchmark the environments (at the active SIMD level).
 
     Parameters
     ----------
@@ -182,13 +270,25 @@ def bench_env(seconds: float = 1.0, sizes: tuple[int, ...] = (1, 16, 256, 4096),
         Batch sizes of the native vector env.
     memory_envs : int
         Batch size for the memory figure (0 skips it).
+    numpy_us_per_step : float, optional
+        The NumPy loop's cost per control step [us] (:func:`numpy_reference`); when
+        given, every rate gets its ratio to the NumPy closed loop of the same simulated
+        time (an estimate: the reference has no env, so its cost counts the closed loop
+        only, not the scenario draw, reward or observation).
+    baselines : bool
+        Also measure the level-independent figures: SyncVectorEnv at N = 256 and the
+        memory per env.
 
     Returns
     -------
     dict
-        ``native`` {threads: {N: steps/s}}, ``sync_256`` (SyncVectorEnv steps/s at
-        N = 256), ``ratio_256_2threads``, ``single_0p1`` (gym.make steps/s with 0.1-s
-        decisions) and ``bytes_per_env``.
+        ``native`` {threads: {N: steps/s}}, ``single_0p1`` (gym.make steps/s with 0.1-s
+        decisions); with ``numpy_us_per_step``: ``numpy_env_steps_per_s`` (1-s
+        decisions, ``numpy_control_steps_per_decision`` control steps each),
+        ``numpy_single_steps_per_s`` (0.1-s decisions), ``ratio_numpy``
+        {threads: {N: ratio}} and ``single_ratio_numpy``; with ``baselines``:
+        ``sync_256`` (SyncVectorEnv steps/s at N = 256), ``ratio_256_2threads``,
+        ``bytes_per_env`` and ``memory_envs``.
     """
     import gymnasium as gym
 
@@ -198,14 +298,6 @@ def bench_env(seconds: float = 1.0, sizes: tuple[int, ...] = (1, 16, 256, 4096),
     native: dict[int, dict[int, float]] = {}
     for threads in (1, 2):
         native[threads] = {n: _vector_steps_per_s(n, threads, seconds) for n in sizes}
-    sync_n = 256
-    sync = _python_vector_steps_per_s(
-        lambda: gym.vector.SyncVectorEnv(
-            [lambda: gym.make("uuv_gym/TrackResidual-v0") for _ in range(sync_n)]
-        ),
-        sync_n,
-        max(seconds, 2.0),
-    )
     env = gym.make("uuv_gym/TrackResidual-v0", decision_period=0.1)
     env.reset(seed=0)
     a = np.zeros(3, dtype=np.float32)
@@ -218,22 +310,43 @@ def bench_env(seconds: float = 1.0, sizes: tuple[int, ...] = (1, 16, 256, 4096),
         el = time.perf_counter() - t0
         if el >= seconds and steps >= 100:
             break
-    single = steps / el
-    bytes_per_env = float("nan")
-    if memory_envs > 0:
-        before = _rss_bytes()
-        core = BatchCore("residual", memory_envs, {}, 0)
-        after = _rss_bytes()
-        bytes_per_env = (after - before) / memory_envs
-        del core
-    out: dict[str, Any] = {
-        "native": native,
-        "sync_256": sync,
-        "ratio_256_2threads": native[2].get(256, float("nan")) / sync,
-        "single_0p1": single,
-        "bytes_per_env": bytes_per_env,
-        "memory_envs": memory_envs,
-    }
+    env.close()
+    out: dict[str, Any] = {"native": native, "single_0p1": steps / el}
+    if numpy_us_per_step is not None:
+        # One decision of the benchmarked envs is decision_period / dt control steps of
+        # the same loop (dt 0.1 s, two RK4 sub-steps, as the reference).
+        probe = BatchCore("residual", 1, {}, 0)
+        per_decision = round(probe.decision_period / probe.dt)
+        numpy_env = 1.0 / (per_decision * numpy_us_per_step * 1e-6)
+        numpy_single = 1.0 / (numpy_us_per_step * 1e-6)
+        out["numpy_control_steps_per_decision"] = per_decision
+        out["numpy_env_steps_per_s"] = numpy_env
+        out["numpy_single_steps_per_s"] = numpy_single
+        out["ratio_numpy"] = {th: {n: r / numpy_env for n, r in row.items()}
+                              for th, row in native.items()}
+        out["single_ratio_numpy"] = out["single_0p1"] / numpy_single
+    if baselines:
+        sync_n = 256
+        sync = _python_vector_steps_per_s(
+            lambda: gym.vector.SyncVectorEnv(
+                [lambda: gym.make("uuv_gym/TrackResidual-v0") for _ in range(sync_n)]
+            ),
+            sync_n,
+            max(seconds, 2.0),
+        )
+        bytes_per_env = float("nan")
+        if memory_envs > 0:
+            before = _rss_bytes()
+            core = BatchCore("residual", memory_envs, {}, 0)
+            after = _rss_bytes()
+            bytes_per_env = (after - before) / memory_envs
+            del core
+        out.update({
+            "sync_256": sync,
+            "ratio_256_2threads": native[2].get(256, float("nan")) / sync,
+            "bytes_per_env": bytes_per_env,
+            "memory_envs": memory_envs,
+        })
     return out
 
 
@@ -443,43 +556,92 @@ def run(args: argparse.Namespace) -> int:
             atomic_write(args.json, json.dumps(result, indent=2) + "\n", option="--out")
         return 0
 
+    from uuv_gym import _core
+
+    simd = dict(_core.simd_info())
+    simd["env_var"] = os.environ.get("UUV_GYM_SIMD") or None
+    levels: list[str] = list(simd["available"])
+    active = str(simd["active"])
     results: dict[str, Any] = {
         "version": __version__,
         "cpu": cpu_name(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
+        "simd": simd,
+        "targets": TARGETS,
     }
     print(f"uuv-gym {__version__} perf on {results['cpu']} ({results['cores']} cores)")
+    env_var = simd["env_var"] or "unset"
+    print(f"SIMD dispatch: {active} ({simd['lanes']} lanes; detected {simd['detected']}; "
+          f"available {', '.join(levels)}; UUV_GYM_SIMD {env_var}); every level below is "
+          "forced with set_simd, the top-level figures are the dispatch level's")
+    ref = numpy_reference(ref_seconds=1.0 if args.quick else 30.0)
+    results["numpy"] = ref
+    us = ref["numpy_us_per_step"]
+    print(f"NumPy reference loop (uuv_gym._numpy_reference): {us:.1f} us/control step, "
+          f"{ref['numpy_s_per_run']:.2f} s per 3000-s run (extrapolated)")
+    per_level: dict[str, dict[str, Any]] = {level: {} for level in levels}
     if "sim" in sections:
-        r = bench_sim(
-            repeats=2 if args.quick else args.repeats,
-            ref_seconds=1.0 if args.quick else 30.0,
-        )
-        results["sim"] = r
-        print("\n3000-s paper-line opsmc_do run, single thread (median):")
-        print(f"  core, metrics only     {r['ms_per_run']:9.2f} ms/run   "
-              f"{r['ns_per_step']:7.0f} ns/control step   "
-              f"{r['sim_s_per_wall_s']:10.0f} simulated s per wall s")
-        print(f"  simulate(), recorded   {r['ms_per_run_recorded']:9.2f} ms/run")
-        print(f"  NumPy reference loop   {r['numpy_s_per_run']:9.2f} s/run (extrapolated, "
-              f"{r['numpy_us_per_step']:.1f} us/step)   core is {r['speedup']:.0f}x faster")
+        repeats = 2 if args.quick else args.repeats
+        sims = at_levels(levels, lambda: bench_sim(repeats, numpy_us_per_step=us))
+        for level, r in sims.items():
+            per_level[level]["sim"] = r
+        results["sim"] = sims[active]
+        t_sim, t_rec = TARGETS["sim_speedup"], TARGETS["recorded_speedup"]
+        print("\n3000-s paper-line opsmc_do run, single thread (median); x NumPy = the NumPy "
+              "loop's time / the core's:")
+        print(f"  {'level':<7} {'metrics only':>14} {'ns/step':>8} {'sim s/wall s':>13} "
+              f"{'x NumPy':>8}   {'simulate() rec.':>16} {'x NumPy':>8}")
+        for level, r in sims.items():
+            print(f"  {level:<7} {r['ms_per_run']:11.2f} ms {r['ns_per_step']:8.0f} "
+                  f"{r['sim_s_per_wall_s']:13.0f} {r['speedup']:7.0f}x   "
+                  f"{r['ms_per_run_recorded']:13.2f} ms {r['speedup_recorded']:7.0f}x")
+        print(f"  targets: metrics only >= {t_sim:.0f}x NumPy, simulate() recorded >= "
+              f"{t_rec:.0f}x NumPy")
     if "env" in sections:
-        e = bench_env(
-            seconds=0.05 if args.quick else args.seconds,
-            sizes=(1, 16) if args.quick else (1, 16, 256, 4096),
-            memory_envs=1000 if args.quick else 100_000,
-        )
+        seconds = 0.05 if args.quick else args.seconds
+        sizes = (1, 16, 256) if args.quick else (1, 16, 256, 4096)
+        envs = at_levels(levels, lambda: bench_env(
+            seconds=seconds, sizes=sizes, memory_envs=0, numpy_us_per_step=us,
+            baselines=False))
+        base = bench_env(seconds=seconds, sizes=(256,),
+                         memory_envs=1000 if args.quick else 100_000,
+                         numpy_us_per_step=us, baselines=True)
+        for level, e in envs.items():
+            per_level[level]["env"] = e
+        e = {**envs[active]}
+        for k in ("sync_256", "bytes_per_env", "memory_envs"):
+            e[k] = base[k]
+        e["ratio_256_2threads"] = e["native"][2].get(256, float("nan")) / base["sync_256"]
         results["env"] = e
-        print("\nNative vector env, TrackResidual, 1-s decisions (env steps/s):")
-        sizes = sorted(e["native"][1])
-        print("  threads " + "".join(f"{'N=' + str(n):>12}" for n in sizes))
-        for th, row in e["native"].items():
-            print(f"  {th:7d} " + "".join(f"{row[n]:12.0f}" for n in sizes))
+        head = e["native"][2].get(256, float("nan"))
+        t_vec = TARGETS["vector_256_2threads"]
+        print(f"\nHeadline ({active}): native vector env, TrackResidual, N=256, 2 threads, "
+              f"1-s decisions: {head:.0f} env steps/s (target >= {t_vec:.0f}), "
+              f"{e['ratio_numpy'][2].get(256, float('nan')):.0f}x NumPy")
+        print("\nNative vector env, TrackResidual, 1-s decisions: env steps/s, and x NumPy "
+              f"(its loop's {e['numpy_control_steps_per_decision']} control steps per "
+              "decision, closed loop only: no scenario draw, reward or observation; "
+              f"{e['numpy_env_steps_per_s']:.0f} steps/s):")
+        print("  level   threads " + "".join(f"{'N=' + str(n):>12}" for n in sizes)
+              + "   " + "".join(f"{'x N=' + str(n):>9}" for n in sizes))
+        for level, el in envs.items():
+            for th, row in el["native"].items():
+                ratios = el["ratio_numpy"][th]
+                print(f"  {level:<7} {th:7d} " + "".join(f"{row[n]:12.0f}" for n in sizes)
+                      + "   " + "".join(f"{ratios[n]:9.1f}" for n in sizes))
         ratio = e["ratio_256_2threads"]
-        tail = (f"; native N=256, 2 threads is {ratio:.0f}x faster" if ratio == ratio else "")
+        tail = (f"; native N=256, 2 threads ({active}) is {ratio:.0f}x faster"
+                if ratio == ratio else "")
         print(f"SyncVectorEnv of the single env, N=256: {e['sync_256']:.0f} steps/s{tail}")
-        print(f"gym.make single env, 0.1-s decisions: {e['single_0p1']:.0f} steps/s")
-        print(f"memory per env (batch of {e['memory_envs']}): {e['bytes_per_env']:.0f} bytes")
+        print("gym.make single env, 0.1-s decisions (x NumPy: one control step per "
+              "decision):")
+        for level, el in envs.items():
+            print(f"  {level:<7} {el['single_0p1']:9.0f} steps/s "
+                  f"{el['single_ratio_numpy']:6.1f}x NumPy")
+        print(f"memory per env (batch of {e['memory_envs']}): {e['bytes_per_env']:.0f} bytes "
+              f"(target <= {TARGETS['bytes_per_env']:.0f})")
+    results["levels"] = per_level
     if args.json:
         atomic_write(args.json, json.dumps(results, indent=2, default=str) + "\n",
                      option="--json")
