@@ -1,7 +1,8 @@
 //! Many episodes stepped at once: a batch of [`Env`] values, stepped in one call across a
 //! rayon pool of `num_threads` threads, with Gymnasium's next-step or same-step
-//! autoreset, or none (park mode, [`Autoreset::Park`]). Env i owns its generator (seeded `seed + i`, as in envpool), so results do
-//! not depend on the thread count or on scheduling.
+//! autoreset, or none (park mode, [`Autoreset::Park`]). Env i owns its generator (seeded
+//! `seed + i`, as in envpool), so results do not depend on the thread count or on
+//! scheduling.
 //!
 //! The physics is the paper's closed loop of [`crate::sim`] (Eqs. 2-28), unchanged.
 
