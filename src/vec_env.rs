@@ -1,7 +1,8 @@
 //! Many episodes stepped at once: a batch of [`Env`] values, stepped in one call across a
 //! rayon pool of `num_threads` threads, with Gymnasium's next-step or same-step
-//! autoreset. Env i owns its generator (seeded `seed + i`, as in envpool), so results do
-//! not depend on the thread count or on scheduling.
+//! autoreset, or none (park mode, [`Autoreset::Park`]). Env i owns its generator (seeded
+//! `seed + i`, as in envpool), so results do not depend on the thread count or on
+//! scheduling.
 //!
 //! The physics is the paper's closed loop of [`crate::sim`] (Eqs. 2-28), unchanged.
 
@@ -19,6 +20,12 @@ pub enum Autoreset {
     NextStep,
     /// The step that ends the episode resets it and reports the final observation apart.
     SameStep,
+    /// No autoreset: an env whose episode ended is parked, not stepped again (its action
+    /// is ignored, it costs nothing) until a [`Batch::reset`] selects it. A parked row
+    /// repeats the ended episode's final observation, time, errors, envelope flag,
+    /// metrics and saturation count, with zero reward, `terminated` and `truncated`
+    /// false, and [`EnvOut::parked`] set.
+    Park,
 }
 
 /// Batches smaller than this step on the calling thread whatever `num_threads` is.
@@ -48,6 +55,8 @@ pub struct EnvOut {
     /// episode's first sample, time t [s], errors (x_e, y_e, z_e) [m], outside the
     /// envelope.
     pub reset_info: (f64, [f64; 3], bool),
+    /// Park mode: the env's episode ended at an earlier step and it was not stepped.
+    pub parked: bool,
 }
 
 /// A batch of environments with shared parameters.
@@ -576,7 +585,7 @@ fn step_lanes<R: Real, const L: usize>(
             let ended = info.terminated || info.truncated;
             let mut reset_info = Default::default();
             match autoreset {
-                Autoreset::NextStep => *needs = ended,
+                Autoreset::NextStep | Autoreset::Park => *needs = ended,
                 Autoreset::SameStep => {
                     if ended {
                         fo.copy_from_slice(ob);
@@ -590,6 +599,7 @@ fn step_lanes<R: Real, const L: usize>(
                 was_reset: false,
                 ended,
                 reset_info,
+                parked: false,
             };
         }
         Ok(())
@@ -618,6 +628,25 @@ fn step_lanes<R: Real, const L: usize>(
                 was_reset: true,
                 ended: false,
                 reset_info: (t, errors, diverged),
+                parked: false,
+            };
+            continue;
+        }
+        if autoreset == Autoreset::Park && *nr {
+            // Parked: the ended episode's last sample again, nothing stepped.
+            env.observe(params, ob);
+            let (t, errors, diverged) = env.first_sample();
+            *res = EnvOut {
+                info: StepInfo {
+                    t,
+                    errors,
+                    diverged,
+                    metrics: env.closed_loop().metrics(),
+                    saturated: env.saturated(),
+                    ..StepInfo::default()
+                },
+                parked: true,
+                ..EnvOut::default()
             };
             continue;
         }
