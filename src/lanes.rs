@@ -214,9 +214,10 @@ impl Real for f64 {
     }
 }
 
-/// N lanes of `f64`, aligned for the vector unit. Every operation is lane by lane.
+/// N lanes of `f64`. Every operation is lane by lane, written as plain loops over the
+/// array so that the compiler maps them onto vector instructions.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[repr(C, align(64))]
+#[repr(transparent)]
 pub struct Lanes<const N: usize>(pub [f64; N]);
 
 /// N lane flags.
@@ -226,11 +227,19 @@ pub struct LaneMask<const N: usize>(pub [bool; N]);
 impl<const N: usize> Mask for LaneMask<N> {
     #[inline(always)]
     fn and(self, o: Self) -> Self {
-        LaneMask(std::array::from_fn(|i| self.0[i] & o.0[i]))
+        let mut m = self.0;
+        for i in 0..N {
+            m[i] &= o.0[i];
+        }
+        LaneMask(m)
     }
     #[inline(always)]
     fn or(self, o: Self) -> Self {
-        LaneMask(std::array::from_fn(|i| self.0[i] | o.0[i]))
+        let mut m = self.0;
+        for i in 0..N {
+            m[i] |= o.0[i];
+        }
+        LaneMask(m)
     }
     #[inline(always)]
     fn not(self) -> Self {
@@ -250,16 +259,28 @@ impl<const N: usize> Lanes<N> {
     /// Lane-wise `f`.
     #[inline(always)]
     pub fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        Lanes(std::array::from_fn(|i| f(self.0[i])))
+        let mut o = self.0;
+        for x in o.iter_mut() {
+            *x = f(*x);
+        }
+        Lanes(o)
     }
     /// Lane-wise `f(self, o)`.
     #[inline(always)]
     pub fn zip(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        Lanes(std::array::from_fn(|i| f(self.0[i], o.0[i])))
+        let mut r = self.0;
+        for i in 0..N {
+            r[i] = f(r[i], o.0[i]);
+        }
+        Lanes(r)
     }
     #[inline(always)]
     fn cmp(self, o: Self, f: impl Fn(f64, f64) -> bool) -> LaneMask<N> {
-        LaneMask(std::array::from_fn(|i| f(self.0[i], o.0[i])))
+        let mut m = [false; N];
+        for i in 0..N {
+            m[i] = f(self.0[i], o.0[i]);
+        }
+        LaneMask(m)
     }
 }
 
@@ -269,7 +290,11 @@ macro_rules! lane_op {
             type Output = Self;
             #[inline(always)]
             fn $f(self, o: Self) -> Self {
-                Lanes(std::array::from_fn(|i| self.0[i] $op o.0[i]))
+                let mut r = self.0;
+                for i in 0..N {
+                    r[i] = r[i] $op o.0[i];
+                }
+                Lanes(r)
             }
         }
         impl<const N: usize> std::ops::$atr for Lanes<N> {
@@ -303,8 +328,12 @@ impl<const N: usize> Real for Lanes<N> {
         Lanes([x; N])
     }
     #[inline(always)]
-    fn from_fn(f: impl FnMut(usize) -> f64) -> Self {
-        Lanes(std::array::from_fn(f))
+    fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
+        let mut o = [0.0; N];
+        for (i, x) in o.iter_mut().enumerate() {
+            *x = f(i);
+        }
+        Lanes(o)
     }
     #[inline(always)]
     fn lane(self, i: usize) -> f64 {

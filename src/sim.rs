@@ -698,26 +698,15 @@ pub fn integrate_pack<R: Real, const L: usize>(
     let mut x: [R; N_AUG] = std::array::from_fn(|j| R::from_fn(|i| get(i).x[j]));
     let psi_k = x[PSI];
     let (s_k, c_k) = kernels::sin_cos(psi_k);
-    let deriv = |x: &[R; N_AUG], (sp, cp): (R, R), f: &[R; 4]| -> [R; N_AUG] {
-        let mut dx = [R::splat(0.0); N_AUG];
-        let (pl, rest) = dx.split_at_mut(OBS);
-        let (obs, fil) = rest.split_at_mut(FIL - OBS);
-        plant.derivative_sc(&block(x, 0), sp, cp, &tau, f, pl.try_into().unwrap());
-        observer_derivative(
-            &nominal,
-            (&l, &lk),
-            &block(x, OBS),
-            &block(x, U),
-            &tau,
-            obs.try_into().unwrap(),
-        );
-        if filter {
-            filter_derivative(&block(x, FIL), psi_cmd, u_cmd, fil.try_into().unwrap());
-        }
-        dx
-    };
-    let axpy = |x: &[R; N_AUG], k: &[R; N_AUG], a: R| -> [R; N_AUG] {
-        std::array::from_fn(|j| x[j] + k[j] * a)
+    let ode = PackOde {
+        plant,
+        nominal,
+        l,
+        lk,
+        tau,
+        psi_cmd,
+        u_cmd,
+        filter,
     };
     let advance = |cur: &mut [StageCursor; L]| {
         for (i, c) in cur.iter_mut().enumerate() {
@@ -743,15 +732,16 @@ pub fn integrate_pack<R: Real, const L: usize>(
             let (s, c) = sin_cos_near(psi0, psi_k, s_k, c_k);
             (R::select(same, s_k, s), R::select(same, c_k, c))
         };
-        let sc = |xs: &[R; N_AUG]| sin_cos_near(xs[PSI], psi0, s0, c0);
-        let k1 = deriv(&x, (s0, c0), &f_start);
+        let k1 = ode.deriv(&x, (s0, c0), &f_start);
         let x2 = axpy(&x, &k1, half);
-        let k2 = deriv(&x2, sc(&x2), &f_mid);
+        let k2 = ode.deriv(&x2, sin_cos_near(x2[PSI], psi0, s0, c0), &f_mid);
         let x3 = axpy(&x, &k2, half);
-        let k3 = deriv(&x3, sc(&x3), &f_mid);
+        let k3 = ode.deriv(&x3, sin_cos_near(x3[PSI], psi0, s0, c0), &f_mid);
         let x4 = axpy(&x, &k3, full);
-        let k4 = deriv(&x4, sc(&x4), &f_end);
-        x = std::array::from_fn(|j| x[j] + (k1[j] + k2[j] * two + k3[j] * two + k4[j]) * sixth);
+        let k4 = ode.deriv(&x4, sin_cos_near(x4[PSI], psi0, s0, c0), &f_end);
+        for j in 0..N_AUG {
+            x[j] += (k1[j] + k2[j] * two + k3[j] * two + k4[j]) * sixth;
+        }
         f_start = f_end;
     }
     for (i, cl) in loops.iter_mut().take(n).flatten().enumerate() {
@@ -759,6 +749,58 @@ pub fn integrate_pack<R: Real, const L: usize>(
             cl.x[j] = xj.lane(i);
         }
         cl.k += 1;
+    }
+}
+
+/// `x + k a`, entry by entry.
+#[inline(always)]
+fn axpy<R: Real>(x: &[R; N_AUG], k: &[R; N_AUG], a: R) -> [R; N_AUG] {
+    let mut o = *x;
+    for (oj, kj) in o.iter_mut().zip(k) {
+        *oj += *kj * a;
+    }
+    o
+}
+
+/// The augmented ODE of a pack over one control period: plant (Eq. 2) and nominal
+/// (observer, Eq. 25) coefficients, observer gains, the held input and filter commands.
+struct PackOde<R> {
+    plant: Vehicle<R>,
+    nominal: Vehicle<R>,
+    l: [R; 4],
+    lk: [R; 4],
+    tau: [R; 3],
+    psi_cmd: R,
+    u_cmd: R,
+    filter: bool,
+}
+
+impl<R: Real> PackOde<R> {
+    /// Derivative of the augmented state: plant (Eq. 2), observer (Eq. 25) and command
+    /// filters (SPEC Section 5), with sin/cos of the state's heading given.
+    #[inline(always)]
+    fn deriv(&self, x: &[R; N_AUG], (sp, cp): (R, R), f: &[R; 4]) -> [R; N_AUG] {
+        let mut pl = [R::splat(0.0); 8];
+        let mut obs = [R::splat(0.0); 8];
+        let mut fil = [R::splat(0.0); 4];
+        self.plant
+            .derivative_sc(&block(x, 0), sp, cp, &self.tau, f, &mut pl);
+        observer_derivative(
+            &self.nominal,
+            (&self.l, &self.lk),
+            &block(x, OBS),
+            &block(x, U),
+            &self.tau,
+            &mut obs,
+        );
+        if self.filter {
+            filter_derivative(&block(x, FIL), self.psi_cmd, self.u_cmd, &mut fil);
+        }
+        let mut dx = [R::splat(0.0); N_AUG];
+        dx[..OBS].copy_from_slice(&pl);
+        dx[OBS..FIL].copy_from_slice(&obs);
+        dx[FIL..].copy_from_slice(&fil);
+        dx
     }
 }
 

@@ -557,53 +557,10 @@ fn step_lanes<R: Real, const L: usize>(
 ) -> Result<()> {
     let defaults = ResetPlan::default();
     let (a, d) = (params.mode.act_dim(), params.mode.obs_dim());
-    type Row<'r> = (&'r mut bool, &'r mut [f32], &'r mut [f32], &'r mut EnvOut);
     let mut pack: [Option<&mut Env>; L] = std::array::from_fn(|_| None);
     let mut acts: [&[f32]; L] = [&[]; L];
     let mut rows: [Option<Row<'_>>; L] = std::array::from_fn(|_| None);
     let mut m = 0;
-    let mut infos = [StepInfo::default(); L];
-    // Steps the pack and hands each env's outcome on; empties the pack.
-    let mut flush = |pack: &mut [Option<&mut Env>; L],
-                     acts: &[&[f32]; L],
-                     rows: &mut [Option<Row<'_>>; L],
-                     m: usize|
-     -> Result<()> {
-        {
-            let mut o: [&mut [f32]; L] = std::array::from_fn(|_| &mut [][..]);
-            for (slot, row) in o.iter_mut().zip(rows.iter_mut()).take(m) {
-                if let Some((_, ob, _, _)) = row {
-                    *slot = &mut ob[..];
-                }
-            }
-            step_pack::<R, L>(pack, params, &acts[..m], &mut o[..m], &mut infos[..m]);
-        }
-        for ((env, row), info) in pack.iter_mut().zip(rows.iter_mut()).zip(infos).take(m) {
-            let (Some(env), Some((needs, ob, fo, res))) = (env.take(), row.take()) else {
-                continue;
-            };
-            let ended = info.terminated || info.truncated;
-            let mut reset_info = Default::default();
-            match autoreset {
-                Autoreset::NextStep | Autoreset::Park => *needs = ended,
-                Autoreset::SameStep => {
-                    if ended {
-                        fo.copy_from_slice(ob);
-                        env.reset(params, None, &defaults, Some(ob))?;
-                        reset_info = env.first_sample();
-                    }
-                }
-            }
-            *res = EnvOut {
-                info,
-                was_reset: false,
-                ended,
-                reset_info,
-                parked: false,
-            };
-        }
-        Ok(())
-    };
     for (((((env, nr), act), ob), fo), res) in envs
         .iter_mut()
         .zip(needs.iter_mut())
@@ -655,12 +612,64 @@ fn step_lanes<R: Real, const L: usize>(
         rows[m] = Some((nr, ob, fo, res));
         m += 1;
         if m == L {
-            flush(&mut pack, &acts, &mut rows, m)?;
+            flush::<R, L>(params, autoreset, &mut pack, &acts, &mut rows, m)?;
             m = 0;
         }
     }
     if m > 0 {
-        flush(&mut pack, &acts, &mut rows, m)?;
+        flush::<R, L>(params, autoreset, &mut pack, &acts, &mut rows, m)?;
+    }
+    Ok(())
+}
+
+/// One env's rows in a step: its reset flag, observation, final observation, outcome.
+type Row<'r> = (&'r mut bool, &'r mut [f32], &'r mut [f32], &'r mut EnvOut);
+
+/// Steps a pack of `m` envs ([`step_pack`]) and hands each env's outcome on (same-step
+/// autoreset included); empties the pack.
+#[inline(always)]
+fn flush<R: Real, const L: usize>(
+    params: &EnvParams,
+    autoreset: Autoreset,
+    pack: &mut [Option<&mut Env>; L],
+    acts: &[&[f32]; L],
+    rows: &mut [Option<Row<'_>>; L],
+    m: usize,
+) -> Result<()> {
+    let defaults = ResetPlan::default();
+    let mut infos = [StepInfo::default(); L];
+    {
+        let mut o: [&mut [f32]; L] = std::array::from_fn(|_| &mut [][..]);
+        for (slot, row) in o.iter_mut().zip(rows.iter_mut()).take(m) {
+            if let Some((_, ob, _, _)) = row {
+                *slot = &mut ob[..];
+            }
+        }
+        step_pack::<R, L>(pack, params, &acts[..m], &mut o[..m], &mut infos[..m]);
+    }
+    for ((env, row), info) in pack.iter_mut().zip(rows.iter_mut()).zip(infos).take(m) {
+        let (Some(env), Some((needs, ob, fo, res))) = (env.take(), row.take()) else {
+            continue;
+        };
+        let ended = info.terminated || info.truncated;
+        let mut reset_info = Default::default();
+        match autoreset {
+            Autoreset::NextStep | Autoreset::Park => *needs = ended,
+            Autoreset::SameStep => {
+                if ended {
+                    fo.copy_from_slice(ob);
+                    env.reset(params, None, &defaults, Some(ob))?;
+                    reset_info = env.first_sample();
+                }
+            }
+        }
+        *res = EnvOut {
+            info,
+            was_reset: false,
+            ended,
+            reset_info,
+            parked: false,
+        };
     }
     Ok(())
 }
