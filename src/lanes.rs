@@ -17,6 +17,9 @@
 //! with `#[target_feature(enable = "avx2")]` or `"avx512f"` gives the same bits as the
 //! portable build.
 
+// Index loops over the lanes are the form the vectoriser maps onto one instruction.
+#![allow(clippy::needless_range_loop, clippy::assign_op_pattern)]
+
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
 /// A lane mask: one flag per lane.
