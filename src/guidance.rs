@@ -2,6 +2,7 @@
 //! path-frame errors (Eq. 5), their kinematics (Eq. 6) and the virtual speed and heading
 //! laws (Eq. 7), in the paper's form "ppg" (default) and the singularity-free "ppg-atan2".
 
+use crate::kernels;
 use crate::model::{ssa, PSI, U, V, X, Y, Z};
 use crate::params::GuidanceGains;
 use crate::reference::RefPoint;
@@ -47,9 +48,9 @@ pub struct GuidanceOutput {
 pub fn ppg(law: GuidanceLaw, g: &GuidanceGains, s: &[f64; 8], rp: &RefPoint) -> GuidanceOutput {
     let [xd_dot, yd_dot, _] = rp.dp;
     let [xd_ddot, yd_ddot, _] = rp.ddp;
-    let theta = yd_dot.atan2(xd_dot);
+    let theta = kernels::atan2(yd_dot, xd_dot);
     let theta_dot = (xd_dot * yd_ddot - yd_dot * xd_ddot) / (xd_dot * xd_dot + yd_dot * yd_dot);
-    let (st, ct) = theta.sin_cos();
+    let (st, ct) = kernels::sin_cos(theta);
     let [x_d, y_d, z_d] = rp.p;
     let dx = s[X] - x_d;
     let dy = s[Y] - y_d;
@@ -58,21 +59,21 @@ pub fn ppg(law: GuidanceLaw, g: &GuidanceGains, s: &[f64; 8], rp: &RefPoint) -> 
     let ze = s[Z] - z_d;
     let (u, v) = (s[U], s[V]);
     let speed = (u * u + v * v).sqrt();
-    let beta = v.atan2(u);
+    let beta = kernels::atan2(v, u);
     let xi_x = -(xd_dot * ct + yd_dot * st) + theta_dot * ye;
     let xi_y = -theta_dot * xe;
-    let a = -g.k_x1 * (g.k_x2 * xe).tanh() - xi_x;
-    let b = -g.k_y1 * (g.k_y2 * ye).tanh() - xi_y;
+    let a = -g.k_x1 * kernels::tanh(g.k_x2 * xe) - xi_x;
+    let b = -g.k_y1 * kernels::tanh(g.k_y2 * ye) - xi_y;
     let (psi_d, u_d) = match law {
         GuidanceLaw::Ppg => {
-            let psi_d = theta - beta + (b / speed.max(U_MIN)).clamp(-1.0, 1.0).asin();
-            let c = (s[PSI] + beta - theta).cos().max(C_MIN);
+            let psi_d = theta - beta + kernels::asin((b / speed.max(U_MIN)).clamp(-1.0, 1.0));
+            let c = kernels::cos(s[PSI] + beta - theta).max(C_MIN);
             let q = a / c;
             let u_d = (q * q - v * v).max(0.0).sqrt().min(U_D_MAX);
             (psi_d, u_d)
         }
         GuidanceLaw::PpgAtan2 => {
-            let psi_d = theta - beta + b.atan2(a);
+            let psi_d = theta - beta + kernels::atan2(b, a);
             let u_d = (a * a + b * b - v * v).max(0.0).sqrt().min(U_D_MAX);
             (psi_d, u_d)
         }
