@@ -110,6 +110,14 @@ pub trait Real:
     /// `x * 2^k` for integer-valued `k` in [-1022, 1023] (exact, by building 2^k from
     /// its bits; the caller keeps the result in range).
     fn scale_pow2(self, k: Self) -> Self;
+    /// The bit pattern and `mask` (an exact bit operation, for splitting a value into
+    /// high and low parts and for taking the significand field).
+    fn bits_and(self, mask: u64) -> Self;
+    /// The bit pattern or `bits` (an exact bit operation, e.g. setting the exponent field).
+    fn bits_or(self, bits: u64) -> Self;
+    /// The biased exponent field (bits 52..63 without the sign) as an integer-valued
+    /// `f64` in [0, 2047] (exact).
+    fn biased_exponent(self) -> Self;
     /// `self < o ? self : o` (the other operand when either is NaN is `o`).
     #[inline(always)]
     fn min_(self, o: Self) -> Self {
@@ -205,6 +213,18 @@ impl Real for f64 {
     #[inline(always)]
     fn scale_pow2(self, k: Self) -> Self {
         self * f64::from_bits(((k as i64 + 1023) as u64) << 52)
+    }
+    #[inline(always)]
+    fn bits_and(self, mask: u64) -> Self {
+        f64::from_bits(self.to_bits() & mask)
+    }
+    #[inline(always)]
+    fn bits_or(self, bits: u64) -> Self {
+        f64::from_bits(self.to_bits() | bits)
+    }
+    #[inline(always)]
+    fn biased_exponent(self) -> Self {
+        ((self.to_bits() >> 52) & 0x7ff) as f64
     }
 }
 
@@ -367,6 +387,18 @@ impl<const N: usize> Real for Lanes<N> {
         self.zip(k, |x, k| {
             x * f64::from_bits(((k as i64 + 1023) as u64) << 52)
         })
+    }
+    #[inline(always)]
+    fn bits_and(self, mask: u64) -> Self {
+        self.map(|x| f64::from_bits(x.to_bits() & mask))
+    }
+    #[inline(always)]
+    fn bits_or(self, bits: u64) -> Self {
+        self.map(|x| f64::from_bits(x.to_bits() | bits))
+    }
+    #[inline(always)]
+    fn biased_exponent(self) -> Self {
+        self.map(|x| ((x.to_bits() >> 52) & 0x7ff) as f64)
     }
 }
 

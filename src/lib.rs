@@ -28,6 +28,7 @@ pub mod env;
 pub mod error;
 pub mod filter;
 pub mod guidance;
+pub mod kernels;
 pub mod lanes;
 pub mod model;
 pub mod observer;
