@@ -22,11 +22,14 @@
 //! the code around them is this crate's own, branch-free. The pi/2 pieces and the
 //! 1280 bits of 2/pi were computed with 1400-bit arithmetic (mpmath).
 //!
-//! Errors measured by `tests/kernels.rs` against Rust's `std` (glibc here, itself within
-//! 1 ulp, mostly correctly rounded), in ulp (distance of the bit patterns), over the
-//! tested grids (about 2·10^6 points per kernel: uniform, logarithmically spaced
-//! magnitudes, random, and the special values); the bound is what each doc comment
-//! promises (measured + std's own ≤ 1 ulp, rounded up):
+//! Errors measured by `tests/kernels.rs` against Rust's `std` (glibc on x86-64 Linux here,
+//! itself within 1 ulp for most functions, 2 ulp for `tanh`), in ulp (distance of the
+//! bit patterns), over the tested grids (0.5-1.3·10^6 points per kernel: uniform,
+//! logarithmically spaced magnitudes, random bit patterns, multiples of pi/2 and pi/4,
+//! neighbours of the interval ends, and the special values); the bound is what each doc
+//! comment promises (measured + std's own error, rounded up). At the double closest to a
+//! multiple of pi/2, 6381956970095103·2^797, `cos` here is correctly rounded
+//! (-4.687165924254628e-19, checked with 3000-bit mpmath) where glibc is 8 ulp off.
 //!
 //! | function | domain | method | measured max ulp | bound |
 //! |---|---|---|---|---|
@@ -36,9 +39,9 @@
 //! | `asin` | [-1, 1] (NaN outside) | rational (6/4) in x² on [0, 0.5]; near ±1 pi/2 - 2 asin(sqrt((1-|x|)/2)) with a split sqrt | 1 | 2 |
 //! | `exp` | all f64 (inf over 709.78, 0 under -745.13, subnormals rounded once more) | k = round(x/ln2), ln2 in two parts, rational form of degree 10 in r, 2^k in two exact steps | 1 | 2 |
 //! | `expm1` | all f64 | as fdlibm's `s_expm1.c`, its cases as selects | 1 | 2 |
-//! | `tanh` | all f64 | x for |x| < 2^-28; -t/(t+2), t = expm1(-2|x|), for |x| < 1; 1 - 2/(expm1(2|x|)+2) below 22; ±1 above | 2 | 3 |
+//! | `tanh` | all f64 | x for |x| < 2^-28; -t/(t+2), t = expm1(-2|x|), for |x| < 1; 1 - 2/(expm1(2|x|)+2) below 22, both quotients corrected in double-double; ±1 above | 3 (1.25 against the exact value where glibc is 2 off) | 3 |
 //! | `ln` | x >= 0 (subnormals exact), ln 0 = -inf, x < 0 -> NaN | x = 2^k m, m in [sqrt(2)/2, sqrt(2)), s = (m-1)/(m+1), degree-14 polynomial in s | 1 | 2 |
-//! | `pow` | all pairs, std's special cases (x < 0 for integer y) | exp(y ln|x|) with ln|x| and the product y ln|x| in double-double (≈ 2^-60 abs. error in ln) | 1 (x in [1e-3, 1e3], y in [-4, 4]) | 2 + |y|/32 |
+//! | `pow` | all pairs, std's special cases (x < 0 for integer y) | exp(y ln|x|) with ln|x| and the product y ln|x| in double-double (≈ 2^-60 abs. error in ln) | 1 (x in [1e-3, 1e3], y in [-4, 4]; x < 0 with integer y); 20 at |y| = 2047 | 2 + |y|/32 |
 //! | `hypot` | all pairs (inf beats NaN) | exact squares (Veltkamp split), scaled by 2^±700 out of [2^-450, 2^510] | 1 | 2 |
 
 use crate::lanes::{Mask, Real};
@@ -97,7 +100,7 @@ fn two_prod<R: Real>(a: R, b: R) -> (R, R) {
 fn scale2<R: Real>(x: R, k: R) -> R {
     let k1 = (k * s(0.5)).floor();
     let k2 = k - k1;
-    x.scale_pow2(k1).scale_pow2(k2)
+    x * k1.exp2i() * k2.exp2i()
 }
 
 // ---------------------------------------------------------------------------------------
@@ -163,6 +166,8 @@ fn two_over_pi_bits(p: i32) -> u64 {
 /// Payne-Hanek: `a = (4n + q) pi/2 + hi + lo` for finite `a >= 2^23`, |hi| <= pi/4,
 /// `hi + lo` to about 2^-100 relative; returns `(hi, lo, q)`. Scalar integer code, the
 /// same for `f64` and every lane.
+#[cold]
+#[inline(never)]
 fn rem_pio2_large(a: f64) -> (f64, f64, f64) {
     let bits = a.to_bits();
     let e = ((bits >> 52) & 0x7ff) as i32 - 1075; // a = m 2^e, e >= -29
@@ -563,28 +568,21 @@ pub fn expm1<R: Real>(x: R) -> R {
         s::<R>(-2.0) * (e - (r + half)),
         one + s::<R>(2.0) * (r - e),
     );
-    // k <= -2 or k > 56
-    let rd = scale2(one - (e - r), k) - one;
-    // 2 <= k < 20 and 20 <= k <= 56, with 2^-k
-    let tk = one.scale_pow2(-(k.clamp_(s(0.0), s(60.0))));
-    let re = scale2((one - tk) - (e - r), k);
-    let rf = scale2((r - (e + tk)) + one, k);
+    // Other k, scaled by 2^k: k <= -2 or k > 56: (1 - (e - r)) 2^k - 1; 2 <= k < 20:
+    // ((1 - 2^-k) - (e - r)) 2^k; 20 <= k <= 56: ((r - (e + 2^-k)) + 1) 2^k.
+    let far = k.le(s(-2.0)).or(k.gt(s(56.0)));
+    let tk = (-(k.clamp_(s(0.0), s(60.0)))).exp2i();
+    let pre = R::select(
+        far,
+        one - (e - r),
+        R::select(k.lt(s(20.0)), (one - tk) - (e - r), (r - (e + tk)) + one),
+    );
+    let sc = scale2(pre, k);
+    let rd = R::select(far, sc - one, sc);
     let res = R::select(
         k.eq(s(0.0)),
         ra,
-        R::select(
-            k.eq(s(-1.0)),
-            rb,
-            R::select(
-                k.eq(s(1.0)),
-                rc,
-                R::select(
-                    k.le(s(-2.0)).or(k.gt(s(56.0))),
-                    rd,
-                    R::select(k.lt(s(20.0)), re, rf),
-                ),
-            ),
-        ),
+        R::select(k.eq(s(-1.0)), rb, R::select(k.eq(s(1.0)), rc, rd)),
     );
     canon(R::select(x.eq(s(0.0)), x, res))
 }
@@ -592,8 +590,9 @@ pub fn expm1<R: Real>(x: R) -> R {
 /// tanh x.
 ///
 /// Domain: every `f64`; `tanh(x) = x` for |x| < 2^-28 (so ±0 -> ±0), ±1 for |x| >= 22
-/// and ±inf, NaN -> NaN. Error ≤ 3 ulp against `f64::tanh` (measured ≤ 2 ulp); odd bit
-/// for bit.
+/// and ±inf, NaN -> NaN. Error ≤ 3 ulp against `f64::tanh`, which is itself up to 2 ulp
+/// off (measured 3 ulp against std; the worst point found is 1.25 ulp from the exact
+/// value); odd bit for bit.
 #[inline(always)]
 pub fn tanh<R: Real>(x: R) -> R {
     let two = s::<R>(2.0);

@@ -118,6 +118,10 @@ pub trait Real:
     /// The biased exponent field (bits 52..63 without the sign) as an integer-valued
     /// `f64` in [0, 2047] (exact).
     fn biased_exponent(self) -> Self;
+    /// `2^self` for integer-valued `self` in [-1022, 1023], exact: the bits of
+    /// `self + (2^52 + 1023)` shifted into the exponent field (the same value as the
+    /// factor of [`Real::scale_pow2`], with operations that vectorize).
+    fn exp2i(self) -> Self;
     /// `self < o ? self : o` (the other operand when either is NaN is `o`).
     #[inline(always)]
     fn min_(self, o: Self) -> Self {
@@ -224,7 +228,13 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn biased_exponent(self) -> Self {
-        ((self.to_bits() >> 52) & 0x7ff) as f64
+        // 2^52 + e has the bits 0x4330_0000_0000_0000 | e for e < 2^52.
+        f64::from_bits(((self.to_bits() >> 52) & 0x7ff) | 0x4330_0000_0000_0000)
+            - 4_503_599_627_370_496.0
+    }
+    #[inline(always)]
+    fn exp2i(self) -> Self {
+        f64::from_bits((self + 4_503_599_627_371_519.0).to_bits() << 52)
     }
 }
 
@@ -398,7 +408,11 @@ impl<const N: usize> Real for Lanes<N> {
     }
     #[inline(always)]
     fn biased_exponent(self) -> Self {
-        self.map(|x| ((x.to_bits() >> 52) & 0x7ff) as f64)
+        self.map(<f64 as Real>::biased_exponent)
+    }
+    #[inline(always)]
+    fn exp2i(self) -> Self {
+        self.map(<f64 as Real>::exp2i)
     }
 }
 

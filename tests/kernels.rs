@@ -635,6 +635,54 @@ proptest! {
 // microbenchmark (not a test): cargo test --release --test kernels -- --ignored --nocapture
 // ---------------------------------------------------------------------------------------
 
+/// Sum of `k` over the packs (the loop of a batch step: inputs from memory, results
+/// used), every lane summed at the end.
+#[inline(always)]
+fn run<R: Real>(k: K, xs: &[R], ys: &[R]) -> f64 {
+    let mut acc = R::splat(0.0);
+    for (&x, &y) in xs.iter().zip(ys) {
+        acc += apply(k, x, y);
+    }
+    (0..R::LANES).map(|i| acc.lane(i)).sum()
+}
+
+#[inline(never)]
+fn run_f64(k: K, xs: &[f64], ys: &[f64]) -> f64 {
+    run(k, xs, ys)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn run_avx2(k: K, xs: &[Lanes<4>], ys: &[Lanes<4>]) -> f64 {
+    run(k, xs, ys)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn run_avx512(k: K, xs: &[Lanes<8>], ys: &[Lanes<8>]) -> f64 {
+    run(k, xs, ys)
+}
+
+#[inline(never)]
+fn run_std(k: K, xs: &[f64], ys: &[f64]) -> f64 {
+    let f = |x: f64, y: f64| -> f64 {
+        match k {
+            K::Sin => x.sin(),
+            K::Cos => x.cos(),
+            K::Atan => x.atan(),
+            K::Atan2 => x.atan2(y),
+            K::Asin => x.asin(),
+            K::Exp => x.exp(),
+            K::Expm1 => x.exp_m1(),
+            K::Tanh => x.tanh(),
+            K::Ln => x.ln(),
+            K::Pow => x.powf(y),
+            K::Hypot => x.hypot(y),
+        }
+    };
+    xs.iter().zip(ys).map(|(&x, &y)| f(x, y)).sum()
+}
+
 #[test]
 #[ignore]
 fn bench_kernels() {
@@ -642,95 +690,68 @@ fn bench_kernels() {
     use std::time::Instant;
     let mut rng = Rng(9);
     let n = 4096;
-    let a: Vec<f64> = (0..n).map(|_| rng.uniform(-3.0, 3.0)).collect();
-    let b: Vec<f64> = (0..n).map(|_| rng.uniform(0.5, 3.0)).collect();
-    let arg = |k: K, x: f64, y: f64| -> (f64, f64) {
-        match k {
-            K::Asin => (x / 3.0, y),
-            K::Ln | K::Pow => (x.abs() * 30.0 + 1.0, y - 1.75),
-            _ => (x, y),
-        }
-    };
-    let ins: Vec<(f64, f64)> = a.iter().zip(&b).map(|(&x, &y)| (x, y)).collect();
-    let reps = 200;
+    // The best of 9 timings (the machine may be shared), in ns per value.
     let time = |f: &dyn Fn() -> f64| -> f64 {
-        f();
-        let t = Instant::now();
-        let mut acc = 0.0;
-        for _ in 0..reps {
-            acc += f();
-        }
-        black_box(acc);
-        t.elapsed().as_nanos() as f64 / (reps * n) as f64
+        let reps = 50;
+        black_box(f());
+        (0..9)
+            .map(|_| {
+                let t = Instant::now();
+                for _ in 0..reps {
+                    black_box(f());
+                }
+                t.elapsed().as_nanos() as f64 / (reps * n) as f64
+            })
+            .fold(f64::INFINITY, f64::min)
     };
     println!(
-        "{:8} {:>8} {:>8} {:>10} {:>10}",
-        "kernel", "std", "f64", "Lanes<4>", "Lanes<8>"
+        "ns per value: {:8} {:>8} {:>8} {:>14} {:>16}",
+        "kernel", "std", "f64", "Lanes<4> avx2", "Lanes<8> avx512"
     );
     for k in ALL {
-        let v: Vec<(f64, f64)> = ins.iter().map(|&(x, y)| arg(k, x, y)).collect();
-        let std_f = |x: f64, y: f64| -> f64 {
-            match k {
-                K::Sin => x.sin(),
-                K::Cos => x.cos(),
-                K::Atan => x.atan(),
-                K::Atan2 => x.atan2(y),
-                K::Asin => x.asin(),
-                K::Exp => x.exp(),
-                K::Expm1 => x.exp_m1(),
-                K::Tanh => x.tanh(),
-                K::Ln => x.ln(),
-                K::Pow => x.powf(y),
-                K::Hypot => x.hypot(y),
-            }
+        let (xs, ys): (Vec<f64>, Vec<f64>) = (0..n)
+            .map(|_| {
+                let (x, y) = (rng.uniform(-3.0, 3.0), rng.uniform(-1.0, 1.0));
+                match k {
+                    K::Asin => (x / 3.0, y),
+                    K::Ln | K::Pow => (x.abs() * 33.0 + 1.0, y),
+                    _ => (x, y),
+                }
+            })
+            .unzip();
+        let t_std = time(&|| run_std(k, black_box(&xs), &ys));
+        let t_f64 = time(&|| run_f64(k, black_box(&xs), &ys));
+        let pack = |v: &[f64], l: usize| -> Vec<[f64; 8]> {
+            v.chunks_exact(l)
+                .map(|c| std::array::from_fn(|i| c[i % l]))
+                .collect()
         };
-        let t_std = time(&|| v.iter().map(|&(x, y)| std_f(black_box(x), y)).sum());
-        let t_f64 = time(&|| {
-            v.iter()
-                .map(|&(x, y)| apply::<f64>(k, black_box(x), y))
-                .sum()
-        });
+        let x4: Vec<Lanes<4>> = pack(&xs, 4)
+            .iter()
+            .map(|a| Lanes([a[0], a[1], a[2], a[3]]))
+            .collect();
+        let y4: Vec<Lanes<4>> = pack(&ys, 4)
+            .iter()
+            .map(|a| Lanes([a[0], a[1], a[2], a[3]]))
+            .collect();
+        let x8: Vec<Lanes<8>> = pack(&xs, 8).into_iter().map(Lanes).collect();
+        let y8: Vec<Lanes<8>> = pack(&ys, 8).into_iter().map(Lanes).collect();
         let mut t4 = f64::NAN;
         let mut t8 = f64::NAN;
         #[cfg(target_arch = "x86_64")]
         {
-            let l4: Vec<(Lanes<4>, Lanes<4>)> = v
-                .chunks_exact(4)
-                .map(|c| {
-                    (
-                        Lanes(std::array::from_fn(|i| c[i].0)),
-                        Lanes(std::array::from_fn(|i| c[i].1)),
-                    )
-                })
-                .collect();
-            let l8: Vec<(Lanes<8>, Lanes<8>)> = v
-                .chunks_exact(8)
-                .map(|c| {
-                    (
-                        Lanes(std::array::from_fn(|i| c[i].0)),
-                        Lanes(std::array::from_fn(|i| c[i].1)),
-                    )
-                })
-                .collect();
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU has AVX2.
-                t4 = time(&|| {
-                    l4.iter()
-                        .map(|&(x, y)| unsafe { apply_avx2(k, black_box(x), y) }.0[0])
-                        .sum()
-                });
+                t4 = time(&|| unsafe { run_avx2(k, black_box(&x4), &y4) });
             }
             if std::arch::is_x86_feature_detected!("avx512f") {
                 // SAFETY: the CPU has AVX-512F.
-                t8 = time(&|| {
-                    l8.iter()
-                        .map(|&(x, y)| unsafe { apply_avx512(k, black_box(x), y) }.0[0])
-                        .sum()
-                });
+                t8 = time(&|| unsafe { run_avx512(k, black_box(&x8), &y8) });
             }
         }
+        let _ = (&x8, &y8);
         println!(
-            "{:8} {t_std:8.2} {t_f64:8.2} {t4:10.2} {t8:10.2}   (ns per value)",
+            "              {:8} {t_std:8.2} {t_f64:8.2} {t4:14.2} {t8:16.2}",
             format!("{k:?}")
         );
     }
