@@ -31,18 +31,22 @@
 //! multiple of pi/2, 6381956970095103·2^797, `cos` here is correctly rounded
 //! (-4.687165924254628e-19, checked with 3000-bit mpmath) where glibc is 8 ulp off.
 //!
-//! | function | domain | method | measured max ulp | bound |
-//! |---|---|---|---|---|
-//! | `sin_cos`, `sin`, `cos` | all f64 (NaN/±inf -> NaN) | reduction by pi/2: |x| < 2^23 Cody-Waite, 4 pieces (3 × 30 bits + 53), double-double remainder; larger |x| Payne-Hanek with 192 bits of 2/pi per lane; degree-13 odd / degree-14 even polynomials on [-pi/4, pi/4] taking the remainder's low part | 1 | 2 |
-//! | `atan` | all f64 | 5 intervals (0, 0.5, 1, 1.5, inf) with atan(c) in two parts; odd degree-23 polynomial on [-7/16, 7/16] | 1 | 2 |
-//! | `atan2` | all pairs, std's special cases | `atan(|y|/|x|)` and quadrant fix with pi in two parts | 1 | 2 |
-//! | `asin` | [-1, 1] (NaN outside) | rational (6/4) in x² on [0, 0.5]; near ±1 pi/2 - 2 asin(sqrt((1-|x|)/2)) with a split sqrt | 1 | 2 |
-//! | `exp` | all f64 (inf over 709.78, 0 under -745.13, subnormals rounded once more) | k = round(x/ln2), ln2 in two parts, rational form of degree 10 in r, 2^k in two exact steps | 1 | 2 |
-//! | `expm1` | all f64 | as fdlibm's `s_expm1.c`, its cases as selects | 1 | 2 |
-//! | `tanh` | all f64 | x for |x| < 2^-28; -t/(t+2), t = expm1(-2|x|), for |x| < 1; 1 - 2/(expm1(2|x|)+2) below 22, both quotients corrected in double-double; ±1 above | 3 (1.25 against the exact value where glibc is 2 off) | 3 |
-//! | `ln` | x >= 0 (subnormals exact), ln 0 = -inf, x < 0 -> NaN | x = 2^k m, m in [sqrt(2)/2, sqrt(2)), s = (m-1)/(m+1), degree-14 polynomial in s | 1 | 2 |
-//! | `pow` | all pairs, std's special cases (x < 0 for integer y) | exp(y ln|x|) with ln|x| and the product y ln|x| in double-double (≈ 2^-60 abs. error in ln) | 1 (x in [1e-3, 1e3], y in [-4, 4]; x < 0 with integer y); 20 at |y| = 2047 | 2 + |y|/32 |
-//! | `hypot` | all pairs (inf beats NaN) | exact squares (Veltkamp split), scaled by 2^±700 out of [2^-450, 2^510] | 1 | 2 |
+//! The last-but-one column checks a sample of 3000 random points per kernel against
+//! 200-bit mpmath (the exact value), where glibc's own maximum was 0.51 ulp for every
+//! function except expm1 (0.73 ulp) and tanh (1.85 ulp).
+//!
+//! | function | domain | method | max ulp vs std (grid) | max ulp vs exact (sample) | bound vs std |
+//! |---|---|---|---|---|---|
+//! | `sin_cos`, `sin`, `cos` | every f64 (NaN, ±inf -> NaN) | reduction by pi/2: below 2^23 Cody-Waite with 4 pieces (3 × 30 bits + 53) and a double-double remainder, above Payne-Hanek per lane with 192 bits of 2/pi; fdlibm's degree-13 odd / degree-14 even polynomials on [-pi/4, pi/4] taking the remainder's low part | 1 | 0.73 | 2 |
+//! | `atan` | every f64 | 5 intervals (ends 7/16, 11/16, 19/16, 39/16) around atan(0, 0.5, 1, 1.5, inf) in two parts; odd degree-23 polynomial | 1 | 0.70 | 2 |
+//! | `atan2` | every pair, std's special cases | atan(abs(y)/abs(x)) and the quadrant with pi in two parts | 1 | 1.42 | 2 |
+//! | `asin` | [-1, 1] (NaN outside) | rational (6/4 in x²) on [0, 0.5]; above, pi/2 - 2 asin(sqrt((1-abs(x))/2)) with a split square root | 1 | 0.78 | 2 |
+//! | `exp` | every f64 (inf above 709.78, 0 below -745.13, subnormal results rounded once more) | k = round(x/ln2), ln2 in two parts, fdlibm's rational form (degree 10 in r), 2^k in two exact steps | 1 | 0.74 | 2 |
+//! | `expm1` | every f64 | fdlibm's `s_expm1.c` with its cases as selects | 1 | 0.73 | 2 |
+//! | `tanh` | every f64 | x below 2^-28; -t/(t+2) with t = expm1(-2 abs(x)) below 1; 1 - 2/(expm1(2 abs(x))+2) below 22, quotients corrected in double-double; ±1 above | 3 | 1.57 | 3 |
+//! | `ln` | x >= 0 (subnormals exact), ln 0 = -inf, x < 0 -> NaN | x = 2^k m, m in [sqrt(2)/2, sqrt(2)), s = (m-1)/(m+1), fdlibm's degree-14 polynomial in s | 1 | 0.65 | 2 |
+//! | `pow` | every pair, std's special cases (x < 0 for integer y) | exp(y ln(abs(x))) with the logarithm (about 2^-60 absolute error) and the product in double-double | 1 for x in [1e-3, 1e3], y in [-4, 4] (and x < 0, integer y); 20 at y = -2047 | 0.74 (x in [1, 100], y in [-1, 1]); 0.79 (x in [1, 1.01], y in [-300, 300]) | 2 + abs(y)/32 |
+//! | `hypot` | every pair (inf beats NaN) | exact squares (Veltkamp split) after scaling by 2^±700 outside [2^-450, 2^510] | 1 | 0.84 | 2 |
 
 use crate::lanes::{Mask, Real};
 
