@@ -31,7 +31,7 @@
 //! multiple of pi/2, 6381956970095103·2^797, `cos` here is correctly rounded
 //! (-4.687165924254628e-19, checked with 3000-bit mpmath) where glibc is 8 ulp off.
 //!
-//! The last-but-one column checks a sample of 3000 random points per kernel against
+//! The last-but-one column checks a sample of 3000 (atan2: 6000) random points per kernel against
 //! 200-bit mpmath (the exact value), where glibc's own maximum was 0.51 ulp for every
 //! function except expm1 (0.73 ulp) and tanh (1.85 ulp).
 //!
@@ -39,7 +39,7 @@
 //! |---|---|---|---|---|---|
 //! | `sin_cos`, `sin`, `cos` | every f64 (NaN, ±inf -> NaN) | reduction by pi/2: below 2^23 Cody-Waite with 4 pieces (3 × 30 bits + 53) and a double-double remainder, above Payne-Hanek per lane with 192 bits of 2/pi; fdlibm's degree-13 odd / degree-14 even polynomials on [-pi/4, pi/4] taking the remainder's low part | 1 | 0.73 | 2 |
 //! | `atan` | every f64 | 5 intervals (ends 7/16, 11/16, 19/16, 39/16) around atan(0, 0.5, 1, 1.5, inf) in two parts; odd degree-23 polynomial | 1 | 0.70 | 2 |
-//! | `atan2` | every pair, std's special cases | atan(abs(y)/abs(x)) and the quadrant with pi in two parts | 1 | 1.42 | 2 |
+//! | `atan2` | every pair, std's special cases | atan(abs(y)/abs(x)) with the quotient's rounding error fed back (exact product), and pi - atan for x < 0 summed in parts (pi in two parts) | 1 | 0.75 | 2 |
 //! | `asin` | [-1, 1] (NaN outside) | rational (6/4 in x²) on [0, 0.5]; above, pi/2 - 2 asin(sqrt((1-abs(x))/2)) with a split square root | 1 | 0.78 | 2 |
 //! | `exp` | every f64 (inf above 709.78, 0 below -745.13, subnormal results rounded once more) | k = round(x/ln2), ln2 in two parts, fdlibm's rational form (degree 10 in r), 2^k in two exact steps | 1 | 0.74 | 2 |
 //! | `expm1` | every f64 | fdlibm's `s_expm1.c` with its cases as selects | 1 | 0.73 | 2 |
@@ -339,9 +339,10 @@ const AT: [f64; 11] = [
     f64::from_bits(0x3F90_AD3A_E322_DA11), // 1.62858201153657823623e-02
 ];
 
-/// atan(a) for a >= 0 (or NaN), +0 for +0.
+/// atan(a + da) = hi + rest for a >= 0 (or NaN), |da| <= ulp(a): `hi` the atan of the
+/// interval's centre (0 in the first), `rest` the remainder (|rest| < 0.44).
 #[inline(always)]
-fn atan_pos<R: Real>(a: R) -> R {
+fn atan_parts<R: Real>(a: R, da: R) -> (R, R) {
     let one = s::<R>(1.0);
     let i0 = a.lt(s(0.4375));
     let i1 = a.lt(s(0.6875));
@@ -389,7 +390,15 @@ fn atan_pos<R: Real>(a: R) -> R {
     let s2 = w
         * (s::<R>(AT[1])
             + w * (s::<R>(AT[3]) + w * (s::<R>(AT[5]) + w * (s::<R>(AT[7]) + w * s(AT[9])))));
-    hi - ((x * (s1 + s2) - lo) - x)
+    // atan(a + da) = atan(a) + da / (1 + a^2) + ...: the caller's da/(1+a^2) goes with lo.
+    (hi, -((x * (s1 + s2) - (lo + da)) - x))
+}
+
+/// atan(a + da) for a >= 0 (or NaN), +0 for +0.
+#[inline(always)]
+fn atan_pos<R: Real>(a: R, da: R) -> R {
+    let (hi, rest) = atan_parts(a, da);
+    hi + rest
 }
 
 /// atan x.
@@ -398,7 +407,7 @@ fn atan_pos<R: Real>(a: R) -> R {
 /// against `f64::atan` (measured ≤ 1 ulp); odd bit for bit.
 #[inline(always)]
 pub fn atan<R: Real>(x: R) -> R {
-    canon(atan_pos(x.abs()).copysign(x))
+    canon(atan_pos(x.abs(), s(0.0)).copysign(x))
 }
 
 /// pi rounded, and pi - PI_HI (fdlibm e_atan2.c).
@@ -416,8 +425,24 @@ pub fn atan2<R: Real>(y: R, x: R) -> R {
     let ax = x.abs();
     let ay = y.abs();
     let xneg = x.sign_bit();
-    let z = atan_pos(ay / ax);
-    let r = R::select(xneg, s::<R>(PI_HI) - (z - s(PI_LO)), z);
+    let t = ay / ax;
+    // The quotient's rounding error, as its effect on atan: with ay/ax = t + dt,
+    // atan(t + dt) = atan(t) + dt/(1+t^2), and dt/(1+t^2) = (ay - t ax)/(ax + t ay).
+    // Both are first scaled by a power of two taking the larger near 1, so that for t in
+    // [2^-900, 2^900] (outside, the correction is below an ulp of atan) the exact
+    // product t*ax neither overflows nor underflows.
+    let m = ax.max_(ay);
+    let k = (s::<R>(1023.0) - m.biased_exponent()).clamp_(s(-1022.0), s(1022.0));
+    let f = k.exp2i();
+    let (axs, ays) = (ax * f, ay * f);
+    let (p, pe) = two_prod(t, axs);
+    let corr = ((ays - p) - pe) / (axs + t * ays);
+    let use_corr = t.gt(s(pow2(-900))).and(t.lt(s(pow2(900))));
+    let (h, rest) = atan_parts(t, R::select(use_corr, corr, s(0.0)));
+    // Right half: h + rest; left half: pi - h - rest with pi - h exact (TwoSum).
+    let (ph, pe) = two_sum(s(PI_HI), -h);
+    let left = ph + ((s::<R>(PI_LO) - rest) + pe);
+    let r = R::select(xneg, left, h + rest);
     let mut r = r.copysign(y);
     // y = ±0: ±0 to the right, ±pi to the left (x = ±0 too).
     r = R::select(
