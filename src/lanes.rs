@@ -115,6 +115,18 @@ pub trait Real:
     /// `x * 2^k` for integer-valued `k` in [-1022, 1023] (exact, by building 2^k from
     /// its bits; the caller keeps the result in range).
     fn scale_pow2(self, k: Self) -> Self;
+    /// The bit pattern and `mask` (an exact bit operation, for splitting a value into
+    /// high and low parts and for taking the significand field).
+    fn bits_and(self, mask: u64) -> Self;
+    /// The bit pattern or `bits` (an exact bit operation, e.g. setting the exponent field).
+    fn bits_or(self, bits: u64) -> Self;
+    /// The biased exponent field (bits 52..63 without the sign) as an integer-valued
+    /// `f64` in [0, 2047] (exact).
+    fn biased_exponent(self) -> Self;
+    /// `2^self` for integer-valued `self` in [-1022, 1023], exact: the bits of
+    /// `self + (2^52 + 1023)` shifted into the exponent field (the same value as the
+    /// factor of [`Real::scale_pow2`], with operations that vectorize).
+    fn exp2i(self) -> Self;
     /// `self < o ? self : o` (the other operand when either is NaN is `o`).
     #[inline(always)]
     fn min_(self, o: Self) -> Self {
@@ -214,6 +226,24 @@ impl Real for f64 {
     #[inline(always)]
     fn scale_pow2(self, k: Self) -> Self {
         self * f64::from_bits(((k as i64 + 1023) as u64) << 52)
+    }
+    #[inline(always)]
+    fn bits_and(self, mask: u64) -> Self {
+        f64::from_bits(self.to_bits() & mask)
+    }
+    #[inline(always)]
+    fn bits_or(self, bits: u64) -> Self {
+        f64::from_bits(self.to_bits() | bits)
+    }
+    #[inline(always)]
+    fn biased_exponent(self) -> Self {
+        // 2^52 + e has the bits 0x4330_0000_0000_0000 | e for e < 2^52.
+        f64::from_bits(((self.to_bits() >> 52) & 0x7ff) | 0x4330_0000_0000_0000)
+            - 4_503_599_627_370_496.0
+    }
+    #[inline(always)]
+    fn exp2i(self) -> Self {
+        f64::from_bits((self + 4_503_599_627_371_519.0).to_bits() << 52)
     }
 }
 
@@ -409,6 +439,22 @@ impl<const N: usize> Real for Lanes<N> {
         self.zip(k, |x, k| {
             x * f64::from_bits(((k as i64 + 1023) as u64) << 52)
         })
+    }
+    #[inline(always)]
+    fn bits_and(self, mask: u64) -> Self {
+        self.map(|x| f64::from_bits(x.to_bits() & mask))
+    }
+    #[inline(always)]
+    fn bits_or(self, bits: u64) -> Self {
+        self.map(|x| f64::from_bits(x.to_bits() | bits))
+    }
+    #[inline(always)]
+    fn biased_exponent(self) -> Self {
+        self.map(<f64 as Real>::biased_exponent)
+    }
+    #[inline(always)]
+    fn exp2i(self) -> Self {
+        self.map(<f64 as Real>::exp2i)
     }
 }
 
