@@ -4,6 +4,7 @@
 
 use crate::error::{CoreError, Result};
 use crate::filter::References;
+use crate::lanes::Real;
 use crate::model::{ssa, Tau, Vehicle, PSI, R, U, V, W, Z};
 use crate::params::ControllerGains;
 use crate::reference::RefPoint;
@@ -80,25 +81,14 @@ pub fn smc(
     rp: &RefPoint,
     fhat: &[f64; 4],
 ) -> SmcOutput {
-    let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
-    let [fhat_u, _, fhat_w, fhat_r] = *fhat;
-    let ([_, _, z_d], [_, _, z_d_dot], [_, _, z_d_ddot]) = (rp.p, rp.dp, rp.ddp);
-    // Speed.
-    let u_e = u - refs.u;
-    let tau_u = veh.m11 * (-g.k_u * u_e + refs.u_dot) - veh.f_u(u, v, w, r) - fhat_u;
-    // Heading.
-    let psi_e = ssa(s[PSI] - refs.psi);
-    let psi_e_dot = r - refs.r;
-    let s_psi = g.k_psi * psi_e + psi_e_dot;
-    let tau_r = veh.i11 * (-g.k_s1 * s_psi + refs.r_dot - g.k_psi * psi_e_dot)
-        - veh.f_r(u, v, w, r)
-        - fhat_r;
-    // Depth.
-    let z_e = s[Z] - z_d;
-    let z_e_dot = w - z_d_dot;
-    let s_z = g.k_z * z_e + z_e_dot;
-    let tau_w =
-        veh.m33 * (-g.k_s2 * s_z + z_d_ddot - g.k_z * z_e_dot) - veh.f_w(u, v, w, r) - fhat_w;
+    let ([tau_u, tau_r, tau_w], [u_e, psi_e, s_psi, s_z]) = smc_lanes(
+        veh,
+        [g.k_u, g.k_psi, g.k_s1, g.k_z, g.k_s2],
+        s,
+        &[refs.psi, refs.r, refs.r_dot, refs.u, refs.u_dot],
+        (&rp.p, &rp.dp, &rp.ddp),
+        fhat,
+    );
     SmcOutput {
         tau: Tau::new(tau_u, tau_r, tau_w),
         u_e,
@@ -106,6 +96,39 @@ pub fn smc(
         s_psi,
         s_z,
     }
+}
+
+/// [`smc`] for one vehicle or a pack (the same operations in every lane): gains
+/// `(k_u, k_psi, k_s1, k_z, k_s2)`, references `(psi, r, r', u, u')` in the order of
+/// [`References`], reference `(p_d, p_d', p_d'')`; returns tau_nom (tau_u, tau_r, tau_w)
+/// and (u_e, psi_e, s_psi, s_z).
+#[inline(always)]
+pub fn smc_lanes<R: Real>(
+    veh: &Vehicle<R>,
+    [k_u, k_psi, k_s1, k_z, k_s2]: [R; 5],
+    s: &[R; 8],
+    &[ref_psi, ref_r, ref_r_dot, ref_u, ref_u_dot]: &[R; 5],
+    (p, dp, ddp): (&[R; 3], &[R; 3], &[R; 3]),
+    fhat: &[R; 4],
+) -> ([R; 3], [R; 4]) {
+    let (u, v, w, r) = (s[U], s[V], s[W], s[R]);
+    let [fhat_u, _, fhat_w, fhat_r] = *fhat;
+    let (z_d, z_d_dot, z_d_ddot) = (p[2], dp[2], ddp[2]);
+    // Speed.
+    let u_e = u - ref_u;
+    let tau_u = veh.m11 * (-k_u * u_e + ref_u_dot) - veh.f_u(u, v, w, r) - fhat_u;
+    // Heading.
+    let psi_e = ssa(s[PSI] - ref_psi);
+    let psi_e_dot = r - ref_r;
+    let s_psi = k_psi * psi_e + psi_e_dot;
+    let tau_r =
+        veh.i11 * (-k_s1 * s_psi + ref_r_dot - k_psi * psi_e_dot) - veh.f_r(u, v, w, r) - fhat_r;
+    // Depth.
+    let z_e = s[Z] - z_d;
+    let z_e_dot = w - z_d_dot;
+    let s_z = k_z * z_e + z_e_dot;
+    let tau_w = veh.m33 * (-k_s2 * s_z + z_d_ddot - k_z * z_e_dot) - veh.f_w(u, v, w, r) - fhat_w;
+    ([tau_u, tau_r, tau_w], [u_e, psi_e, s_psi, s_z])
 }
 
 /// OPSMC recursion of Eq. (23): tau(k) = (w1 tau_nom(k) + w2 tau(k-1)) / (w1 + w2 + w3),

@@ -3,6 +3,7 @@
 //! laws (Eq. 7), in the paper's form "ppg" (default) and the singularity-free "ppg-atan2".
 
 use crate::kernels;
+use crate::lanes::Real;
 use crate::model::{ssa, PSI, U, V, X, Y, Z};
 use crate::params::GuidanceGains;
 use crate::reference::RefPoint;
@@ -46,12 +47,39 @@ pub struct GuidanceOutput {
 /// Evaluates PPG at plant state `s` against reference sample `rp`.
 #[inline]
 pub fn ppg(law: GuidanceLaw, g: &GuidanceGains, s: &[f64; 8], rp: &RefPoint) -> GuidanceOutput {
-    let [xd_dot, yd_dot, _] = rp.dp;
-    let [xd_ddot, yd_ddot, _] = rp.ddp;
+    let [xe, ye, ze, theta, theta_dot, psi_d, u_d] = ppg_lanes(
+        law,
+        [g.k_x1, g.k_x2, g.k_y1, g.k_y2],
+        s,
+        (&rp.p, &rp.dp, &rp.ddp),
+    );
+    GuidanceOutput {
+        xe,
+        ye,
+        ze,
+        theta,
+        theta_dot,
+        psi_d,
+        u_d,
+    }
+}
+
+/// [`ppg`] for one vehicle (`R = f64`) or a pack (`R = Lanes<N>`, the same operations in
+/// every lane): gains `k = (k_x1, k_x2, k_y1, k_y2)`, reference `(p_d, p_d', p_d'')`;
+/// returns (x_e, y_e, z_e, theta, theta', psi_d, u_d) as [`GuidanceOutput`] orders them.
+#[inline(always)]
+pub fn ppg_lanes<R: Real>(
+    law: GuidanceLaw,
+    [k_x1, k_x2, k_y1, k_y2]: [R; 4],
+    s: &[R; 8],
+    (p, dp, ddp): (&[R; 3], &[R; 3], &[R; 3]),
+) -> [R; 7] {
+    let [xd_dot, yd_dot, _] = *dp;
+    let [xd_ddot, yd_ddot, _] = *ddp;
     let theta = kernels::atan2(yd_dot, xd_dot);
     let theta_dot = (xd_dot * yd_ddot - yd_dot * xd_ddot) / (xd_dot * xd_dot + yd_dot * yd_dot);
     let (st, ct) = kernels::sin_cos(theta);
-    let [x_d, y_d, z_d] = rp.p;
+    let [x_d, y_d, z_d] = *p;
     let dx = s[X] - x_d;
     let dy = s[Y] - y_d;
     let xe = dx * ct + dy * st;
@@ -62,29 +90,28 @@ pub fn ppg(law: GuidanceLaw, g: &GuidanceGains, s: &[f64; 8], rp: &RefPoint) -> 
     let beta = kernels::atan2(v, u);
     let xi_x = -(xd_dot * ct + yd_dot * st) + theta_dot * ye;
     let xi_y = -theta_dot * xe;
-    let a = -g.k_x1 * kernels::tanh(g.k_x2 * xe) - xi_x;
-    let b = -g.k_y1 * kernels::tanh(g.k_y2 * ye) - xi_y;
+    let a = -k_x1 * kernels::tanh(k_x2 * xe) - xi_x;
+    let b = -k_y1 * kernels::tanh(k_y2 * ye) - xi_y;
     let (psi_d, u_d) = match law {
         GuidanceLaw::Ppg => {
-            let psi_d = theta - beta + kernels::asin((b / speed.max(U_MIN)).clamp(-1.0, 1.0));
-            let c = kernels::cos(s[PSI] + beta - theta).max(C_MIN);
+            let ratio = (b / speed.max_(R::splat(U_MIN))).clamp_(R::splat(-1.0), R::splat(1.0));
+            let psi_d = theta - beta + kernels::asin(ratio);
+            let c = kernels::cos(s[PSI] + beta - theta).max_(R::splat(C_MIN));
             let q = a / c;
-            let u_d = (q * q - v * v).max(0.0).sqrt().min(U_D_MAX);
+            let u_d = (q * q - v * v)
+                .max_(R::splat(0.0))
+                .sqrt()
+                .min_(R::splat(U_D_MAX));
             (psi_d, u_d)
         }
         GuidanceLaw::PpgAtan2 => {
             let psi_d = theta - beta + kernels::atan2(b, a);
-            let u_d = (a * a + b * b - v * v).max(0.0).sqrt().min(U_D_MAX);
+            let u_d = (a * a + b * b - v * v)
+                .max_(R::splat(0.0))
+                .sqrt()
+                .min_(R::splat(U_D_MAX));
             (psi_d, u_d)
         }
     };
-    GuidanceOutput {
-        xe,
-        ye,
-        ze,
-        theta,
-        theta_dot,
-        psi_d: ssa(psi_d),
-        u_d,
-    }
+    [xe, ye, ze, theta, theta_dot, ssa(psi_d), u_d]
 }

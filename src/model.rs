@@ -317,20 +317,19 @@ pub fn in_envelope(s: &[f64; 8]) -> bool {
 
 /// Smallest signed angle: wraps `a` to (-pi, pi] (Fossen's `ssa`, SPEC's `wrap`).
 /// Values already in range are returned unchanged, bit for bit.
-#[inline]
-pub fn ssa(a: f64) -> f64 {
+#[inline(always)]
+pub fn ssa<R: Real>(a: R) -> R {
     use std::f64::consts::{PI, TAU};
-    if a > -PI && a <= PI {
-        a
-    } else {
-        let out = a - TAU * ((a - PI) / TAU).ceil();
-        // Guard against round-off landing exactly on -pi.
-        if out <= -PI {
-            out + TAU
-        } else {
-            out
-        }
+    let inside = a.gt(R::splat(-PI)).and(a.le(R::splat(PI)));
+    if inside.all() {
+        return a;
     }
+    // ceil(q) = -floor(-q), exactly.
+    let q = (a - R::splat(PI)) / R::splat(TAU);
+    let out = a - R::splat(TAU) * -(-q).floor();
+    // Guard against round-off landing exactly on -pi.
+    let out = R::select(out.le(R::splat(-PI)), out + R::splat(TAU), out);
+    R::select(inside, a, out)
 }
 
 /// sin and cos of `psi`, given `(s0, c0)` = sin and cos of a nearby `psi0`: for
