@@ -137,11 +137,15 @@ pub struct Vehicle {
 }
 
 /// Scale factors r2, r3, r4, r5 = rho/2 L^n.
-pub fn scale_factors() -> [f64; 4] {
+pub const fn scale_factors() -> [f64; 4] {
     let h = 0.5 * RHO;
     let l2 = LENGTH * LENGTH;
     [h * l2, h * l2 * LENGTH, h * l2 * l2, h * l2 * l2 * LENGTH]
 }
+
+/// The nominal NPS AUV II vehicle that guidance, controller and observer use (SPEC
+/// Section 2: a perturbation is plant-only), shared by every closed loop.
+pub static NOMINAL: Vehicle = Vehicle::new(&Coefficients::nps_auv_ii());
 
 impl Default for Vehicle {
     fn default() -> Self {
@@ -150,8 +154,10 @@ impl Default for Vehicle {
 }
 
 impl Vehicle {
-    /// Builds a vehicle from a coefficient set (nominal or perturbed).
-    pub fn new(c: &Coefficients) -> Self {
+    /// Builds a vehicle from a coefficient set (nominal or perturbed); `const`, so that
+    /// [`NOMINAL`] is computed at compile time (IEEE operations, the same bits as at run
+    /// time).
+    pub const fn new(c: &Coefficients) -> Self {
         let [r2, r3, r4, r5] = scale_factors();
         let m = c.w / GRAVITY;
         let (m11, m22, m33, i11) = (

@@ -21,7 +21,7 @@ use crate::disturbance::{Disturbance, Process};
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
-use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, PSI, U};
+use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, NOMINAL, PSI, U};
 use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
@@ -307,11 +307,28 @@ pub struct Evaluation {
     diff_next: DifferenceState,
 }
 
+/// The shared nominal vehicle [`NOMINAL`] as a zero-sized field of [`ClosedLoop`]: it
+/// dereferences to the static, so that `&self.nominal` is a `&Vehicle` and no loop holds
+/// a copy.
+#[derive(Debug, Clone, Copy, Default)]
+struct Nominal;
+
+impl std::ops::Deref for Nominal {
+    type Target = Vehicle;
+
+    #[inline(always)]
+    fn deref(&self) -> &Vehicle {
+        &NOMINAL
+    }
+}
+
 /// One vehicle's closed loop, stepped one control period at a time.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy)]
 pub struct ClosedLoop {
     plant: Vehicle,
-    nominal: Vehicle,
+    /// Controller and observer model: always [`NOMINAL`] (not stored).
+    #[serde(skip)]
+    nominal: Nominal,
     gains: Gains,
     og: ScaledGains,
     controller: ControllerKind,
@@ -336,7 +353,6 @@ impl ClosedLoop {
     /// A loop at t = 0 in the initial state of `cfg`.
     pub fn new(cfg: &LoopConfig) -> Result<Self> {
         cfg.validate()?;
-        let nominal = Vehicle::new(&Coefficients::nps_auv_ii());
         let plant = Vehicle::new(&Coefficients::nps_auv_ii().perturbed(&cfg.perturbation));
         let h = cfg.dt / cfg.n_sub as f64;
         let mut dist = cfg.disturbance;
@@ -348,9 +364,9 @@ impl ClosedLoop {
             .copy_from_slice(&cfg.initial_state[U..]);
         Ok(ClosedLoop {
             plant,
-            nominal,
+            nominal: Nominal,
             gains: cfg.gains,
-            og: ScaledGains::new(&cfg.gains.observer, &nominal, cfg.observer_gains),
+            og: ScaledGains::new(&cfg.gains.observer, &NOMINAL, cfg.observer_gains),
             controller: cfg.controller,
             guidance: cfg.guidance,
             derivative: cfg.derivative,
@@ -458,8 +474,8 @@ impl ClosedLoop {
     }
 
     /// The nominal vehicle used by controller and observer.
-    pub fn nominal(&self) -> &Vehicle {
-        &self.nominal
+    pub fn nominal(&self) -> &'static Vehicle {
+        &NOMINAL
     }
 
     /// Actuator limits, if any.
