@@ -8,6 +8,11 @@
 //! are needed at the 2 n_sub + 1 distinct RK stage times t_k + m h/2; [`StageCursor`]
 //! evaluates sin/cos once at t_k and rotates by the precomputed half-step angle, so one
 //! period costs one sin/cos pair per frequency instead of one per stage and component.
+//!
+//! [`Disturbance`] is the configuration's fixed-size value (all channels of up to
+//! [`MAX_FREQS`] frequencies); a closed loop holds its compact [`PreparedDisturbance`]
+//! (only the frequencies in use and the nonzero terms, on the heap), which gives the same
+//! values bit for bit.
 
 use crate::error::{CoreError, Result};
 
@@ -23,8 +28,6 @@ pub struct Disturbance {
     a: [[f64; 4]; MAX_FREQS],
     /// cos coefficients per frequency and channel.
     b: [[f64; 4]; MAX_FREQS],
-    /// Rotation (cos, sin) of omega_j h/2, set by [`Disturbance::prepare`].
-    rot: [[f64; 2]; MAX_FREQS],
     /// Piecewise-constant part [N, N, N, N m].
     pub bias: [f64; 4],
 }
@@ -43,7 +46,6 @@ impl Disturbance {
             omega: [0.0; MAX_FREQS],
             a: [[0.0; 4]; MAX_FREQS],
             b: [[0.0; 4]; MAX_FREQS],
-            rot: [[1.0, 0.0]; MAX_FREQS],
             bias: [0.0; 4],
         }
     }
@@ -113,14 +115,6 @@ impl Disturbance {
         self.n
     }
 
-    /// Precomputes the half-step rotations for RK4 steps of size `h`.
-    pub fn prepare(&mut self, h: f64) {
-        for j in 0..self.n {
-            let (s, c) = (0.5 * h * self.omega[j]).sin_cos();
-            self.rot[j] = [c, s];
-        }
-    }
-
     /// f(t), evaluated directly.
     pub fn eval(&self, t: f64) -> [f64; 4] {
         let mut f = self.bias;
@@ -133,20 +127,160 @@ impl Disturbance {
         f
     }
 
-    /// A cursor at t_k that yields f at t_k, t_k + h/2, t_k + h, ... (call
-    /// [`Disturbance::prepare`] with the same h first).
+    /// The compact form a closed loop holds, for RK4 steps of size `h`: the frequencies
+    /// in use with their half-step rotations and every (frequency, channel) entry whose
+    /// coefficients are not both +0.0, grouped by channel in frequency order.
+    pub fn prepared(&self, h: f64) -> PreparedDisturbance {
+        let freqs = self.omega[..self.n]
+            .iter()
+            .map(|&omega| {
+                let (s, c) = (0.5 * h * omega).sin_cos();
+                Freq { omega, rot: [c, s] }
+            })
+            .collect();
+        let mut terms = Vec::new();
+        for ch in 0..4 {
+            for j in 0..self.n {
+                let (a, b) = (self.a[j][ch], self.b[j][ch]);
+                if a.to_bits() != 0 || b.to_bits() != 0 {
+                    terms.push(Term {
+                        a,
+                        b,
+                        j: j as u8,
+                        ch: ch as u8,
+                    });
+                }
+            }
+        }
+        PreparedDisturbance {
+            freqs,
+            terms: terms.into_boxed_slice(),
+            bias: self.bias,
+        }
+    }
+}
+
+/// One frequency of a [`PreparedDisturbance`].
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+pub struct Freq {
+    /// omega_j [rad/s].
+    omega: f64,
+    /// Rotation (cos, sin) of omega_j h/2.
+    rot: [f64; 2],
+}
+
+/// One term a sin(omega_j t) + b cos(omega_j t) of channel `ch`.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+pub struct Term {
+    a: f64,
+    b: f64,
+    /// Index of omega_j in the frequencies.
+    j: u8,
+    /// Channel 0..4 (u, v, w, r).
+    ch: u8,
+}
+
+/// A [`Disturbance`] as a closed loop holds it ([`Disturbance::prepared`]): the
+/// frequencies in use and the terms whose coefficients are not both +0.0, so that its
+/// size follows what is in use (no heap at all for "none").
+///
+/// Its values are those of the [`Disturbance`] bit for bit: per channel the terms are
+/// summed onto the bias in frequency order as there, and a dropped (+0, +0) entry adds
+/// +0 * s + +0 * c = +-0, which leaves every sum unchanged but a -0.0 one; so a channel
+/// whose bias is -0.0 (rare: a zero-amplitude process) is summed with the dropped entries
+/// put back ([`StageCursor::value`]).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq, Default)]
+pub struct PreparedDisturbance {
+    #[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX_FREQS>")]
+    freqs: Box<[Freq]>,
+    /// Sorted by (channel, frequency index), at most one per pair.
+    #[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX_TERMS>")]
+    terms: Box<[Term]>,
+    /// Piecewise-constant part [N, N, N, N m].
+    pub bias: [f64; 4],
+}
+
+/// Most terms of a [`PreparedDisturbance`] (every channel of every frequency).
+pub const MAX_TERMS: usize = 4 * MAX_FREQS;
+
+impl PreparedDisturbance {
+    /// Number of distinct frequencies in use.
+    pub fn n_freqs(&self) -> usize {
+        self.freqs.len()
+    }
+
+    /// Number of stored terms.
+    pub fn n_terms(&self) -> usize {
+        self.terms.len()
+    }
+
+    /// Heap bytes this value owns (its allocations, without the allocator's overhead).
+    pub fn heap_bytes(&self) -> usize {
+        std::mem::size_of_val(&*self.freqs) + std::mem::size_of_val(&*self.terms)
+    }
+
+    /// f(t), evaluated directly (the same bits as [`Disturbance::eval`]).
+    pub fn eval(&self, t: f64) -> [f64; 4] {
+        self.cursor(t).value(self)
+    }
+
+    /// A cursor at t_k that yields f at t_k, t_k + h/2, t_k + h, ... (h as given to
+    /// [`Disturbance::prepared`]).
     #[inline]
     pub fn cursor(&self, t_k: f64) -> StageCursor {
         let mut sc = [[0.0; 2]; MAX_FREQS];
-        for (j, v) in sc.iter_mut().enumerate().take(self.n) {
-            let (s, c) = (self.omega[j] * t_k).sin_cos();
+        for (v, fr) in sc.iter_mut().zip(self.freqs.iter()) {
+            let (s, c) = (fr.omega * t_k).sin_cos();
             *v = [s, c];
         }
         StageCursor { sc }
     }
+
+    /// The invariants of a loaded value: at most [`MAX_FREQS`] frequencies, terms of
+    /// existing frequencies and channels, strictly sorted by (channel, frequency), no
+    /// (+0, +0) term, everything finite.
+    pub fn is_valid(&self) -> bool {
+        let n = self.freqs.len();
+        let finite = |x: f64| x.is_finite();
+        n <= MAX_FREQS
+            && self
+                .freqs
+                .iter()
+                .all(|f| finite(f.omega) && f.rot.iter().all(|x| finite(*x)))
+            && self.terms.iter().all(|t| {
+                (t.j as usize) < n
+                    && t.ch < 4
+                    && finite(t.a)
+                    && finite(t.b)
+                    && (t.a.to_bits() != 0 || t.b.to_bits() != 0)
+            })
+            && self
+                .terms
+                .windows(2)
+                .all(|w| (w[0].ch, w[0].j) < (w[1].ch, w[1].j))
+            && self.bias.iter().all(|x| finite(*x))
+    }
+
+    /// Channel `ch` summed over every frequency with the dropped (+0, +0) entries put
+    /// back, exactly as [`Disturbance`] sums it (needed only from a -0.0 bias).
+    #[cold]
+    #[inline(never)]
+    fn value_dense(&self, sc: &[[f64; 2]; MAX_FREQS], ch: usize) -> f64 {
+        let mut f = self.bias[ch];
+        let mut terms = self.terms.iter().filter(|t| t.ch as usize == ch).peekable();
+        for (j, &[s, c]) in sc.iter().enumerate().take(self.freqs.len()) {
+            let (a, b) = match terms.next_if(|t| t.j as usize == j) {
+                Some(t) => (t.a, t.b),
+                None => (0.0, 0.0),
+            };
+            f += a * s + b * c;
+        }
+        f
+    }
 }
 
-/// Sin/cos of every frequency at the current stage time (see [`Disturbance::cursor`]).
+/// Sin/cos of every frequency at the current stage time (see
+/// [`PreparedDisturbance::cursor`]).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy)]
 pub struct StageCursor {
     sc: [[f64; 2]; MAX_FREQS],
@@ -155,29 +289,35 @@ pub struct StageCursor {
 impl StageCursor {
     /// f at the current stage time.
     #[inline(always)]
-    pub fn value(&self, d: &Disturbance) -> [f64; 4] {
+    pub fn value(&self, d: &PreparedDisturbance) -> [f64; 4] {
         let mut f = d.bias;
-        for j in 0..d.n {
-            let [s, c] = self.sc[j];
-            let (a, b) = (&d.a[j], &d.b[j]);
-            f[0] += a[0] * s + b[0] * c;
-            f[1] += a[1] * s + b[1] * c;
-            f[2] += a[2] * s + b[2] * c;
-            f[3] += a[3] * s + b[3] * c;
+        for t in d.terms.iter() {
+            let [s, c] = self.sc[t.j as usize];
+            f[t.ch as usize & 3] += t.a * s + t.b * c;
+        }
+        if d.bias.iter().any(|b| b.to_bits() == NEG_ZERO) {
+            for (ch, fc) in f.iter_mut().enumerate() {
+                if d.bias[ch].to_bits() == NEG_ZERO {
+                    *fc = d.value_dense(&self.sc, ch);
+                }
+            }
         }
         f
     }
 
     /// Moves the cursor on by h/2.
     #[inline(always)]
-    pub fn advance(&mut self, d: &Disturbance) {
-        for j in 0..d.n {
-            let [s, c] = self.sc[j];
-            let [cr, sr] = d.rot[j];
-            self.sc[j] = [s * cr + c * sr, c * cr - s * sr];
+    pub fn advance(&mut self, d: &PreparedDisturbance) {
+        for (v, fr) in self.sc.iter_mut().zip(d.freqs.iter()) {
+            let [s, c] = *v;
+            let [cr, sr] = fr.rot;
+            *v = [s * cr + c * sr, c * cr - s * sr];
         }
     }
 }
+
+/// Bits of -0.0.
+const NEG_ZERO: u64 = 1 << 63;
 
 /// Piecewise-constant disturbance processes of the randomised episodes (a first-order
 /// Gauss-Markov process and random steps per channel), updated once per control period;
@@ -270,5 +410,61 @@ impl Process {
         .flatten()
         .all(|x| x.is_finite())
             && self.step_interval.is_finite()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The compact form gives the dense sums bit for bit, also from a -0.0 bias (where a
+    /// dropped (+0, +0) entry turns -0.0 into +0.0) and for stage values.
+    #[test]
+    fn prepared_values_are_the_dense_ones_bitwise() {
+        let mut d =
+            Disturbance::paper_with_phases(0.7, [[0.3, 1.1], [2.0, 0.0], [4.0, 5.0], [6.0, 0.1]]);
+        assert!(d.add_term(1, 0.1, -3.0, 0.0) && d.add_term(0, 0.1, 0.0, 0.0));
+        let mut sparse = Disturbance::none();
+        assert!(sparse.add_term(0, 0.1, 2.0, 1.0) && sparse.add_term(2, 0.4, 0.0, -1.0));
+        let h = 0.05;
+        for mut d in [d, sparse, Disturbance::none()] {
+            for bias in [[0.0; 4], [-0.0; 4], [1.5, -0.0, 0.0, -2.0]] {
+                d.bias = bias;
+                let p = d.prepared(h);
+                assert!(p.is_valid() && p.n_freqs() == d.n_freqs());
+                // omega t in every quadrant, t = 0 included.
+                for t in [0.0, 1.0, 20.0, 40.0, 50.0, 1234.5] {
+                    let (want, got) = (d.eval(t), p.eval(t));
+                    assert_eq!(want.map(f64::to_bits), got.map(f64::to_bits), "t = {t}");
+                    let mut cur = p.cursor(t);
+                    for m in 1..=4 {
+                        cur.advance(&p);
+                        let dense = d.eval(t + m as f64 * 0.5 * h);
+                        let stage = cur.value(&p);
+                        for (a, b) in dense.iter().zip(stage) {
+                            assert!((a - b).abs() <= 1e-9 * (1.0 + a.abs()));
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn prepared_invariants_reject_corruption() {
+        let p = Disturbance::paper(1.0).prepared(0.05);
+        assert!(p.is_valid() && p.n_freqs() == 5 && p.n_terms() == 8);
+        let mut q = p.clone();
+        q.terms[0].j = 5;
+        assert!(!q.is_valid());
+        let mut q = p.clone();
+        q.terms.swap(0, 1);
+        assert!(!q.is_valid());
+        let mut q = p.clone();
+        q.terms[3].ch = 4;
+        assert!(!q.is_valid());
+        let mut q = p;
+        q.bias[2] = f64::NAN;
+        assert!(!q.is_valid());
     }
 }

@@ -17,7 +17,7 @@
 //! [`simulate`].
 
 use crate::control::{saturate, smc, ControllerKind, Opsmc, SmcOutput};
-use crate::disturbance::{Disturbance, Process};
+use crate::disturbance::{Disturbance, PreparedDisturbance, Process};
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
@@ -323,7 +323,7 @@ impl std::ops::Deref for Nominal {
 }
 
 /// One vehicle's closed loop, stepped one control period at a time.
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 pub struct ClosedLoop {
     plant: Vehicle,
     /// Controller and observer model: always [`NOMINAL`] (not stored).
@@ -337,7 +337,7 @@ pub struct ClosedLoop {
     opsmc: Opsmc,
     limits: Option<Tau>,
     path: Path,
-    dist: Disturbance,
+    dist: PreparedDisturbance,
     process: Process,
     dt: f64,
     h: f64,
@@ -355,8 +355,7 @@ impl ClosedLoop {
         cfg.validate()?;
         let plant = Vehicle::new(&Coefficients::nps_auv_ii().perturbed(&cfg.perturbation));
         let h = cfg.dt / cfg.n_sub as f64;
-        let mut dist = cfg.disturbance;
-        dist.prepare(h);
+        let dist = cfg.disturbance.prepared(h);
         let mut x = AugmentedState::zeros();
         x.fixed_rows_mut::<8>(0).copy_from_slice(&cfg.initial_state);
         // Observer starts at the measured velocities with fhat = 0 (SPEC Section 7).
@@ -441,7 +440,7 @@ impl ClosedLoop {
     }
 
     /// The true disturbance (mutable: its `bias` may be changed between samples).
-    pub fn disturbance_mut(&mut self) -> &mut Disturbance {
+    pub fn disturbance_mut(&mut self) -> &mut PreparedDisturbance {
         &mut self.dist
     }
 
@@ -469,7 +468,7 @@ impl ClosedLoop {
     }
 
     /// The true disturbance.
-    pub fn disturbance(&self) -> &Disturbance {
+    pub fn disturbance(&self) -> &PreparedDisturbance {
         &self.dist
     }
 

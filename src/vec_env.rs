@@ -467,7 +467,7 @@ impl Batch {
 /// First bytes of a saved batch.
 pub const STATE_MAGIC: [u8; 4] = *b"UUVG";
 /// Format version of a saved batch (bumped whenever the layout changes).
-pub const STATE_VERSION: u32 = 3;
+pub const STATE_VERSION: u32 = 4;
 
 /// FNV-1a, 64 bits.
 /// Envs (and checksum bytes, times 4096) between two interrupt checks of the saved-state

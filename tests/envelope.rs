@@ -348,7 +348,7 @@ fn a_non_finite_input_mid_run_reports_the_samples_before_it() {
             Input::Direct(Tau::new(0.0, bad, 0.0)),
             Input::Residual(Tau::new(0.0, 0.0, bad)),
         ] {
-            let mut c = cl;
+            let mut c = cl.clone();
             let ev = c.evaluate();
             assert!(c.advance(&ev, input).is_none());
             assert!(c.diverged());
