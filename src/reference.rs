@@ -2,8 +2,9 @@
 //! derivatives (SPEC Section 3; the paper's Section 5, Cases 1 and 2), plus the project's
 //! own families for randomised scenarios (polylines, sinusoids, helices).
 //!
-//! All paths are `Copy` values with fixed-size storage so that a closed loop holding one
-//! never allocates.
+//! [`Path`] is the configuration's `Copy` value with fixed-size storage; a closed loop
+//! holds its compact [`Track`] (a polyline's segments on the heap, only as many as used),
+//! which evaluates with the same operations, so to the same bits.
 
 /// Maximum number of segments of a [`Path::Polyline`].
 pub const MAX_SEGMENTS: usize = 8;
@@ -87,51 +88,9 @@ impl Path {
     #[inline]
     pub fn eval(&self, t: f64) -> RefPoint {
         match *self {
-            Path::PaperLine => {
-                if t < 1000.0 {
-                    RefPoint {
-                        p: [5.0 * t, 0.0, 20.0],
-                        dp: [5.0, 0.0, 0.0],
-                        ddp: [0.0; 3],
-                    }
-                } else if t < 2000.0 {
-                    RefPoint {
-                        p: [4.0 * t + 1000.0, t - 1000.0, 30.0],
-                        dp: [4.0, 1.0, 0.0],
-                        ddp: [0.0; 3],
-                    }
-                } else {
-                    RefPoint {
-                        p: [3.0 * t + 3000.0, 2.0 * t - 3000.0, 30.0],
-                        dp: [3.0, 2.0, 0.0],
-                        ddp: [0.0; 3],
-                    }
-                }
-            }
-            Path::PaperCurve => {
-                let (s, c) = (0.0025 * t).sin_cos();
-                RefPoint {
-                    p: [4.5 * t, 250.0 * s, 0.1 * t],
-                    dp: [4.5, 250.0 * 0.0025 * c, 0.1],
-                    ddp: [0.0, -250.0 * 0.0025 * 0.0025 * s, 0.0],
-                }
-            }
-            Path::Polyline { n, t0, p0, vel } => {
-                let mut i = 0;
-                while i + 1 < n && t >= t0[i + 1] {
-                    i += 1;
-                }
-                let dt = t - t0[i];
-                RefPoint {
-                    p: [
-                        p0[i][0] + vel[i][0] * dt,
-                        p0[i][1] + vel[i][1] * dt,
-                        p0[i][2] + vel[i][2] * dt,
-                    ],
-                    dp: vel[i],
-                    ddp: [0.0; 3],
-                }
-            }
+            Path::PaperLine => paper_line(t),
+            Path::PaperCurve => paper_curve(t),
+            Path::Polyline { n, t0, p0, vel } => polyline(t, n, |i| (t0[i], p0[i], vel[i])),
             Path::Sinusoid {
                 p0,
                 chi,
@@ -141,27 +100,7 @@ impl Path {
                 phase,
                 amp_z,
                 omega_z,
-            } => {
-                let (sc, cc) = chi.sin_cos();
-                let (s, c) = (omega * t + phase).sin_cos();
-                let (sz, cz) = (omega_z * t).sin_cos();
-                let lat = amp * s;
-                let dlat = amp * omega * c;
-                let ddlat = -amp * omega * omega * s;
-                RefPoint {
-                    p: [
-                        p0[0] + speed * t * cc - lat * sc,
-                        p0[1] + speed * t * sc + lat * cc,
-                        p0[2] + amp_z * sz,
-                    ],
-                    dp: [
-                        speed * cc - dlat * sc,
-                        speed * sc + dlat * cc,
-                        amp_z * omega_z * cz,
-                    ],
-                    ddp: [-ddlat * sc, ddlat * cc, -amp_z * omega_z * omega_z * sz],
-                }
-            }
+            } => sinusoid(t, p0, chi, speed, amp, omega, phase, amp_z, omega_z),
             Path::Helix {
                 cx,
                 cy,
@@ -170,18 +109,60 @@ impl Path {
                 phase,
                 z0,
                 climb,
-            } => {
-                let (s, c) = (phase + omega * t).sin_cos();
-                RefPoint {
-                    p: [cx + radius * c, cy + radius * s, z0 + climb * t],
-                    dp: [-radius * omega * s, radius * omega * c, climb],
-                    ddp: [
-                        -radius * omega * omega * c,
-                        -radius * omega * omega * s,
-                        0.0,
-                    ],
-                }
-            }
+            } => helix(t, cx, cy, radius, omega, phase, z0, climb),
+        }
+    }
+
+    /// The compact form a closed loop holds.
+    pub fn track(&self) -> Track {
+        match *self {
+            Path::PaperLine => Track::PaperLine,
+            Path::PaperCurve => Track::PaperCurve,
+            Path::Polyline { n, t0, p0, vel } => Track::Polyline(
+                (0..n.min(MAX_SEGMENTS))
+                    .map(|i| Segment {
+                        t0: t0[i],
+                        p0: p0[i],
+                        vel: vel[i],
+                    })
+                    .collect(),
+            ),
+            Path::Sinusoid {
+                p0,
+                chi,
+                speed,
+                amp,
+                omega,
+                phase,
+                amp_z,
+                omega_z,
+            } => Track::Sinusoid {
+                p0,
+                chi,
+                speed,
+                amp,
+                omega,
+                phase,
+                amp_z,
+                omega_z,
+            },
+            Path::Helix {
+                cx,
+                cy,
+                radius,
+                omega,
+                phase,
+                z0,
+                climb,
+            } => Track::Helix {
+                cx,
+                cy,
+                radius,
+                omega,
+                phase,
+                z0,
+                climb,
+            },
         }
     }
 
@@ -215,6 +196,350 @@ impl Path {
     }
 }
 
+/// Case 1 of the paper at `t`.
+#[inline(always)]
+fn paper_line(t: f64) -> RefPoint {
+    if t < 1000.0 {
+        RefPoint {
+            p: [5.0 * t, 0.0, 20.0],
+            dp: [5.0, 0.0, 0.0],
+            ddp: [0.0; 3],
+        }
+    } else if t < 2000.0 {
+        RefPoint {
+            p: [4.0 * t + 1000.0, t - 1000.0, 30.0],
+            dp: [4.0, 1.0, 0.0],
+            ddp: [0.0; 3],
+        }
+    } else {
+        RefPoint {
+            p: [3.0 * t + 3000.0, 2.0 * t - 3000.0, 30.0],
+            dp: [3.0, 2.0, 0.0],
+            ddp: [0.0; 3],
+        }
+    }
+}
+
+/// Case 2 of the paper at `t`.
+#[inline(always)]
+fn paper_curve(t: f64) -> RefPoint {
+    let (s, c) = (0.0025 * t).sin_cos();
+    RefPoint {
+        p: [4.5 * t, 250.0 * s, 0.1 * t],
+        dp: [4.5, 250.0 * 0.0025 * c, 0.1],
+        ddp: [0.0, -250.0 * 0.0025 * 0.0025 * s, 0.0],
+    }
+}
+
+/// A polyline of `n` segments at `t`; `seg(i)` is segment i's (t0, p0, vel).
+#[inline(always)]
+fn polyline(t: f64, n: usize, seg: impl Fn(usize) -> (f64, [f64; 3], [f64; 3])) -> RefPoint {
+    let mut i = 0;
+    while i + 1 < n && t >= seg(i + 1).0 {
+        i += 1;
+    }
+    let (t0, p0, vel) = seg(i);
+    let dt = t - t0;
+    RefPoint {
+        p: [
+            p0[0] + vel[0] * dt,
+            p0[1] + vel[1] * dt,
+            p0[2] + vel[2] * dt,
+        ],
+        dp: vel,
+        ddp: [0.0; 3],
+    }
+}
+
+/// A sinusoid path ([`Path::Sinusoid`]) at `t`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn sinusoid(
+    t: f64,
+    p0: [f64; 3],
+    chi: f64,
+    speed: f64,
+    amp: f64,
+    omega: f64,
+    phase: f64,
+    amp_z: f64,
+    omega_z: f64,
+) -> RefPoint {
+    let (sc, cc) = chi.sin_cos();
+    let (s, c) = (omega * t + phase).sin_cos();
+    let (sz, cz) = (omega_z * t).sin_cos();
+    let lat = amp * s;
+    let dlat = amp * omega * c;
+    let ddlat = -amp * omega * omega * s;
+    RefPoint {
+        p: [
+            p0[0] + speed * t * cc - lat * sc,
+            p0[1] + speed * t * sc + lat * cc,
+            p0[2] + amp_z * sz,
+        ],
+        dp: [
+            speed * cc - dlat * sc,
+            speed * sc + dlat * cc,
+            amp_z * omega_z * cz,
+        ],
+        ddp: [-ddlat * sc, ddlat * cc, -amp_z * omega_z * omega_z * sz],
+    }
+}
+
+/// A helix ([`Path::Helix`]) at `t`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn helix(
+    t: f64,
+    cx: f64,
+    cy: f64,
+    radius: f64,
+    omega: f64,
+    phase: f64,
+    z0: f64,
+    climb: f64,
+) -> RefPoint {
+    let (s, c) = (phase + omega * t).sin_cos();
+    RefPoint {
+        p: [cx + radius * c, cy + radius * s, z0 + climb * t],
+        dp: [-radius * omega * s, radius * omega * c, climb],
+        ddp: [
+            -radius * omega * omega * c,
+            -radius * omega * omega * s,
+            0.0,
+        ],
+    }
+}
+
+/// One constant-velocity segment of a [`Track::Polyline`].
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    /// Start time [s].
+    pub t0: f64,
+    /// Start point [m].
+    pub p0: [f64; 3],
+    /// Velocity [m/s].
+    pub vel: [f64; 3],
+}
+
+/// A [`Path`] as a closed loop holds it ([`Path::track`]): the same variants and
+/// evaluation, with a polyline's segments on the heap, only as many as used (at least
+/// one, at most [`MAX_SEGMENTS`]).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
+pub enum Track {
+    /// [`Path::PaperLine`].
+    PaperLine,
+    /// [`Path::PaperCurve`].
+    PaperCurve,
+    /// [`Path::Polyline`]'s segments in use.
+    Polyline(
+        #[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX_SEGMENTS>")]
+        Box<[Segment]>,
+    ),
+    /// [`Path::Sinusoid`] (the same fields).
+    Sinusoid {
+        p0: [f64; 3],
+        chi: f64,
+        speed: f64,
+        amp: f64,
+        omega: f64,
+        phase: f64,
+        amp_z: f64,
+        omega_z: f64,
+    },
+    /// [`Path::Helix`] (the same fields).
+    Helix {
+        cx: f64,
+        cy: f64,
+        radius: f64,
+        omega: f64,
+        phase: f64,
+        z0: f64,
+        climb: f64,
+    },
+}
+
+impl Track {
+    /// Evaluates the path and its derivatives at time `t` [s] (the bits of
+    /// [`Path::eval`]).
+    #[inline]
+    pub fn eval(&self, t: f64) -> RefPoint {
+        match *self {
+            Track::PaperLine => paper_line(t),
+            Track::PaperCurve => paper_curve(t),
+            Track::Polyline(ref segs) => polyline(t, segs.len(), |i| {
+                let s = &segs[i];
+                (s.t0, s.p0, s.vel)
+            }),
+            Track::Sinusoid {
+                p0,
+                chi,
+                speed,
+                amp,
+                omega,
+                phase,
+                amp_z,
+                omega_z,
+            } => sinusoid(t, p0, chi, speed, amp, omega, phase, amp_z, omega_z),
+            Track::Helix {
+                cx,
+                cy,
+                radius,
+                omega,
+                phase,
+                z0,
+                climb,
+            } => helix(t, cx, cy, radius, omega, phase, z0, climb),
+        }
+    }
+
+    /// The [`Path`] this was built from (a polyline's unused segments zero).
+    pub fn to_path(&self) -> Path {
+        match *self {
+            Track::PaperLine => Path::PaperLine,
+            Track::PaperCurve => Path::PaperCurve,
+            Track::Polyline(ref segs) => {
+                let mut t0 = [0.0; MAX_SEGMENTS];
+                let mut p0 = [[0.0; 3]; MAX_SEGMENTS];
+                let mut vel = [[0.0; 3]; MAX_SEGMENTS];
+                for (i, s) in segs.iter().take(MAX_SEGMENTS).enumerate() {
+                    (t0[i], p0[i], vel[i]) = (s.t0, s.p0, s.vel);
+                }
+                Path::Polyline {
+                    n: segs.len().min(MAX_SEGMENTS),
+                    t0,
+                    p0,
+                    vel,
+                }
+            }
+            Track::Sinusoid {
+                p0,
+                chi,
+                speed,
+                amp,
+                omega,
+                phase,
+                amp_z,
+                omega_z,
+            } => Path::Sinusoid {
+                p0,
+                chi,
+                speed,
+                amp,
+                omega,
+                phase,
+                amp_z,
+                omega_z,
+            },
+            Track::Helix {
+                cx,
+                cy,
+                radius,
+                omega,
+                phase,
+                z0,
+                climb,
+            } => Path::Helix {
+                cx,
+                cy,
+                radius,
+                omega,
+                phase,
+                z0,
+                climb,
+            },
+        }
+    }
+
+    /// Heap bytes this value owns (a polyline's segments).
+    pub fn heap_bytes(&self) -> usize {
+        match self {
+            Track::Polyline(segs) => std::mem::size_of_val(&**segs),
+            _ => 0,
+        }
+    }
+
+    /// The invariants of a loaded value: 1 to [`MAX_SEGMENTS`] polyline segments and
+    /// every number finite.
+    pub fn is_valid(&self) -> bool {
+        let fin = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        match self {
+            Track::PaperLine | Track::PaperCurve => true,
+            Track::Polyline(segs) => {
+                (1..=MAX_SEGMENTS).contains(&segs.len())
+                    && segs
+                        .iter()
+                        .all(|s| s.t0.is_finite() && fin(&s.p0) && fin(&s.vel))
+            }
+            Track::Sinusoid {
+                p0,
+                chi,
+                speed,
+                amp,
+                omega,
+                phase,
+                amp_z,
+                omega_z,
+            } => fin(p0) && fin(&[*chi, *speed, *amp, *omega, *phase, *amp_z, *omega_z]),
+            Track::Helix {
+                cx,
+                cy,
+                radius,
+                omega,
+                phase,
+                z0,
+                climb,
+            } => fin(&[*cx, *cy, *radius, *omega, *phase, *z0, *climb]),
+        }
+    }
+}
+
 /// The paper's initial plant state for both cases (SPEC Section 3), in the order
 /// x, y, z, psi, u, v, w, r.
 pub const PAPER_INITIAL_STATE: [f64; 8] = [50.0, 200.0, 0.0, 0.0, 7.0, 0.0, 0.0, 0.0];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn track_evaluates_as_its_path_and_rebuilds_it() {
+        let poly = Path::polyline_through(
+            &[[0.0, 0.0, 20.0], [900.0, 100.0, 25.0], [900.0, 800.0, 10.0]],
+            &[4.0, 5.0],
+        )
+        .unwrap();
+        let sin = Path::Sinusoid {
+            p0: [1.0, 2.0, 3.0],
+            chi: 0.5,
+            speed: 4.0,
+            amp: 100.0,
+            omega: 0.01,
+            phase: 0.2,
+            amp_z: 5.0,
+            omega_z: 0.005,
+        };
+        let helix = Path::Helix {
+            cx: 1.0,
+            cy: -2.0,
+            radius: 500.0,
+            omega: -0.01,
+            phase: 0.3,
+            z0: 25.0,
+            climb: 0.02,
+        };
+        for p in [Path::PaperLine, Path::PaperCurve, poly, sin, helix] {
+            let tr = p.track();
+            assert!(tr.is_valid());
+            assert_eq!(tr.to_path(), p);
+            for t in [-5.0, 0.0, 0.1, 226.0, 999.9, 1000.0, 2500.0, 1e4] {
+                assert_eq!(tr.eval(t), p.eval(t), "{p:?} at {t}");
+            }
+        }
+        assert_eq!(
+            poly.track().heap_bytes(),
+            2 * std::mem::size_of::<Segment>()
+        );
+        assert!(!Track::Polyline(Box::new([])).is_valid());
+    }
+}

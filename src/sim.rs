@@ -12,9 +12,11 @@
 //! The augmented state is a fixed-size nalgebra vector ([`AugmentedState`]), so the RK4
 //! stages read as the method's vector formulas.
 //!
-//! [`ClosedLoop`] is a `Copy` value that steps one control period without allocating, so
-//! the RL environments and the batch step many of them with the same code as
-//! [`simulate`].
+//! [`ClosedLoop`] steps one control period without allocating, so the RL environments
+//! and the batch step many of them with the same code as [`simulate`]. It is compact: the
+//! nominal vehicle is one shared static ([`crate::model::NOMINAL`]), and the path and the
+//! disturbance are held in compact forms ([`Track`], [`PreparedDisturbance`]) whose heap
+//! parts, allocated once when the loop is built, hold only what is in use.
 
 use crate::control::{saturate, smc, ControllerKind, Opsmc, SmcOutput};
 use crate::disturbance::{Disturbance, PreparedDisturbance, Process};
@@ -26,7 +28,7 @@ use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
 };
-use crate::reference::{Path, RefPoint, PAPER_INITIAL_STATE};
+use crate::reference::{Path, RefPoint, Track, PAPER_INITIAL_STATE};
 use nalgebra::SVector;
 
 /// Cooperative interruption of long calls (Ctrl-C in Python): the binding raises this
@@ -336,7 +338,7 @@ pub struct ClosedLoop {
     derivative: DerivativeMode,
     opsmc: Opsmc,
     limits: Option<Tau>,
-    path: Path,
+    path: Track,
     dist: PreparedDisturbance,
     process: Process,
     dt: f64,
@@ -371,7 +373,7 @@ impl ClosedLoop {
             derivative: cfg.derivative,
             opsmc: Opsmc::new(cfg.opsmc_weights),
             limits: cfg.tau_limits.map(Tau::from_array),
-            path: cfg.path,
+            path: cfg.path.track(),
             dist,
             process: Process::default(),
             dt: cfg.dt,
@@ -434,8 +436,13 @@ impl ClosedLoop {
         self.gains.controller = g.controller;
     }
 
-    /// The reference path.
-    pub fn path(&self) -> &Path {
+    /// The reference path (rebuilt from the compact [`ClosedLoop::track`]).
+    pub fn path(&self) -> Path {
+        self.path.to_path()
+    }
+
+    /// The reference path as the loop holds it.
+    pub fn track(&self) -> &Track {
         &self.path
     }
 

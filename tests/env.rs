@@ -591,7 +591,7 @@ fn random_scenarios_stay_within_obs_bounds() {
                 let what = format!("{mode:?} {path} {dist}");
                 assert_obs_ok(&p, &obs, &what);
                 let cl = env.closed_loop();
-                assert_eq!(path_family(cl.path()), path, "{what}");
+                assert_eq!(path_family(&cl.path()), path, "{what}");
                 let (st, p0) = (cl.state(), cl.path().eval(0.0).p);
                 let off = (st[0] - p0[0]).hypot(st[1] - p0[1]);
                 assert!(off <= 20f64.hypot(50.0) + 1e-9, "{what}");
@@ -639,7 +639,7 @@ fn family_sets_are_respected_and_mix_covers_all() {
         let mut seen = std::collections::BTreeSet::new();
         for _ in 0..n {
             env.reset(p, None, o, None).unwrap();
-            seen.insert(path_family(env.closed_loop().path()));
+            seen.insert(path_family(&env.closed_loop().path()));
         }
         seen.into_iter().collect::<Vec<_>>()
     };
@@ -707,7 +707,7 @@ fn reset_options_fix_paths() {
         let o = plan(json!({"path": {"type": "polyline", "waypoints": wp, "speeds": speeds}}));
         env.reset(&p, None, &o, Some(&mut obs)).unwrap();
         assert_obs_ok(&p, &obs, "polyline");
-        let path = *env.closed_loop().path();
+        let path = env.closed_loop().path();
         assert!(matches!(path, Path::Polyline { n: 2, .. }), "{path:?}");
         assert_eq!(
             (path.eval(0.0).p, path.eval(0.0).dp[0]),
@@ -721,7 +721,7 @@ fn reset_options_fix_paths() {
     ] {
         env.reset(&p, None, &plan(json!({"path": {"type": name}})), None)
             .unwrap();
-        assert_eq!(env.closed_loop().path(), &want);
+        assert_eq!(env.closed_loop().path(), want);
     }
     // A fixed path with zero offsets starts on the path, heading along it.
     let p0 = params(

@@ -249,9 +249,9 @@ impl Env {
     }
 
     /// The invariants of a loaded state: finite generator-independent values, the
-    /// control period of `p`, a well-formed compact disturbance
-    /// ([`PreparedDisturbance::is_valid`](crate::disturbance::PreparedDisturbance::is_valid)),
-    /// counters in range. A diverged episode may hold a
+    /// control period of `p`, a well-formed compact disturbance and path
+    /// ([`PreparedDisturbance::is_valid`](crate::disturbance::PreparedDisturbance::is_valid),
+    /// [`Track::is_valid`](crate::reference::Track::is_valid)), counters in range. A diverged episode may hold a
     /// non-finite plant state; it is reset before it is stepped again.
     pub fn check(&self, p: &EnvParams) -> bool {
         let finite_state = self.cl.augmented_state().iter().all(|x| x.is_finite());
@@ -259,6 +259,7 @@ impl Env {
             && self.cl.dt() == p.base.dt
             && self.cl.process().is_finite()
             && self.cl.disturbance().is_valid()
+            && self.cl.track().is_valid()
             && self.prev_action.iter().all(|x| (-1.0..=1.0).contains(x))
             && self.limit >= 1
             && self.steps <= self.limit
