@@ -297,12 +297,55 @@ pub struct Sample {
     pub fhat: [f64; 4],
 }
 
+/// What is known of a sample before it is applied ([`Evaluation::sample`]): the
+/// [`Sample`] without the applied input and the true disturbance, which
+/// [`ClosedLoop::apply`] produces (the baseline's `tau_base` is the applied input of a zero
+/// residual).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub struct PendingSample {
+    /// t_k [s].
+    pub t: f64,
+    /// Plant state at t_k.
+    pub state: [f64; 8],
+    /// Guidance outputs (errors, raw psi_d and u_d).
+    pub guidance: GuidanceOutput,
+    /// Reference sample p_d(t_k) and derivatives.
+    pub reference: RefPoint,
+    /// References the controller used.
+    pub refs: References,
+    /// SMC(+DO) evaluation (tau_nom and sliding variables).
+    pub smc: SmcOutput,
+    /// The baseline's output after OPSMC and saturation.
+    pub tau_base: Tau,
+    /// Observer estimate fhat at t_k.
+    pub fhat: [f64; 4],
+}
+
+impl PendingSample {
+    /// The completed sample with the applied input `tau` and the true disturbance `f`.
+    #[inline]
+    pub fn complete(&self, tau: Tau, f: [f64; 4]) -> Sample {
+        Sample {
+            t: self.t,
+            state: self.state,
+            guidance: self.guidance,
+            reference: self.reference,
+            refs: self.refs,
+            smc: self.smc,
+            tau_base: self.tau_base,
+            tau,
+            f,
+            fhat: self.fhat,
+        }
+    }
+}
+
 /// The controller's computation at one sample, before it is applied
 /// ([`ClosedLoop::evaluate`], [`ClosedLoop::advance`]).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Evaluation {
-    /// The sample as far as it is known before integration (`tau` = `tau_base`, `f` = 0).
-    pub sample: Sample,
+    /// The sample as far as it is known before integration.
+    pub sample: PendingSample,
     /// The baseline's output after OPSMC, before saturation.
     pub tau_opt: Tau,
     psi_cmd: f64,
@@ -568,7 +611,7 @@ impl ClosedLoop {
         };
         let tau_base = saturate(tau_opt, self.limits);
         Evaluation {
-            sample: Sample {
+            sample: PendingSample {
                 t,
                 state: s,
                 guidance: g,
@@ -576,8 +619,6 @@ impl ClosedLoop {
                 refs,
                 smc: out,
                 tau_base,
-                tau: tau_base,
-                f: [0.0; 4],
                 fhat,
             },
             tau_opt,
@@ -591,9 +632,8 @@ impl ClosedLoop {
     /// t_{k+1}. Returns the completed sample, or `None` as [`ClosedLoop::apply`] does.
     #[inline]
     pub fn advance(&mut self, ev: &Evaluation, input: Input) -> Option<Sample> {
-        let mut smp = ev.sample;
-        (smp.tau, smp.f) = self.apply(ev, input)?;
-        Some(smp)
+        let (tau, f) = self.apply(ev, input)?;
+        Some(ev.sample.complete(tau, f))
     }
 
     /// [`ClosedLoop::advance`] without building the sample: returns the applied input

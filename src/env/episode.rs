@@ -55,7 +55,9 @@ pub struct Env {
     ev: Evaluation,
     steps: u64,
     limit: u64,
-    prev_action: [f64; 9],
+    /// The last decision's clipped action: f32 values (the clipped f32 inputs), so f32
+    /// storage is exact.
+    prev_action: [f32; 9],
     done: bool,
     diverged: bool,
     saturated: u64,
@@ -353,7 +355,8 @@ impl Env {
         self.diverged |= !finite;
         let terminated = self.diverged || out_of_bounds;
         let truncated = !terminated && self.steps >= self.limit;
-        self.prev_action = a;
+        // Exact: a[i] is an f32 input clipped to [-1, 1].
+        self.prev_action = a.map(|x| x as f32);
         self.done = terminated || truncated;
         self.observe(p, obs);
         let g = &self.ev.sample.guidance;
@@ -391,7 +394,7 @@ impl Env {
         for x in self.prev_action.iter().take(p.mode.act_dim()) {
             if let Some(o) = obs.get_mut(i) {
                 *o = if x.is_finite() {
-                    x.clamp(-1.0, 1.0) as f32
+                    x.clamp(-1.0, 1.0)
                 } else {
                     0.0
                 };

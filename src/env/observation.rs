@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::args::ActionMode;
 use super::reward::TAU_SCALE;
 use super::scenario::PAPER_AMPLITUDE;
-use crate::sim::Sample;
+use crate::sim::PendingSample;
 
 /// Number of observation entries shared by every mode.
 pub const OBS_BASE: usize = 22;
@@ -123,7 +123,7 @@ pub const TAU_BASE: [Row; 3] = [
 
 /// The quantities of [`BASE`] at a sample, at time `t` [s], in their units.
 #[inline]
-pub fn quantities(s: &Sample, t: f64) -> [f64; OBS_BASE] {
+pub fn quantities(s: &PendingSample, t: f64) -> [f64; OBS_BASE] {
     let g = &s.guidance;
     let st = &s.state;
     let beta = st[5].atan2(st[4]);
