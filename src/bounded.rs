@@ -4,6 +4,19 @@
 
 use serde::de::{Deserialize, Deserializer, Error, SeqAccess, Visitor};
 
+/// Bytes the allocator holds beyond a heap block of a multiple of 8 bytes, at most (glibc
+/// malloc: an 8-byte header, chunks rounded up to 16 bytes).
+pub const ALLOC_OVERHEAD: usize = 16;
+
+/// Heap bytes of a boxed slice as the allocator holds them, at most: its elements plus
+/// [`ALLOC_OVERHEAD`] (0 when empty: an empty box does not allocate).
+pub fn heap_bytes<T>(b: &[T]) -> usize {
+    match std::mem::size_of_val(b) {
+        0 => 0,
+        n => n + ALLOC_OVERHEAD,
+    }
+}
+
 /// Deserialises a sequence of at most `MAX` elements into a boxed slice (an error, with
 /// nothing beyond `MAX` elements allocated, when it is longer). For
 /// `#[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX>")]`.

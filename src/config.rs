@@ -191,9 +191,15 @@ pub struct Limits {
     pub bytes_per_sample: u64,
 }
 
-/// Estimated bytes per env of a batch (state, buffers, outcome).
+/// Estimated bytes per env of a batch, an upper bound: the env's inline state, its heap
+/// parts at their largest ([`crate::env::Env::MAX_HEAP_BYTES`]: a polyline of the most
+/// segments, a disturbance of the most frequencies and terms, with the allocator's
+/// overhead), its reset flag, the step buffers (actions, observations, final
+/// observations) and outcome. A default batch holds less (about 1.9 kB per env measured
+/// as resident memory, without the step buffers).
 pub fn bytes_per_env() -> u64 {
     (std::mem::size_of::<crate::env::Env>()
+        + crate::env::Env::MAX_HEAP_BYTES
         + std::mem::size_of::<crate::vec_env::EnvOut>()
         + 3 * 4 * 40
         + 1) as u64

@@ -214,10 +214,17 @@ impl PreparedDisturbance {
         self.terms.len()
     }
 
-    /// Heap bytes this value owns (its allocations, without the allocator's overhead).
+    /// Heap bytes this value holds: its allocations (none for an empty part) with
+    /// [`crate::bounded::ALLOC_OVERHEAD`] each.
     pub fn heap_bytes(&self) -> usize {
-        std::mem::size_of_val(&*self.freqs) + std::mem::size_of_val(&*self.terms)
+        crate::bounded::heap_bytes(&self.freqs) + crate::bounded::heap_bytes(&self.terms)
     }
+
+    /// The most [`PreparedDisturbance::heap_bytes`] can be: [`MAX_FREQS`] frequencies
+    /// and [`MAX_TERMS`] terms.
+    pub const MAX_HEAP_BYTES: usize = MAX_FREQS * std::mem::size_of::<Freq>()
+        + MAX_TERMS * std::mem::size_of::<Term>()
+        + 2 * crate::bounded::ALLOC_OVERHEAD;
 
     /// f(t), evaluated directly (the same bits as [`Disturbance::eval`]).
     pub fn eval(&self, t: f64) -> [f64; 4] {

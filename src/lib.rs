@@ -21,7 +21,7 @@
 //!
 //! Python bindings live in `python` (feature `python`) and nowhere else.
 
-mod bounded;
+pub mod bounded;
 pub mod config;
 pub mod control;
 pub mod disturbance;

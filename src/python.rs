@@ -969,8 +969,8 @@ impl BatchCore {
     /// Restores a batch from `to_bytes`.
     #[staticmethod]
     fn from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<Self> {
-        // About 3.4 kB per env: long loads run where Ctrl-C can stop them.
-        let cost = data.len() as f64 / 3400.0 * STATE_COST_PER_ENV;
+        // About 1.7 kB per env: long loads run where Ctrl-C can stop them.
+        let cost = data.len() as f64 / 1700.0 * STATE_COST_PER_ENV;
         let inner = detached(py, cost, || Batch::from_bytes(data))?;
         Ok(BatchCore {
             inner,

@@ -451,13 +451,18 @@ impl Track {
         }
     }
 
-    /// Heap bytes this value owns (a polyline's segments).
+    /// Heap bytes this value holds: a polyline's segments with
+    /// [`crate::bounded::ALLOC_OVERHEAD`].
     pub fn heap_bytes(&self) -> usize {
         match self {
-            Track::Polyline(segs) => std::mem::size_of_val(&**segs),
+            Track::Polyline(segs) => crate::bounded::heap_bytes(segs),
             _ => 0,
         }
     }
+
+    /// The most [`Track::heap_bytes`] can be: [`MAX_SEGMENTS`] segments.
+    pub const MAX_HEAP_BYTES: usize =
+        MAX_SEGMENTS * std::mem::size_of::<Segment>() + crate::bounded::ALLOC_OVERHEAD;
 
     /// The invariants of a loaded value: 1 to [`MAX_SEGMENTS`] polyline segments and
     /// every number finite.
@@ -538,7 +543,7 @@ mod tests {
         }
         assert_eq!(
             poly.track().heap_bytes(),
-            2 * std::mem::size_of::<Segment>()
+            2 * std::mem::size_of::<Segment>() + crate::bounded::ALLOC_OVERHEAD
         );
         assert!(!Track::Polyline(Box::new([])).is_valid());
     }

@@ -1357,3 +1357,62 @@ fn scheduled_gains_are_the_first_nine_gain_names() {
         uuv_gym::params::GAIN_NAMES[..9]
     );
 }
+
+// -- memory ---------------------------------------------------------------------------------
+
+#[test]
+fn heap_parts_stay_within_the_estimate() {
+    let p = params(ActionMode::Residual, json!({}));
+    let b = Batch::new(p, 600, 3, Autoreset::NextStep, 1).unwrap();
+    let heap: Vec<usize> = (0..b.len()).map(|i| b.env(i).heap_bytes()).collect();
+    assert!(heap.iter().all(|h| *h <= Env::MAX_HEAP_BYTES));
+    // Some envs hold a polyline or sinusoids, some nothing on the heap.
+    assert!(heap.contains(&0) && heap.iter().any(|h| *h > 0));
+    let per = std::mem::size_of::<Env>() + Env::MAX_HEAP_BYTES;
+    assert!(uuv_gym::config::bytes_per_env() as usize > per);
+}
+
+/// A saved state whose checksum is right but whose payload is corrupted loads as an
+/// error, or as a batch that steps without panicking (the invariant checks cover the
+/// compact path and disturbance, whose indices and lengths could otherwise panic).
+#[test]
+fn corrupted_payloads_with_valid_checksums_never_panic() {
+    fn fnv(bytes: &[u8]) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in bytes {
+            h ^= *b as u64;
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        h
+    }
+    for (path, dist) in [
+        ("polyline", "paper"),
+        ("helix", "fourier"),
+        ("sinusoid", "mixture"),
+    ] {
+        let p = params(
+            ActionMode::Residual,
+            json!({"path": path, "disturbance": dist, "max_episode_steps": 3}),
+        );
+        let b = Batch::new(p, 1, 5, Autoreset::SameStep, 1).unwrap();
+        let bytes = b.to_bytes();
+        let body = bytes.len() - 8;
+        let (mut loaded, mut obs) = (0, vec![0.0f32; p.mode.obs_dim()]);
+        for i in 8..body {
+            for bit in [0, 3, 7] {
+                let mut bad = bytes.clone();
+                bad[i] ^= 1 << bit;
+                let sum = fnv(&bad[..body]);
+                bad[body..].copy_from_slice(&sum.to_le_bytes());
+                if let Ok(mut c) = Batch::from_bytes(&bad) {
+                    loaded += 1;
+                    let (mut fo, mut out) = (obs.clone(), [EnvOut::default()]);
+                    for _ in 0..4 {
+                        let _ = c.step(&[0.5; 3], &mut obs, &mut fo, &mut out);
+                    }
+                }
+            }
+        }
+        assert!(loaded > 0, "{path} {dist}");
+    }
+}

@@ -15,7 +15,7 @@ use super::scenario::{
     draw_disturbance, draw_path, draw_perturbation, uniform, Choice, PerturbationChoice, ResetPlan,
 };
 use crate::config::PAPER_DURATION;
-use crate::disturbance::{Disturbance, Process};
+use crate::disturbance::{Disturbance, PreparedDisturbance, Process};
 use crate::error::Result;
 use crate::model::{ssa, Tau};
 use crate::params::{Gains, Perturbation};
@@ -249,6 +249,16 @@ impl Env {
             self.ev.sample.state
         }
     }
+
+    /// Heap bytes of this env as the allocator holds them (the closed loop's compact path
+    /// and disturbance; at most [`Env::MAX_HEAP_BYTES`]).
+    pub fn heap_bytes(&self) -> usize {
+        self.cl.track().heap_bytes() + self.cl.disturbance().heap_bytes()
+    }
+
+    /// The most [`Env::heap_bytes`] can be.
+    pub const MAX_HEAP_BYTES: usize =
+        crate::reference::Track::MAX_HEAP_BYTES + PreparedDisturbance::MAX_HEAP_BYTES;
 
     /// The invariants of a loaded state: finite generator-independent values, the
     /// control period of `p`, a well-formed compact disturbance and path

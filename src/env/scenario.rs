@@ -123,7 +123,12 @@ impl<F: Family> FamilySet<F> {
     /// Draws one member uniformly.
     pub fn pick(&self, rng: &mut Xoshiro256PlusPlus) -> F {
         let j = rng.random_range(0..self.len.max(1));
-        self.members[j.min(self.len.saturating_sub(1))].unwrap_or(F::ALL[0])
+        // `get`: a corrupted loaded state (len > 8) must not panic.
+        self.members
+            .get(j.min(self.len.saturating_sub(1)))
+            .copied()
+            .flatten()
+            .unwrap_or(F::ALL[0])
     }
 }
 
