@@ -82,14 +82,15 @@ impl Batch {
                 format!("an integer from 1 to {}", crate::config::MAX_THREADS),
             ));
         }
-        let envs = (0..n)
-            .map(|i| {
-                if crate::sim::interrupt_requested() {
-                    return Err(CoreError::invalid("num_envs", n, "(interrupted)"));
-                }
-                Env::new(&params, seed.wrapping_add(i as u64))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        // Exactly n slots up front (n is capped above): collecting through `Result` would
+        // grow the vector by doubling, and the copies it leaves behind can stay resident.
+        let mut envs = Vec::with_capacity(n);
+        for i in 0..n {
+            if crate::sim::interrupt_requested() {
+                return Err(CoreError::invalid("num_envs", n, "(interrupted)"));
+            }
+            envs.push(Env::new(&params, seed.wrapping_add(i as u64))?);
+        }
         let mut b = Batch {
             params,
             envs,
