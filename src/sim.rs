@@ -12,23 +12,25 @@
 //! The augmented state is a fixed-size nalgebra vector ([`AugmentedState`]), so the RK4
 //! stages read as the method's vector formulas.
 //!
-//! [`ClosedLoop`] is a `Copy` value that steps one control period without allocating, so
-//! the RL environments and the batch step many of them with the same code as
-//! [`simulate`].
+//! [`ClosedLoop`] steps one control period without allocating, so the RL environments
+//! and the batch step many of them with the same code as [`simulate`]. It is compact: the
+//! nominal vehicle is one shared static ([`crate::model::NOMINAL`]), and the path and the
+//! disturbance are held in compact forms ([`Track`], [`PreparedDisturbance`]) whose heap
+//! parts, allocated once when the loop is built, hold only what is in use.
 
 use crate::control::{saturate, smc, ControllerKind, Opsmc, SmcOutput};
-use crate::disturbance::{Disturbance, Process, StageCursor};
+use crate::disturbance::{Disturbance, PreparedDisturbance, Process, StageCursor};
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
 use crate::kernels;
 use crate::lanes::{Mask, Real};
-use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, PSI, U};
+use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, NOMINAL, PSI, U};
 use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
 };
-use crate::reference::{Path, RefPoint, PAPER_INITIAL_STATE};
+use crate::reference::{Path, RefPoint, Track, PAPER_INITIAL_STATE};
 use nalgebra::SVector;
 
 /// Cooperative interruption of long calls (Ctrl-C in Python): the binding raises this
@@ -297,23 +299,83 @@ pub struct Sample {
     pub fhat: [f64; 4],
 }
 
+/// What is known of a sample before it is applied ([`Evaluation::sample`]): the
+/// [`Sample`] without the applied input and the true disturbance, which
+/// [`ClosedLoop::apply`] produces (the baseline's `tau_base` is the applied input of a zero
+/// residual).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub struct PendingSample {
+    /// t_k [s].
+    pub t: f64,
+    /// Plant state at t_k.
+    pub state: [f64; 8],
+    /// Guidance outputs (errors, raw psi_d and u_d).
+    pub guidance: GuidanceOutput,
+    /// Reference sample p_d(t_k) and derivatives.
+    pub reference: RefPoint,
+    /// References the controller used.
+    pub refs: References,
+    /// SMC(+DO) evaluation (tau_nom and sliding variables).
+    pub smc: SmcOutput,
+    /// The baseline's output after OPSMC and saturation.
+    pub tau_base: Tau,
+    /// Observer estimate fhat at t_k.
+    pub fhat: [f64; 4],
+}
+
+impl PendingSample {
+    /// The completed sample with the applied input `tau` and the true disturbance `f`.
+    #[inline]
+    pub fn complete(&self, tau: Tau, f: [f64; 4]) -> Sample {
+        Sample {
+            t: self.t,
+            state: self.state,
+            guidance: self.guidance,
+            reference: self.reference,
+            refs: self.refs,
+            smc: self.smc,
+            tau_base: self.tau_base,
+            tau,
+            f,
+            fhat: self.fhat,
+        }
+    }
+}
+
 /// The controller's computation at one sample, before it is applied
 /// ([`ClosedLoop::evaluate`], [`ClosedLoop::advance`]).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Evaluation {
-    /// The sample as far as it is known before integration (`tau` = `tau_base`, `f` = 0).
-    pub sample: Sample,
+    /// The sample as far as it is known before integration.
+    pub sample: PendingSample,
     /// The baseline's output after OPSMC, before saturation.
     pub tau_opt: Tau,
     psi_cmd: f64,
     diff_next: DifferenceState,
 }
 
+/// The shared nominal vehicle [`NOMINAL`] as a zero-sized field of [`ClosedLoop`]: it
+/// dereferences to the static, so that `&self.nominal` is a `&Vehicle` and no loop holds
+/// a copy.
+#[derive(Debug, Clone, Copy, Default)]
+struct Nominal;
+
+impl std::ops::Deref for Nominal {
+    type Target = Vehicle;
+
+    #[inline(always)]
+    fn deref(&self) -> &Vehicle {
+        &NOMINAL
+    }
+}
+
 /// One vehicle's closed loop, stepped one control period at a time.
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 pub struct ClosedLoop {
     plant: Vehicle,
-    nominal: Vehicle,
+    /// Controller and observer model: always [`NOMINAL`] (not stored).
+    #[serde(skip)]
+    nominal: Nominal,
     gains: Gains,
     og: ScaledGains,
     controller: ControllerKind,
@@ -321,8 +383,8 @@ pub struct ClosedLoop {
     derivative: DerivativeMode,
     opsmc: Opsmc,
     limits: Option<Tau>,
-    path: Path,
-    dist: Disturbance,
+    path: Track,
+    dist: PreparedDisturbance,
     process: Process,
     dt: f64,
     h: f64,
@@ -338,11 +400,9 @@ impl ClosedLoop {
     /// A loop at t = 0 in the initial state of `cfg`.
     pub fn new(cfg: &LoopConfig) -> Result<Self> {
         cfg.validate()?;
-        let nominal = Vehicle::new(&Coefficients::nps_auv_ii());
         let plant = Vehicle::new(&Coefficients::nps_auv_ii().perturbed(&cfg.perturbation));
         let h = cfg.dt / cfg.n_sub as f64;
-        let mut dist = cfg.disturbance;
-        dist.prepare(h);
+        let dist = cfg.disturbance.prepared(h);
         let mut x = AugmentedState::zeros();
         x.fixed_rows_mut::<8>(0).copy_from_slice(&cfg.initial_state);
         // Observer starts at the measured velocities with fhat = 0 (SPEC Section 7).
@@ -350,15 +410,15 @@ impl ClosedLoop {
             .copy_from_slice(&cfg.initial_state[U..]);
         Ok(ClosedLoop {
             plant,
-            nominal,
+            nominal: Nominal,
             gains: cfg.gains,
-            og: ScaledGains::new(&cfg.gains.observer, &nominal, cfg.observer_gains),
+            og: ScaledGains::new(&cfg.gains.observer, &NOMINAL, cfg.observer_gains),
             controller: cfg.controller,
             guidance: cfg.guidance,
             derivative: cfg.derivative,
             opsmc: Opsmc::new(cfg.opsmc_weights),
             limits: cfg.tau_limits.map(Tau::from_array),
-            path: cfg.path,
+            path: cfg.path.track(),
             dist,
             process: Process::default(),
             dt: cfg.dt,
@@ -421,13 +481,18 @@ impl ClosedLoop {
         self.gains.controller = g.controller;
     }
 
-    /// The reference path.
-    pub fn path(&self) -> &Path {
+    /// The reference path (rebuilt from the compact [`ClosedLoop::track`]).
+    pub fn path(&self) -> Path {
+        self.path.to_path()
+    }
+
+    /// The reference path as the loop holds it.
+    pub fn track(&self) -> &Track {
         &self.path
     }
 
     /// The true disturbance (mutable: its `bias` may be changed between samples).
-    pub fn disturbance_mut(&mut self) -> &mut Disturbance {
+    pub fn disturbance_mut(&mut self) -> &mut PreparedDisturbance {
         &mut self.dist
     }
 
@@ -455,13 +520,13 @@ impl ClosedLoop {
     }
 
     /// The true disturbance.
-    pub fn disturbance(&self) -> &Disturbance {
+    pub fn disturbance(&self) -> &PreparedDisturbance {
         &self.dist
     }
 
     /// The nominal vehicle used by controller and observer.
-    pub fn nominal(&self) -> &Vehicle {
-        &self.nominal
+    pub fn nominal(&self) -> &'static Vehicle {
+        &NOMINAL
     }
 
     /// Actuator limits, if any.
@@ -548,7 +613,7 @@ impl ClosedLoop {
         };
         let tau_base = saturate(tau_opt, self.limits);
         Evaluation {
-            sample: Sample {
+            sample: PendingSample {
                 t,
                 state: s,
                 guidance: g,
@@ -556,8 +621,6 @@ impl ClosedLoop {
                 refs,
                 smc: out,
                 tau_base,
-                tau: tau_base,
-                f: [0.0; 4],
                 fhat,
             },
             tau_opt,
@@ -571,9 +634,8 @@ impl ClosedLoop {
     /// t_{k+1}. Returns the completed sample, or `None` as [`ClosedLoop::apply`] does.
     #[inline]
     pub fn advance(&mut self, ev: &Evaluation, input: Input) -> Option<Sample> {
-        let mut smp = ev.sample;
-        (smp.tau, smp.f) = self.apply(ev, input)?;
-        Some(smp)
+        let (tau, f) = self.apply(ev, input)?;
+        Some(ev.sample.complete(tau, f))
     }
 
     /// [`ClosedLoop::advance`] without building the sample: returns the applied input

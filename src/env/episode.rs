@@ -15,7 +15,7 @@ use super::scenario::{
     draw_disturbance, draw_path, draw_perturbation, uniform, Choice, PerturbationChoice, ResetPlan,
 };
 use crate::config::PAPER_DURATION;
-use crate::disturbance::{Disturbance, Process};
+use crate::disturbance::{Disturbance, PreparedDisturbance, Process};
 use crate::error::Result;
 use crate::lanes::Real;
 use crate::model::{ssa, Tau};
@@ -56,7 +56,9 @@ pub struct Env {
     ev: Evaluation,
     steps: u64,
     limit: u64,
-    prev_action: [f64; 9],
+    /// The last decision's clipped action: f32 values (the clipped f32 inputs), so f32
+    /// storage is exact.
+    prev_action: [f32; 9],
     done: bool,
     diverged: bool,
     saturated: u64,
@@ -255,14 +257,28 @@ impl Env {
         }
     }
 
+    /// Heap bytes of this env as the allocator holds them (the closed loop's compact path
+    /// and disturbance; at most [`Env::MAX_HEAP_BYTES`]).
+    pub fn heap_bytes(&self) -> usize {
+        self.cl.track().heap_bytes() + self.cl.disturbance().heap_bytes()
+    }
+
+    /// The most [`Env::heap_bytes`] can be.
+    pub const MAX_HEAP_BYTES: usize =
+        crate::reference::Track::MAX_HEAP_BYTES + PreparedDisturbance::MAX_HEAP_BYTES;
+
     /// The invariants of a loaded state: finite generator-independent values, the
-    /// control period of `p`, counters in range. A diverged episode may hold a
+    /// control period of `p`, a well-formed compact disturbance and path
+    /// ([`PreparedDisturbance::is_valid`](crate::disturbance::PreparedDisturbance::is_valid),
+    /// [`Track::is_valid`](crate::reference::Track::is_valid)), counters in range. A diverged episode may hold a
     /// non-finite plant state; it is reset before it is stepped again.
     pub fn check(&self, p: &EnvParams) -> bool {
         let finite_state = self.cl.augmented_state().iter().all(|x| x.is_finite());
         (finite_state || (self.done && self.diverged))
             && self.cl.dt() == p.base.dt
             && self.cl.process().is_finite()
+            && self.cl.disturbance().is_valid()
+            && self.cl.track().is_valid()
             && self.prev_action.iter().all(|x| (-1.0..=1.0).contains(x))
             && self.limit >= 1
             && self.steps <= self.limit
@@ -398,7 +414,8 @@ impl Env {
         self.diverged |= !finite;
         let terminated = self.diverged || out_of_bounds;
         let truncated = !terminated && self.steps >= self.limit;
-        self.prev_action = d.a;
+        // Exact: a[i] is an f32 input clipped to [-1, 1].
+        self.prev_action = d.a.map(|x| x as f32);
         self.done = terminated || truncated;
         self.observe(p, obs);
         let g = &self.ev.sample.guidance;
@@ -436,7 +453,7 @@ impl Env {
         for x in self.prev_action.iter().take(p.mode.act_dim()) {
             if let Some(o) = obs.get_mut(i) {
                 *o = if x.is_finite() {
-                    x.clamp(-1.0, 1.0) as f32
+                    x.clamp(-1.0, 1.0)
                 } else {
                     0.0
                 };
