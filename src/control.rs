@@ -162,6 +162,13 @@ impl Opsmc {
     }
 
     /// Stores tau(k) as the previous input for the next sample.
+    /// (w1, w2, w1 + w2 + w3) and the previous output, for [`Opsmc::apply`] written
+    /// over lanes.
+    #[inline(always)]
+    pub fn parts(&self) -> (f64, f64, f64, Option<Tau>) {
+        (self.w1, self.w2, self.sum, self.prev)
+    }
+
     #[inline]
     pub fn commit(&mut self, tau: Tau) {
         self.prev = Some(tau);

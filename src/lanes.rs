@@ -80,6 +80,8 @@ pub trait Real:
     fn splat(x: f64) -> Self;
     /// Lane i = `f(i)`.
     fn from_fn(f: impl FnMut(usize) -> f64) -> Self;
+    /// Mask lane i = `f(i)`.
+    fn mask_from_fn(f: impl FnMut(usize) -> bool) -> Self::M;
     /// Lane `i` (`i < LANES`).
     fn lane(self, i: usize) -> f64;
     /// Sets lane `i` (`i < LANES`).
@@ -153,6 +155,10 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
+        f(0)
+    }
+    #[inline(always)]
+    fn mask_from_fn(mut f: impl FnMut(usize) -> bool) -> bool {
         f(0)
     }
     #[inline(always)]
@@ -367,6 +373,14 @@ impl<const N: usize> Real for Lanes<N> {
             *x = f(i);
         }
         Lanes(o)
+    }
+    #[inline(always)]
+    fn mask_from_fn(mut f: impl FnMut(usize) -> bool) -> LaneMask<N> {
+        let mut m = [false; N];
+        for (i, x) in m.iter_mut().enumerate() {
+            *x = f(i);
+        }
+        LaneMask(m)
     }
     #[inline(always)]
     fn lane(self, i: usize) -> f64 {

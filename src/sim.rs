@@ -18,11 +18,11 @@
 //! disturbance are held in compact forms ([`Track`], [`PreparedDisturbance`]) whose heap
 //! parts, allocated once when the loop is built, hold only what is in use.
 
-use crate::control::{saturate, smc, ControllerKind, Opsmc, SmcOutput};
+use crate::control::{saturate, smc_lanes, ControllerKind, Opsmc, SmcOutput};
 use crate::disturbance::{Disturbance, PreparedDisturbance, Process, StageCursor};
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
-use crate::guidance::{ppg, GuidanceLaw, GuidanceOutput};
+use crate::guidance::{ppg_lanes, GuidanceLaw, GuidanceOutput};
 use crate::kernels;
 use crate::lanes::{Mask, Real};
 use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, NOMINAL, PSI, U};
@@ -344,7 +344,7 @@ impl PendingSample {
 
 /// The controller's computation at one sample, before it is applied
 /// ([`ClosedLoop::evaluate`], [`ClosedLoop::advance`]).
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct Evaluation {
     /// The sample as far as it is known before integration.
     pub sample: PendingSample,
@@ -571,62 +571,9 @@ impl ClosedLoop {
     /// [`ClosedLoop::state_valid`] holds.
     #[inline]
     pub fn evaluate(&self) -> Evaluation {
-        let t = self.t();
-        let s = self.state();
-        let rp = self.path.eval(t);
-        let g = ppg(self.guidance, &self.gains.guidance, &s, &rp);
-        let mut diff_next = self.diff;
-        let (refs, psi_cmd) = match self.derivative {
-            DerivativeMode::Filter => {
-                // The filters start at the first sample's raw guidance, with zero rates.
-                let [psi_f, psi_f_dot, u_f, u_f_dot] = if self.k == 0 {
-                    [g.psi_d, 0.0, g.u_d, 0.0]
-                } else {
-                    block(self.x.as_slice(), FIL)
-                };
-                let psi_cmd = psi_f + ssa(g.psi_d - psi_f);
-                let refs = References {
-                    psi: psi_f,
-                    r: psi_f_dot,
-                    r_dot: filter_accel(psi_f, psi_f_dot, psi_cmd),
-                    u: u_f,
-                    u_dot: u_f_dot,
-                };
-                (refs, psi_cmd)
-            }
-            DerivativeMode::Difference => {
-                let (refs, next) = self.diff.next(g.psi_d, g.u_d, self.dt);
-                diff_next = next;
-                (refs, 0.0)
-            }
-        };
-        let fhat: [f64; 4] = block(self.x.as_slice(), OBS + 4);
-        let used = if self.controller.uses_observer() {
-            fhat
-        } else {
-            [0.0; 4]
-        };
-        let out = smc(&self.nominal, &self.gains.controller, &s, &refs, &rp, &used);
-        let tau_opt = match self.controller {
-            ControllerKind::OpsmcDo => self.opsmc.apply(&out.tau),
-            _ => out.tau,
-        };
-        let tau_base = saturate(tau_opt, self.limits);
-        Evaluation {
-            sample: PendingSample {
-                t,
-                state: s,
-                guidance: g,
-                reference: rp,
-                refs,
-                smc: out,
-                tau_base,
-                fhat,
-            },
-            tau_opt,
-            psi_cmd,
-            diff_next,
-        }
+        let mut out = [Evaluation::default()];
+        evaluate_pack::<f64, 1>(&[Some(self)], &mut out);
+        out[0]
     }
 
     /// Applies an evaluation of the current sample (from [`ClosedLoop::evaluate`], with
@@ -689,6 +636,157 @@ impl ClosedLoop {
                 u_cmd: smp.guidance.u_d,
             },
         ))
+    }
+}
+
+/// Everything the controller computes at the current samples of the loops of `loops`
+/// (the `Some` entries, 1 to `L`, first), side by side in the `L = R::LANES` lanes of
+/// `R`: the reference (per loop), guidance (Eqs. 3-7), references (SPEC Section 5), SMC
+/// (Eqs. 10-20) with the observer estimate, OPSMC (Eq. 23) and saturation; writes loop
+/// i's [`Evaluation`] into `out[i]`. The loops must share the guidance law, derivative
+/// mode, controller and dt (a batch's do). [`ClosedLoop::evaluate`] is this with
+/// `R = f64`.
+#[inline(always)]
+pub fn evaluate_pack<R: Real, const L: usize>(
+    loops: &[Option<&ClosedLoop>; L],
+    out: &mut [Evaluation],
+) {
+    let n = loops.iter().take_while(|c| c.is_some()).count();
+    debug_assert!(R::LANES == L && n >= 1 && out.len() >= n);
+    if n == 0 {
+        return;
+    }
+    let get = |i: usize| -> &ClosedLoop {
+        match loops[if i < n { i } else { 0 }] {
+            Some(c) => c,
+            None => unreachable!("lanes map to the loops present"),
+        }
+    };
+    let c0 = get(0);
+    let (law, derivative, controller, dt) = (c0.guidance, c0.derivative, c0.controller, c0.dt);
+    let ts: [f64; L] = std::array::from_fn(|i| get(i).t());
+    let rps: [RefPoint; L] = std::array::from_fn(|i| get(i).path.eval(ts[i]));
+    let v3 = |f: &dyn Fn(&RefPoint) -> [f64; 3]| -> [R; 3] {
+        std::array::from_fn(|c| R::from_fn(|i| f(&rps[i])[c]))
+    };
+    let (p, dp, ddp) = (v3(&|r| r.p), v3(&|r| r.dp), v3(&|r| r.ddp));
+    let xs = |j: usize| R::from_fn(|i| get(i).x[j]);
+    let s: [R; 8] = std::array::from_fn(xs);
+    let gg = |f: &dyn Fn(&Gains) -> f64| R::from_fn(|i| f(&get(i).gains));
+    let kg = [
+        gg(&|g| g.guidance.k_x1),
+        gg(&|g| g.guidance.k_x2),
+        gg(&|g| g.guidance.k_y1),
+        gg(&|g| g.guidance.k_y2),
+    ];
+    let [xe, ye, ze, theta, theta_dot, psi_d, u_d] = ppg_lanes(law, kg, &s, (&p, &dp, &ddp));
+    let mut diff_next: [DifferenceState; L] = std::array::from_fn(|i| get(i).diff);
+    let (refs, psi_cmd): ([R; 5], R) = match derivative {
+        DerivativeMode::Filter => {
+            // The filters start at the first sample's raw guidance, with zero rates.
+            let first = R::mask_from_fn(|i| get(i).k == 0);
+            let zero = R::splat(0.0);
+            let psi_f = R::select(first, psi_d, xs(FIL));
+            let psi_f_dot = R::select(first, zero, xs(FIL + 1));
+            let u_f = R::select(first, u_d, xs(FIL + 2));
+            let u_f_dot = R::select(first, zero, xs(FIL + 3));
+            let psi_cmd = psi_f + ssa(psi_d - psi_f);
+            let r_dot = filter_accel(psi_f, psi_f_dot, psi_cmd);
+            ([psi_f, psi_f_dot, r_dot, u_f, u_f_dot], psi_cmd)
+        }
+        DerivativeMode::Difference => {
+            let mut refs = [[0.0; 5]; L];
+            for (i, (r, d)) in refs.iter_mut().zip(diff_next.iter_mut()).enumerate() {
+                let (rf, next) = get(i).diff.next(psi_d.lane(i), u_d.lane(i), dt);
+                *r = [rf.psi, rf.r, rf.r_dot, rf.u, rf.u_dot];
+                *d = next;
+            }
+            (
+                std::array::from_fn(|c| R::from_fn(|i| refs[i][c])),
+                R::splat(0.0),
+            )
+        }
+    };
+    let fhat: [R; 4] = std::array::from_fn(|c| xs(OBS + 4 + c));
+    let used = if controller.uses_observer() {
+        fhat
+    } else {
+        [R::splat(0.0); 4]
+    };
+    let kc = [
+        gg(&|g| g.controller.k_u),
+        gg(&|g| g.controller.k_psi),
+        gg(&|g| g.controller.k_s1),
+        gg(&|g| g.controller.k_z),
+        gg(&|g| g.controller.k_s2),
+    ];
+    let nominal = Vehicle::<R>::splat(&NOMINAL);
+    let (tau_nom, [u_e, psi_e, s_psi, s_z]) =
+        smc_lanes(&nominal, kc, &s, &refs, (&p, &dp, &ddp), &used);
+    let tau_opt = match controller {
+        ControllerKind::OpsmcDo => {
+            // OPSMC (Eq. 23): the previous output is tau_nom itself at the first sample.
+            let parts: [(f64, f64, f64, Option<Tau>); L] =
+                std::array::from_fn(|i| get(i).opsmc.parts());
+            let w1 = R::from_fn(|i| parts[i].0);
+            let w2 = R::from_fn(|i| parts[i].1);
+            let sum = R::from_fn(|i| parts[i].2);
+            let has = R::mask_from_fn(|i| parts[i].3.is_some());
+            std::array::from_fn(|c| {
+                let prev = R::from_fn(|i| parts[i].3.map_or(0.0, |t| t.to_array()[c]));
+                let prev = R::select(has, prev, tau_nom[c]);
+                (w1 * tau_nom[c] + w2 * prev) / sum
+            })
+        }
+        _ => tau_nom,
+    };
+    let tau_base: [R; 3] = match c0.limits {
+        None => tau_opt,
+        Some(_) => {
+            let has = R::mask_from_fn(|i| get(i).limits.is_some());
+            std::array::from_fn(|c| {
+                let l = R::from_fn(|i| get(i).limits.map_or(0.0, |t| t.to_array()[c]));
+                R::select(has, tau_opt[c].clamp_(-l, l), tau_opt[c])
+            })
+        }
+    };
+    let lane3 = |v: &[R; 3], i: usize| Tau::new(v[0].lane(i), v[1].lane(i), v[2].lane(i));
+    for (i, ev) in out.iter_mut().enumerate().take(n) {
+        *ev = Evaluation {
+            sample: PendingSample {
+                t: ts[i],
+                state: std::array::from_fn(|j| s[j].lane(i)),
+                guidance: GuidanceOutput {
+                    xe: xe.lane(i),
+                    ye: ye.lane(i),
+                    ze: ze.lane(i),
+                    theta: theta.lane(i),
+                    theta_dot: theta_dot.lane(i),
+                    psi_d: psi_d.lane(i),
+                    u_d: u_d.lane(i),
+                },
+                reference: rps[i],
+                refs: References {
+                    psi: refs[0].lane(i),
+                    r: refs[1].lane(i),
+                    r_dot: refs[2].lane(i),
+                    u: refs[3].lane(i),
+                    u_dot: refs[4].lane(i),
+                },
+                smc: SmcOutput {
+                    tau: lane3(&tau_nom, i),
+                    u_e: u_e.lane(i),
+                    psi_e: psi_e.lane(i),
+                    s_psi: s_psi.lane(i),
+                    s_z: s_z.lane(i),
+                },
+                tau_base: lane3(&tau_base, i),
+                fhat: std::array::from_fn(|c| fhat[c].lane(i)),
+            },
+            tau_opt: lane3(&tau_opt, i),
+            psi_cmd: psi_cmd.lane(i),
+            diff_next: diff_next[i],
+        };
     }
 }
 
