@@ -21,7 +21,7 @@ use crate::lanes::Real;
 use crate::model::{ssa, Tau};
 use crate::params::{Gains, Perturbation};
 use crate::reference::PAPER_INITIAL_STATE;
-use crate::sim::{integrate_pack, ClosedLoop, Evaluation, Hold, Input, Metrics};
+use crate::sim::{evaluate_pack, integrate_pack, ClosedLoop, Evaluation, Hold, Input, Metrics};
 
 /// Outcome of one decision.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -334,11 +334,12 @@ impl Env {
         }
     }
 
-    /// Control period `j` of a decision up to the integration: the envelope, evaluation
-    /// and error-bound checks, then [`ClosedLoop::commit`]. Returns the period's hold, or
-    /// `None` (and stops the decision) when the decision ends before period `j`.
+    /// Control period `j` of a decision, first part: the interrupt and envelope checks.
+    /// Returns `None` (and stops the decision) when the decision ends before period `j`,
+    /// else whether the sample needs a new evaluation (every period but a decision's
+    /// first, and the first too after gain scheduling).
     #[inline]
-    fn before_period(&mut self, p: &EnvParams, d: &mut Decision, j: u32) -> Option<Hold> {
+    fn pre_period(&mut self, d: &mut Decision, j: u32) -> Option<bool> {
         if !d.running {
             return None;
         }
@@ -351,13 +352,26 @@ impl Env {
             self.diverged = true;
             return None;
         }
-        if j > 0 || d.reevaluate {
-            let ev = self.cl.evaluate();
-            if !ev_finite(&ev) {
+        Some(j > 0 || d.reevaluate)
+    }
+
+    /// Control period `j` of a decision after [`Env::pre_period`], with the sample's new
+    /// evaluation when it asked for one: the evaluation and error-bound checks, then
+    /// [`ClosedLoop::commit`]. Returns the period's hold, or `None` (and stops the
+    /// decision) when the decision ends before the period.
+    #[inline]
+    fn take_period(
+        &mut self,
+        p: &EnvParams,
+        d: &mut Decision,
+        ev: Option<&Evaluation>,
+    ) -> Option<Hold> {
+        if let Some(ev) = ev {
+            if !ev_finite(ev) {
                 self.diverged = true;
                 return None;
             }
-            self.ev = ev;
+            self.ev = *ev;
         }
         // The error bounds end the episode at the first control sample beyond them,
         // like the validity envelope (so the decision period does not matter).
@@ -391,13 +405,18 @@ impl Env {
     /// The end of a decision: the next sample's evaluation and checks, the reward,
     /// termination and truncation; writes the observation.
     #[inline]
-    fn finish(&mut self, p: &EnvParams, d: &Decision, obs: &mut [f32]) -> StepInfo {
+    fn finish(
+        &mut self,
+        p: &EnvParams,
+        d: &Decision,
+        ev: Option<&Evaluation>,
+        obs: &mut [f32],
+    ) -> StepInfo {
         self.steps += 1;
         let mut out_of_bounds = false;
-        if !self.diverged && self.cl.state_valid() {
-            let ev = self.cl.evaluate();
-            if ev_finite(&ev) {
-                self.ev = ev;
+        if let (Some(ev), false) = (ev, self.diverged) {
+            if ev_finite(ev) {
+                self.ev = *ev;
                 out_of_bounds = self::out_of_bounds(&self.ev, p);
             } else {
                 self.diverged = true;
@@ -501,12 +520,35 @@ pub fn step_pack<R: Real, const L: usize>(
     }
     let mut holds = [Hold::default(); L];
     let mut f0 = [[0.0; 4]; L];
+    let mut evs = [Evaluation::default(); L];
     for j in 0..p.hold {
-        let mut active = [false; L];
-        let mut m = 0;
+        // The envelope checks, then one evaluation of the samples that need one.
+        let mut go = [false; L];
+        let mut want = [false; L];
         for (k, (e, d)) in envs.iter_mut().flatten().zip(dec.iter_mut()).enumerate() {
             if let Some(d) = d {
-                if let Some(h) = e.before_period(p, d, j) {
+                if let Some(w) = e.pre_period(d, j) {
+                    go[k] = true;
+                    want[k] = w;
+                }
+            }
+        }
+        if !go.iter().any(|g| *g) {
+            break;
+        }
+        evaluate_some::<R, L>(envs, &want, &mut evs);
+        let mut active = [false; L];
+        let mut m = 0;
+        let mut w = 0;
+        for (k, (e, d)) in envs.iter_mut().flatten().zip(dec.iter_mut()).enumerate() {
+            let ev = if want[k] {
+                w += 1;
+                Some(&evs[w - 1])
+            } else {
+                None
+            };
+            if let (Some(d), true) = (d, go[k]) {
+                if let Some(h) = e.take_period(p, d, ev) {
                     holds[m] = h;
                     active[k] = true;
                     m += 1;
@@ -535,16 +577,49 @@ pub fn step_pack<R: Real, const L: usize>(
             }
         }
     }
-    for (((e, d), o), r) in envs
+    // The next sample's evaluation, where the state is valid.
+    let mut want = [false; L];
+    for (k, e) in envs.iter().flatten().enumerate() {
+        want[k] = !e.diverged && e.cl.state_valid();
+    }
+    evaluate_some::<R, L>(envs, &want, &mut evs);
+    let mut w = 0;
+    for ((((k, e), d), o), r) in envs
         .iter_mut()
         .flatten()
+        .enumerate()
         .zip(dec.iter())
         .zip(obs.iter_mut())
         .zip(out.iter_mut())
         .take(n)
     {
+        let ev = if want[k] {
+            w += 1;
+            Some(&evs[w - 1])
+        } else {
+            None
+        };
         if let Some(d) = d {
-            *r = e.finish(p, d, o);
+            *r = e.finish(p, d, ev, o);
         }
+    }
+}
+
+/// [`evaluate_pack`] of the envs of `envs` selected by `want`, their evaluations written
+/// in order into `evs`.
+#[inline(always)]
+fn evaluate_some<R: Real, const L: usize>(
+    envs: &[Option<&mut Env>; L],
+    want: &[bool; L],
+    evs: &mut [Evaluation; L],
+) {
+    let mut loops: [Option<&ClosedLoop>; L] = [None; L];
+    let mut w = 0;
+    for (e, _) in envs.iter().flatten().zip(want).filter(|(_, w)| **w) {
+        loops[w] = Some(&e.cl);
+        w += 1;
+    }
+    if w > 0 {
+        evaluate_pack::<R, L>(&loops, &mut evs[..]);
     }
 }
