@@ -756,3 +756,199 @@ fn bench_kernels() {
         );
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// bit-identity fingerprint: FNV-1a over the output bits of every kernel
+// ---------------------------------------------------------------------------------------
+
+/// Kernel `k` of the fingerprint (0 = sin_cos, both outputs; the others' second output
+/// is 0).
+#[inline(always)]
+fn eval<R: Real>(k: usize, a: R, b: R) -> (R, R) {
+    let z = R::splat(0.0);
+    match k {
+        0 => kernels::sin_cos(a),
+        1 => (kernels::sin(a), z),
+        2 => (kernels::cos(a), z),
+        3 => (kernels::atan(a), z),
+        4 => (kernels::atan2(a, b), z),
+        5 => (kernels::asin(a), z),
+        6 => (kernels::exp(a), z),
+        7 => (kernels::expm1(a), z),
+        8 => (kernels::tanh(a), z),
+        9 => (kernels::ln(a), z),
+        10 => (kernels::pow(a, b), z),
+        _ => (kernels::hypot(a, b), z),
+    }
+}
+const FP_KERNELS: [&str; 12] = [
+    "sin_cos", "sin", "cos", "atan", "atan2", "asin", "exp", "expm1", "tanh", "ln", "pow", "hypot",
+];
+
+fn fnv(h: &mut u64, v: f64) {
+    for byte in v.to_bits().to_le_bytes() {
+        *h ^= byte as u64;
+        *h = h.wrapping_mul(0x0000_0100_0000_01B3);
+    }
+}
+
+/// The fingerprint's inputs: every pair of special values, the neighbours (±40 ulp) of
+/// each kernel's interval ends and thresholds, dense uniform grids, multiples of pi/4,
+/// logarithmic magnitudes over the whole range, and random bit patterns.
+fn fingerprint_inputs() -> Vec<(f64, f64)> {
+    let mut rng = Rng(0x5EED_F1E6);
+    let sp = specials();
+    let mut v: Vec<(f64, f64)> = Vec::new();
+    for &a in &sp {
+        for &b in &sp {
+            v.push((a, b));
+        }
+    }
+    let ends = [
+        0.0,
+        0.29,
+        0.38,
+        0.4375,
+        0.5,
+        0.6875,
+        0.975,
+        1.0,
+        1.1875,
+        1.5,
+        2.0,
+        2.4375,
+        22.0,
+        44.0,
+        20.0 * std::f64::consts::LN_2,
+        56.0 * std::f64::consts::LN_2,
+        38.0,
+        40.0,
+        709.78,
+        709.782712893384,
+        710.0,
+        745.13,
+        745.1332191019411,
+        746.0,
+        std::f64::consts::SQRT_2,
+        std::f64::consts::FRAC_1_SQRT_2,
+        2f64.powi(-28),
+        2f64.powi(-60),
+        2f64.powi(-450),
+        2f64.powi(510),
+        2f64.powi(-900),
+        2f64.powi(900),
+        2f64.powi(23),
+        2f64.powi(53),
+        f64::MIN_POSITIVE,
+        0.25 * std::f64::consts::LN_2,
+        0.5 * std::f64::consts::LN_2,
+        1.5 * std::f64::consts::LN_2,
+    ];
+    for &e in &ends {
+        for d in -40i64..=40 {
+            let x = f64::from_bits(e.to_bits().wrapping_add(d as u64));
+            for &s in &[1.0, -1.0] {
+                let y = rng.uniform(-3.0, 3.0);
+                v.push((s * x, y));
+                v.push((y, s * x));
+            }
+        }
+    }
+    for k in -2000i32..=2000 {
+        let x = k as f64 * std::f64::consts::FRAC_PI_4;
+        v.push((x, rng.uniform(-1.0, 1.0)));
+        v.push((f64::from_bits(x.to_bits() + 1), x));
+    }
+    let pick = |rng: &mut Rng, c: u64| -> f64 {
+        match c {
+            0 => rng.uniform(-1.0, 1.0),
+            1 => rng.uniform(-4.0, 4.0),
+            2 => rng.uniform(-30.0, 30.0),
+            3 => rng.uniform(-800.0, 800.0),
+            4 => rng.uniform(0.0, 100.0),
+            5 => rng.log_mag(-323.0, 308.0),
+            6 => rng.log_mag(-10.0, 10.0),
+            7 => f64::from_bits(rng.next()),
+            _ => sp[(rng.next() % sp.len() as u64) as usize],
+        }
+    };
+    for i in 0..400_000u64 {
+        let (ca, cb) = if i < 300_000 {
+            (i % 8, (i / 8) % 9)
+        } else {
+            (rng.next() % 9, rng.next() % 9)
+        };
+        let a = pick(&mut rng, ca);
+        let b = pick(&mut rng, cb);
+        v.push((a, b));
+    }
+    v.truncate(v.len() / 8 * 8);
+    v
+}
+
+fn fingerprint_with<R: Real>(
+    k: usize,
+    ins: &[(f64, f64)],
+    f: impl Fn(usize, R, R) -> (R, R),
+) -> u64 {
+    let mut h = 0xCBF2_9CE4_8422_2325u64;
+    for c in ins.chunks_exact(R::LANES) {
+        let a = R::from_fn(|i| c[i].0);
+        let b = R::from_fn(|i| c[i].1);
+        let (r0, r1) = f(k, a, b);
+        for i in 0..R::LANES {
+            fnv(&mut h, r0.lane(i));
+            fnv(&mut h, r1.lane(i));
+        }
+    }
+    h
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn eval_avx2(k: usize, a: Lanes<4>, b: Lanes<4>) -> (Lanes<4>, Lanes<4>) {
+    eval(k, a, b)
+}
+
+/// The FNV-1a hash of every kernel's output bits over [`fingerprint_inputs`], recorded
+/// from the select-everything version of the kernels: any change of any output bit (in
+/// `f64` or in `Lanes<4>`, portable or AVX2) fails here.
+#[test]
+fn fingerprint_bit_identity() {
+    const EXPECTED: [u64; 12] = [
+        0xf1c7a586a582309d,
+        0x02c77172599fca00,
+        0x8d32308f75eacedc,
+        0x6848ad75f22dcefd,
+        0x7b56474c096b1732,
+        0x83a31bd0242547cf,
+        0xaefd62920160104d,
+        0x9a0e2f5db32e59d3,
+        0xc89214263f4ab5cf,
+        0x89c60d7df6aa6444,
+        0x9f55382dbbda3943,
+        0x6e764e958758516b,
+    ];
+    let ins = fingerprint_inputs();
+    let mut got = [0u64; 12];
+    for k in 0..12 {
+        let h1 = fingerprint_with::<f64>(k, &ins, eval);
+        let h4 = fingerprint_with::<Lanes<4>>(k, &ins, eval);
+        assert_eq!(h1, h4, "{}: Lanes<4> differs from f64", FP_KERNELS[k]);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            let ha = fingerprint_with::<Lanes<4>>(k, &ins, |k, a, b| unsafe { eval_avx2(k, a, b) });
+            assert_eq!(h1, ha, "{}: Lanes<4> avx2 differs from f64", FP_KERNELS[k]);
+        }
+        got[k] = h1;
+    }
+    println!("fingerprint over {} inputs: {got:#018x?}", ins.len());
+    for k in 0..12 {
+        assert_eq!(
+            got[k], EXPECTED[k],
+            "{}: output bits changed",
+            FP_KERNELS[k]
+        );
+    }
+}
