@@ -102,7 +102,7 @@ fn two_prod<R: Real>(a: R, b: R) -> (R, R) {
 /// (one rounding at most, when the result is subnormal).
 #[inline(always)]
 fn scale2<R: Real>(x: R, k: R) -> R {
-    let k1 = (k * s(0.5)).floor();
+    let k1 = (k * s(0.5)).floor_inline();
     let k2 = k - k1;
     x * k1.exp2i() * k2.exp2i()
 }
@@ -213,13 +213,13 @@ fn rem_pio2_large(a: f64) -> (f64, f64, f64) {
 /// |x| (finite) = (4n + q) pi/2 + hi + lo with |hi| <~ pi/4: `(hi, lo, q)`.
 #[inline(always)]
 fn rem_pio2<R: Real>(ax: R) -> (R, R, R) {
-    let k = (ax * s(FRAC_2_PI)).round_even();
+    let k = (ax * s(FRAC_2_PI)).round_even_inline();
     let r0 = ax - k * s(PIO2_C1); // exact (Sterbenz; k*C1 exact)
     let (s1, e1) = two_sum(r0, -(k * s(PIO2_C2)));
     let (s2, e2) = two_sum(s1, -(k * s(PIO2_C3)));
     let t = (e1 + e2) - k * s(PIO2_C4);
     let (mut hi, mut lo) = fast_two_sum(s2, t);
-    let mut q = k - s::<R>(4.0) * (k * s(0.25)).floor();
+    let mut q = k - s::<R>(4.0) * (k * s(0.25)).floor_inline();
     let huge = ax.ge(s(SC_FAST_MAX)).and(ax.is_finite());
     if huge.any() {
         for i in 0..R::LANES {
@@ -536,7 +536,7 @@ const P5: f64 = f64::from_bits(0x3E66_3769_72BE_A4D0); // 4.13813679705723846039
 #[inline(always)]
 fn exp_core<R: Real>(x: R, xl: R) -> R {
     let xc = x.clamp_(s(-746.0), s(710.0));
-    let k = (xc * s(INV_LN2)).round_even();
+    let k = (xc * s(INV_LN2)).round_even_inline();
     let hi = xc - k * s(LN2_HI); // exact
     let lo = k * s(LN2_LO) - xl;
     let r = hi - lo;
@@ -573,7 +573,7 @@ pub fn expm1<R: Real>(x: R) -> R {
     let one = s::<R>(1.0);
     let half = s::<R>(0.5);
     let xc = x.clamp_(s(-40.0), s(710.0));
-    let k = (xc * s(INV_LN2)).round_even();
+    let k = (xc * s(INV_LN2)).round_even_inline();
     let hi = xc - k * s(LN2_HI); // exact
     let lo = k * s(LN2_LO);
     let r = hi - lo;
@@ -751,10 +751,10 @@ pub fn pow<R: Real>(x: R, y: R) -> R {
         .or(y.lt(s(0.0)).and(ax.lt(one)));
     let r = R::select(special, R::select(up, inf, s(0.0)), r);
     // x < 0 (or -0): the sign of odd integer powers, NaN for non-integer y.
-    let yint = y.floor().eq(y);
+    let yint = y.floor_inline().eq(y);
     let yodd = yint
         .and(y.abs().lt(s(pow2(53))))
-        .and(((y * s(0.5)).floor() * s(2.0)).eq(y).not());
+        .and(((y * s(0.5)).floor_inline() * s(2.0)).eq(y).not());
     let r = R::select(x.sign_bit().and(yodd), -r, r);
     let bad = x.lt(s(0.0)).and(x.is_finite()).and(yint.not());
     let r = R::select(bad.or(x.is_nan()).or(y.is_nan()), s(f64::NAN), r);

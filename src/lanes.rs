@@ -127,6 +127,22 @@ pub trait Real:
     /// `self + (2^52 + 1023)` shifted into the exponent field (the same value as the
     /// factor of [`Real::scale_pow2`], with operations that vectorize).
     fn exp2i(self) -> Self;
+    /// Whether this is the one-lane `f64` (where a branch costs less than computing both
+    /// sides of a select).
+    const SCALAR: bool = false;
+    /// The same value as [`Real::round_even`] for every input, without a call into the
+    /// platform's rounding routine where the instruction set lacks one (`f64` on x86-64
+    /// without SSE4.1: `(|x| + 2^52) - 2^52` for |x| < 2^52, exact in round-to-nearest).
+    #[inline(always)]
+    fn round_even_inline(self) -> Self {
+        self.round_even()
+    }
+    /// The same value as [`Real::floor`] for every input, inline as
+    /// [`Real::round_even_inline`].
+    #[inline(always)]
+    fn floor_inline(self) -> Self {
+        self.floor()
+    }
     /// `self < o ? self : o` (the other operand when either is NaN is `o`).
     #[inline(always)]
     fn min_(self, o: Self) -> Self {
@@ -147,6 +163,27 @@ pub trait Real:
 impl Real for f64 {
     type M = bool;
     const LANES: usize = 1;
+    const SCALAR: bool = true;
+    #[inline(always)]
+    fn round_even_inline(self) -> Self {
+        const TWO52: f64 = 4_503_599_627_370_496.0;
+        let a = f64::abs(self);
+        if a < TWO52 {
+            f64::copysign((a + TWO52) - TWO52, self)
+        } else {
+            // Integers, infinities and NaN (quieted, as the rounding instruction does).
+            self + 0.0
+        }
+    }
+    #[inline(always)]
+    fn floor_inline(self) -> Self {
+        let r = self.round_even_inline();
+        if r > self {
+            r - 1.0
+        } else {
+            r
+        }
+    }
     #[inline(always)]
     fn splat(x: f64) -> Self {
         x
