@@ -62,6 +62,19 @@ fn canon<R: Real>(x: R) -> R {
     R::select(x.is_nan(), s(f64::NAN), x)
 }
 
+/// `f()` when some lane of `m` is set, else zeros: the side of a [`Real::select`] on
+/// `m` computed only when a lane takes it (for `f64` a plain branch). Every lane the
+/// select takes from it holds exactly `f()`'s bits, so the result is bit for bit that of
+/// computing both sides.
+#[inline(always)]
+fn when<R: Real>(m: R::M, f: impl FnOnce() -> R) -> R {
+    if m.any() {
+        f()
+    } else {
+        R::splat(0.0)
+    }
+}
+
 /// Knuth's TwoSum: `a + b = s + e` exactly (no condition on the magnitudes).
 #[inline(always)]
 fn two_sum<R: Real>(a: R, b: R) -> (R, R) {
@@ -102,6 +115,11 @@ fn two_prod<R: Real>(a: R, b: R) -> (R, R) {
 /// (one rounding at most, when the result is subnormal).
 #[inline(always)]
 fn scale2<R: Real>(x: R, k: R) -> R {
+    // For |k| <= 1000 and the callers' x (in [2^-3, 2^3], or 0, inf, NaN) both steps and
+    // the one-step product are exact: the same bits with one multiplication.
+    if k.ge(s(-1000.0)).and(k.le(s(1000.0))).all() {
+        return x * k.exp2i();
+    }
     let k1 = (k * s(0.5)).floor_inline();
     let k2 = k - k1;
     x * k1.exp2i() * k2.exp2i()
@@ -279,33 +297,55 @@ fn kernel_cos<R: Real>(x: R, y: R) -> R {
 /// ≤ 1 ulp, see the module table); sin is odd and cos even bit for bit.
 #[inline(always)]
 pub fn sin_cos<R: Real>(x: R) -> (R, R) {
+    sin_cos_with(x, true, true)
+}
+
+/// [`sin_cos`]; a result not `want`ed is 0, and the polynomial (sine or cosine) a
+/// wanted result takes in no lane is skipped.
+#[inline(always)]
+fn sin_cos_with<R: Real>(x: R, want_sin: bool, want_cos: bool) -> (R, R) {
     let ax = x.abs();
     let (hi, lo, q) = rem_pio2(ax);
-    let sn = kernel_sin(hi, lo);
-    let cs = kernel_cos(hi, lo);
     let q0 = q.eq(s(0.0));
     let q1 = q.eq(s(1.0));
     let q2 = q.eq(s(2.0));
-    let sa = R::select(q0, sn, R::select(q1, cs, R::select(q2, -sn, -cs)));
-    let c = R::select(q0, cs, R::select(q1, -sn, R::select(q2, -cs, sn)));
-    let sn = R::select(x.sign_bit(), -sa, sa);
+    // sin takes the sine polynomial in quadrants 0 and 2, cos in 1 and 3 (and NaN).
+    let even = q0.or(q2);
+    let odd = even.not();
+    let (need_sn, need_cs) = match (want_sin, want_cos) {
+        (true, true) => (even.or(odd), even.or(odd)),
+        (true, false) => (even, odd),
+        _ => (odd, even),
+    };
+    let sn = when(need_sn, || kernel_sin(hi, lo));
+    let cs = when(need_cs, || kernel_cos(hi, lo));
     let fin = x.is_finite();
-    (
-        R::select(fin, sn, s(f64::NAN)),
-        R::select(fin, c, s(f64::NAN)),
-    )
+    let sin = if want_sin {
+        let sa = R::select(q0, sn, R::select(q1, cs, R::select(q2, -sn, -cs)));
+        let sa = R::select(x.sign_bit(), -sa, sa);
+        R::select(fin, sa, s(f64::NAN))
+    } else {
+        s(0.0)
+    };
+    let cos = if want_cos {
+        let c = R::select(q0, cs, R::select(q1, -sn, R::select(q2, -cs, sn)));
+        R::select(fin, c, s(f64::NAN))
+    } else {
+        s(0.0)
+    };
+    (sin, cos)
 }
 
 /// sin x; see [`sin_cos`] (domain all `f64`, error ≤ 2 ulp).
 #[inline(always)]
 pub fn sin<R: Real>(x: R) -> R {
-    sin_cos(x).0
+    sin_cos_with(x, true, false).0
 }
 
 /// cos x; see [`sin_cos`] (domain all `f64`, error ≤ 2 ulp).
 #[inline(always)]
 pub fn cos<R: Real>(x: R) -> R {
-    sin_cos(x).1
+    sin_cos_with(x, false, true).1
 }
 
 // ---------------------------------------------------------------------------------------
@@ -443,7 +483,20 @@ pub fn atan2<R: Real>(y: R, x: R) -> R {
     let (ph, pe) = two_sum(s(PI_HI), -h);
     let left = ph + ((s::<R>(PI_LO) - rest) + pe);
     let r = R::select(xneg, left, h + rest);
-    let mut r = r.copysign(y);
+    let r = r.copysign(y);
+    // The special cases below change no lane outside them.
+    let inf = s::<R>(f64::INFINITY);
+    let special = ay
+        .eq(s(0.0))
+        .or(ax.eq(s(0.0)))
+        .or(ay.eq(inf))
+        .or(ax.eq(inf))
+        .or(x.is_nan())
+        .or(y.is_nan());
+    if !special.any() {
+        return r;
+    }
+    let mut r = r;
     // y = ±0: ±0 to the right, ±pi to the left (x = ±0 too).
     r = R::select(
         ay.eq(s(0.0)),
@@ -502,17 +555,25 @@ pub fn asin<R: Real>(x: R) -> R {
     let q = one + t * (s::<R>(QS1) + t * (s::<R>(QS2) + t * (s::<R>(QS3) + t * s(QS4))));
     let rq = p / q;
     // |x| < 0.5
-    let r_small = ax + ax * rq;
-    // 0.975 <= |x| <= 1
-    let sq = t.sqrt();
-    let r_near1 = s::<R>(PIO2_HI) - (s::<R>(2.0) * (sq + sq * rq) - s(PIO2_LO));
-    // 0.5 <= |x| < 0.975: sqrt split as w + c, w with 32 low bits cleared.
-    let w = sq.bits_and(0xFFFF_FFFF_0000_0000);
-    let c = (t - w * w) / (sq + w);
-    let pp = s::<R>(2.0) * sq * rq - (s::<R>(PIO2_LO) - s::<R>(2.0) * c);
-    let qq = s::<R>(PIO4_HI) - s::<R>(2.0) * w;
-    let r_mid = s::<R>(PIO4_HI) - (pp - qq);
-    let r = R::select(small, r_small, R::select(ax.ge(s(0.975)), r_near1, r_mid));
+    let r_small = when(small, || ax + ax * rq);
+    let r_big = when(small.not(), || {
+        let sq = t.sqrt();
+        let near1 = ax.ge(s(0.975));
+        // 0.975 <= |x| <= 1
+        let r_near1 = when(near1, || {
+            s::<R>(PIO2_HI) - (s::<R>(2.0) * (sq + sq * rq) - s(PIO2_LO))
+        });
+        // 0.5 <= |x| < 0.975: sqrt split as w + c, w with 32 low bits cleared.
+        let r_mid = when(near1.not(), || {
+            let w = sq.bits_and(0xFFFF_FFFF_0000_0000);
+            let c = (t - w * w) / (sq + w);
+            let pp = s::<R>(2.0) * sq * rq - (s::<R>(PIO2_LO) - s::<R>(2.0) * c);
+            let qq = s::<R>(PIO4_HI) - s::<R>(2.0) * w;
+            s::<R>(PIO4_HI) - (pp - qq)
+        });
+        R::select(near1, r_near1, r_mid)
+    });
+    let r = R::select(small, r_small, r_big);
     let r = R::select(ax.gt(one), s(f64::NAN), r);
     canon(r.copysign(x))
 }
@@ -586,33 +647,34 @@ pub fn expm1<R: Real>(x: R) -> R {
                 + hxs * (s::<R>(Q2) + hxs * (s::<R>(Q3) + hxs * (s::<R>(Q4) + hxs * s(Q5)))));
     let t = s::<R>(3.0) - r1 * hfx;
     let e = hxs * ((r1 - t) / (s::<R>(6.0) - r * t));
+    let (k0, km1, k1) = (k.eq(s(0.0)), k.eq(s(-1.0)), k.eq(s(1.0)));
     // k = 0
-    let ra = r - (r * e - hxs);
+    let ra = when(k0, || r - (r * e - hxs));
     let e = (r * (e - cc) - cc) - hxs;
     // k = -1
-    let rb = half * (r - e) - half;
+    let rb = when(km1, || half * (r - e) - half);
     // k = 1
-    let rc = R::select(
-        r.lt(s(-0.25)),
-        s::<R>(-2.0) * (e - (r + half)),
-        one + s::<R>(2.0) * (r - e),
-    );
+    let rc = when(k1, || {
+        R::select(
+            r.lt(s(-0.25)),
+            s::<R>(-2.0) * (e - (r + half)),
+            one + s::<R>(2.0) * (r - e),
+        )
+    });
     // Other k, scaled by 2^k: k <= -2 or k > 56: (1 - (e - r)) 2^k - 1; 2 <= k < 20:
     // ((1 - 2^-k) - (e - r)) 2^k; 20 <= k <= 56: ((r - (e + 2^-k)) + 1) 2^k.
-    let far = k.le(s(-2.0)).or(k.gt(s(56.0)));
-    let tk = (-(k.clamp_(s(0.0), s(60.0)))).exp2i();
-    let pre = R::select(
-        far,
-        one - (e - r),
-        R::select(k.lt(s(20.0)), (one - tk) - (e - r), (r - (e + tk)) + one),
-    );
-    let sc = scale2(pre, k);
-    let rd = R::select(far, sc - one, sc);
-    let res = R::select(
-        k.eq(s(0.0)),
-        ra,
-        R::select(k.eq(s(-1.0)), rb, R::select(k.eq(s(1.0)), rc, rd)),
-    );
+    let rd = when(k0.or(km1).or(k1).not(), || {
+        let far = k.le(s(-2.0)).or(k.gt(s(56.0)));
+        let tk = (-(k.clamp_(s(0.0), s(60.0)))).exp2i();
+        let pre = R::select(
+            far,
+            one - (e - r),
+            R::select(k.lt(s(20.0)), (one - tk) - (e - r), (r - (e + tk)) + one),
+        );
+        let sc = scale2(pre, k);
+        R::select(far, sc - one, sc)
+    });
+    let res = R::select(k0, ra, R::select(km1, rb, R::select(k1, rc, rd)));
     canon(R::select(x.eq(s(0.0)), x, res))
 }
 
@@ -626,19 +688,22 @@ pub fn expm1<R: Real>(x: R) -> R {
 pub fn tanh<R: Real>(x: R) -> R {
     let two = s::<R>(2.0);
     let ax = x.abs();
-    let ge1 = ax.ge(s(1.0));
-    let arg = R::select(ge1, two * ax, -(two * ax));
-    let t = expm1(arg.min_(s(44.0)));
-    // u = n / (t + 2) with n = 2 (|x| >= 1) or -t, the denominator and the quotient
-    // corrected to double-double (one rounding left besides expm1's).
-    let n = R::select(ge1, two, -t);
-    let (d, dl) = two_sum(t, two);
-    let q = n / d;
-    let (p, pe) = two_prod(q, d);
-    let u = q + (((n - p) - pe) - q * dl) / d;
-    let z = R::select(ge1, s::<R>(1.0) - u, u);
-    let z = R::select(ax.ge(s(22.0)), s(1.0), z);
-    let z = R::select(ax.lt(s(pow2(-28))), ax, z);
+    let (big, tiny) = (ax.ge(s(22.0)), ax.lt(s(pow2(-28))));
+    let z = when(big.or(tiny).not(), || {
+        let ge1 = ax.ge(s(1.0));
+        let arg = R::select(ge1, two * ax, -(two * ax));
+        let t = expm1(arg.min_(s(44.0)));
+        // u = n / (t + 2) with n = 2 (|x| >= 1) or -t, the denominator and the quotient
+        // corrected to double-double (one rounding left besides expm1's).
+        let n = R::select(ge1, two, -t);
+        let (d, dl) = two_sum(t, two);
+        let q = n / d;
+        let (p, pe) = two_prod(q, d);
+        let u = q + (((n - p) - pe) - q * dl) / d;
+        R::select(ge1, s::<R>(1.0) - u, u)
+    });
+    let z = R::select(big, s(1.0), z);
+    let z = R::select(tiny, ax, z);
     R::select(x.is_nan(), s(f64::NAN), z.copysign(x))
 }
 

@@ -178,11 +178,8 @@ impl Real for f64 {
     #[inline(always)]
     fn floor_inline(self) -> Self {
         let r = self.round_even_inline();
-        if r > self {
-            r - 1.0
-        } else {
-            r
-        }
+        // r - (r > x ? 1 : 0), without a branch (r - 0 = r, -0 included).
+        r - f64::from_bits(((r > self) as u64).wrapping_neg() & 1.0f64.to_bits())
     }
     #[inline(always)]
     fn splat(x: f64) -> Self {
