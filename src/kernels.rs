@@ -10,7 +10,9 @@
 //! - only correctly rounded IEEE-754 operations (`+ - * /`, `sqrt`, comparisons, exact
 //!   bit operations such as [`Real::bits_and`]); no fused multiply-add, no reassociation,
 //!   and no call into the platform's libm (whose results differ between machines);
-//! - branches are [`Real::select`] of both sides; the one slow path (the Payne-Hanek
+//! - branches are [`Real::select`] of both sides, a side computed only when some lane
+//!   takes it ([`Mask::any`]; for `f64` a plain branch), which changes no output bit
+//!   (checked by the fingerprint test of `tests/kernels.rs`); the one slow path (the Payne-Hanek
 //!   reduction of `sin_cos` for |x| >= 2^23) runs only when [`Mask::any`] says a lane
 //!   needs it, lane by lane, with the same scalar code for `f64` and for every lane;
 //! - every NaN result is the canonical `f64::NAN` (bits `0x7ff8_0000_0000_0000`), so
@@ -69,6 +71,17 @@ fn canon<R: Real>(x: R) -> R {
 #[inline(always)]
 fn when<R: Real>(m: R::M, f: impl FnOnce() -> R) -> R {
     if m.any() {
+        f()
+    } else {
+        R::splat(0.0)
+    }
+}
+
+/// [`when`] for `f64` only: lanes compute `f()` regardless (for sides that packs of
+/// vehicles usually mix, where the test costs more than it saves).
+#[inline(always)]
+fn when_scalar<R: Real>(m: R::M, f: impl FnOnce() -> R) -> R {
+    if !R::SCALAR || m.any() {
         f()
     } else {
         R::splat(0.0)
@@ -555,16 +568,16 @@ pub fn asin<R: Real>(x: R) -> R {
     let q = one + t * (s::<R>(QS1) + t * (s::<R>(QS2) + t * (s::<R>(QS3) + t * s(QS4))));
     let rq = p / q;
     // |x| < 0.5
-    let r_small = when(small, || ax + ax * rq);
-    let r_big = when(small.not(), || {
+    let r_small = when_scalar(small, || ax + ax * rq);
+    let r_big = when_scalar(small.not(), || {
         let sq = t.sqrt();
         let near1 = ax.ge(s(0.975));
         // 0.975 <= |x| <= 1
-        let r_near1 = when(near1, || {
+        let r_near1 = when_scalar(near1, || {
             s::<R>(PIO2_HI) - (s::<R>(2.0) * (sq + sq * rq) - s(PIO2_LO))
         });
         // 0.5 <= |x| < 0.975: sqrt split as w + c, w with 32 low bits cleared.
-        let r_mid = when(near1.not(), || {
+        let r_mid = when_scalar(near1.not(), || {
             let w = sq.bits_and(0xFFFF_FFFF_0000_0000);
             let c = (t - w * w) / (sq + w);
             let pp = s::<R>(2.0) * sq * rq - (s::<R>(PIO2_LO) - s::<R>(2.0) * c);
