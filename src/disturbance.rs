@@ -15,6 +15,8 @@
 //! values bit for bit.
 
 use crate::error::{CoreError, Result};
+use crate::kernels;
+use crate::lanes::Real;
 
 /// Maximum number of distinct frequencies.
 pub const MAX_FREQS: usize = 12;
@@ -69,10 +71,10 @@ impl Disturbance {
         for (ch, amp, ws, wc) in terms {
             let [ps, pc] = phases[ch];
             // amp sin(w t + p) = amp cos p sin(w t) + amp sin p cos(w t)
-            let (sp, cp) = (ps.sin(), ps.cos());
+            let (sp, cp) = (kernels::sin(ps), kernels::cos(ps));
             d.add_term(ch, ws, amp * scale * cp, amp * scale * sp);
             // amp cos(w t + p) = -amp sin p sin(w t) + amp cos p cos(w t)
-            let (sp, cp) = (pc.sin(), pc.cos());
+            let (sp, cp) = (kernels::sin(pc), kernels::cos(pc));
             d.add_term(ch, wc, -amp * scale * sp, amp * scale * cp);
         }
         d
@@ -119,7 +121,7 @@ impl Disturbance {
     pub fn eval(&self, t: f64) -> [f64; 4] {
         let mut f = self.bias;
         for j in 0..self.n {
-            let (s, c) = (self.omega[j] * t).sin_cos();
+            let (s, c) = kernels::sin_cos(self.omega[j] * t);
             for (ch, fc) in f.iter_mut().enumerate() {
                 *fc += self.a[j][ch] * s + self.b[j][ch] * c;
             }
@@ -134,7 +136,7 @@ impl Disturbance {
         let freqs = self.omega[..self.n]
             .iter()
             .map(|&omega| {
-                let (s, c) = (0.5 * h * omega).sin_cos();
+                let (s, c) = kernels::sin_cos(0.5 * h * omega);
                 Freq { omega, rot: [c, s] }
             })
             .collect();
@@ -237,7 +239,7 @@ impl PreparedDisturbance {
     pub fn cursor(&self, t_k: f64) -> StageCursor {
         let mut sc = [[0.0; 2]; MAX_FREQS];
         for (v, fr) in sc.iter_mut().zip(self.freqs.iter()) {
-            let (s, c) = (fr.omega * t_k).sin_cos();
+            let (s, c) = kernels::sin_cos(fr.omega * t_k);
             *v = [s, c];
         }
         StageCursor { sc }
@@ -379,7 +381,7 @@ impl Process {
     pub fn prepare(&mut self, dt: f64) {
         for ch in 0..4 {
             if self.gm_sigma[ch] > 0.0 {
-                let a = (-dt / self.gm_tau[ch]).exp();
+                let a = kernels::exp(-dt / self.gm_tau[ch]);
                 self.gm_a[ch] = a;
                 self.gm_b[ch] = self.gm_sigma[ch] * (1.0 - a * a).sqrt();
             }
@@ -417,6 +419,104 @@ impl Process {
         .flatten()
         .all(|x| x.is_finite())
             && self.step_interval.is_finite()
+    }
+}
+
+/// Most lanes of a [`LaneCursor`] (AVX-512's 8).
+pub const MAX_LANES: usize = 8;
+
+/// The sinusoids of L prepared disturbances (one per lane) at the RK stage times of one
+/// control period, stepped side by side in the lanes of `R` (the SIMD batch; `R = f64`
+/// with `L = 1` for one loop). Frequencies and terms are laid out densely over the
+/// lanes, a lane's missing entries masked out with [`Real::select`], so every lane sums
+/// exactly the terms [`StageCursor::value`] sums, in the same order: the same bits.
+pub struct LaneCursor<R: Real> {
+    nf: usize,
+    rot: [[R; 2]; MAX_FREQS],
+    sc: [[R; 2]; MAX_FREQS],
+    a: [[R; MAX_FREQS]; 4],
+    b: [[R; MAX_FREQS]; 4],
+    has: [[R::M; MAX_FREQS]; 4],
+    bias: [R; 4],
+}
+
+#[allow(clippy::needless_range_loop)] // (channel, frequency) tables indexed together
+impl<R: Real> LaneCursor<R> {
+    /// The cursor at t_k = `t(i)` for lane i's disturbance `d(i)` (i < `R::LANES`).
+    #[inline(always)]
+    pub fn new<'a>(d: impl Fn(usize) -> &'a PreparedDisturbance, t: impl Fn(usize) -> f64) -> Self {
+        let lanes = R::LANES;
+        let nf = (0..lanes).map(|i| d(i).freqs.len()).max().unwrap_or(0);
+        let zero = R::splat(0.0);
+        let off = R::mask_from_fn(|_| false);
+        let mut cur = LaneCursor {
+            nf,
+            rot: [[R::splat(1.0), zero]; MAX_FREQS],
+            sc: [[zero, R::splat(1.0)]; MAX_FREQS],
+            a: [[zero; MAX_FREQS]; 4],
+            b: [[zero; MAX_FREQS]; 4],
+            has: [[off; MAX_FREQS]; 4],
+            bias: std::array::from_fn(|ch| R::from_fn(|i| d(i).bias[ch])),
+        };
+        let tk = R::from_fn(&t);
+        for j in 0..nf {
+            let omega = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.omega));
+            let rc = R::from_fn(|i| d(i).freqs.get(j).map_or(1.0, |f| f.rot[0]));
+            let rs = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.rot[1]));
+            cur.rot[j] = [rc, rs];
+            let (s, c) = kernels::sin_cos(omega * tk);
+            cur.sc[j] = [s, c];
+        }
+        // Each lane's terms into the dense (channel, frequency) tables, one pass per lane.
+        let mut has = [[[false; MAX_LANES]; MAX_FREQS]; 4];
+        for i in 0..lanes.min(MAX_LANES) {
+            let di = d(i);
+            for t in di.terms.iter() {
+                let (ch, j) = (t.ch as usize & 3, t.j as usize % MAX_FREQS);
+                cur.a[ch][j].set_lane(i, t.a);
+                cur.b[ch][j].set_lane(i, t.b);
+                has[ch][j][i] = true;
+            }
+            // From a -0.0 bias every frequency of the lane is summed, zeros included
+            // (PreparedDisturbance::value_dense).
+            for ch in 0..4 {
+                if di.bias[ch].to_bits() == NEG_ZERO {
+                    for h in has[ch].iter_mut().take(di.freqs.len()) {
+                        h[i] = true;
+                    }
+                }
+            }
+        }
+        for ch in 0..4 {
+            for j in 0..nf {
+                cur.has[ch][j] = R::mask_from_fn(|i| has[ch][j][i]);
+            }
+        }
+        cur
+    }
+
+    /// f at the current stage time, lane by lane.
+    #[inline(always)]
+    pub fn value(&self) -> [R; 4] {
+        let mut f = self.bias;
+        for (ch, fc) in f.iter_mut().enumerate() {
+            for j in 0..self.nf {
+                let [s, c] = self.sc[j];
+                let sum = *fc + (self.a[ch][j] * s + self.b[ch][j] * c);
+                *fc = R::select(self.has[ch][j], sum, *fc);
+            }
+        }
+        f
+    }
+
+    /// Moves the cursor on by h/2.
+    #[inline(always)]
+    pub fn advance(&mut self) {
+        for j in 0..self.nf {
+            let [s, c] = self.sc[j];
+            let [cr, sr] = self.rot[j];
+            self.sc[j] = [s * cr + c * sr, c * cr - s * sr];
+        }
     }
 }
 

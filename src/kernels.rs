@@ -330,8 +330,16 @@ fn sin_cos_with<R: Real>(x: R, want_sin: bool, want_cos: bool) -> (R, R) {
         (true, false) => (even, odd),
         _ => (odd, even),
     };
-    let sn = when(need_sn, || kernel_sin(hi, lo));
-    let cs = when(need_cs, || kernel_cos(hi, lo));
+    let sn = when(
+        need_sn,
+        #[inline(always)]
+        || kernel_sin(hi, lo),
+    );
+    let cs = when(
+        need_cs,
+        #[inline(always)]
+        || kernel_cos(hi, lo),
+    );
     let fin = x.is_finite();
     let sin = if want_sin {
         let sa = R::select(q0, sn, R::select(q1, cs, R::select(q2, -sn, -cs)));
@@ -568,24 +576,38 @@ pub fn asin<R: Real>(x: R) -> R {
     let q = one + t * (s::<R>(QS1) + t * (s::<R>(QS2) + t * (s::<R>(QS3) + t * s(QS4))));
     let rq = p / q;
     // |x| < 0.5
-    let r_small = when_scalar(small, || ax + ax * rq);
-    let r_big = when_scalar(small.not(), || {
-        let sq = t.sqrt();
-        let near1 = ax.ge(s(0.975));
-        // 0.975 <= |x| <= 1
-        let r_near1 = when_scalar(near1, || {
-            s::<R>(PIO2_HI) - (s::<R>(2.0) * (sq + sq * rq) - s(PIO2_LO))
-        });
-        // 0.5 <= |x| < 0.975: sqrt split as w + c, w with 32 low bits cleared.
-        let r_mid = when_scalar(near1.not(), || {
-            let w = sq.bits_and(0xFFFF_FFFF_0000_0000);
-            let c = (t - w * w) / (sq + w);
-            let pp = s::<R>(2.0) * sq * rq - (s::<R>(PIO2_LO) - s::<R>(2.0) * c);
-            let qq = s::<R>(PIO4_HI) - s::<R>(2.0) * w;
-            s::<R>(PIO4_HI) - (pp - qq)
-        });
-        R::select(near1, r_near1, r_mid)
-    });
+    let r_small = when_scalar(
+        small,
+        #[inline(always)]
+        || ax + ax * rq,
+    );
+    let r_big = when_scalar(
+        small.not(),
+        #[inline(always)]
+        || {
+            let sq = t.sqrt();
+            let near1 = ax.ge(s(0.975));
+            // 0.975 <= |x| <= 1
+            let r_near1 = when_scalar(
+                near1,
+                #[inline(always)]
+                || s::<R>(PIO2_HI) - (s::<R>(2.0) * (sq + sq * rq) - s(PIO2_LO)),
+            );
+            // 0.5 <= |x| < 0.975: sqrt split as w + c, w with 32 low bits cleared.
+            let r_mid = when_scalar(
+                near1.not(),
+                #[inline(always)]
+                || {
+                    let w = sq.bits_and(0xFFFF_FFFF_0000_0000);
+                    let c = (t - w * w) / (sq + w);
+                    let pp = s::<R>(2.0) * sq * rq - (s::<R>(PIO2_LO) - s::<R>(2.0) * c);
+                    let qq = s::<R>(PIO4_HI) - s::<R>(2.0) * w;
+                    s::<R>(PIO4_HI) - (pp - qq)
+                },
+            );
+            R::select(near1, r_near1, r_mid)
+        },
+    );
     let r = R::select(small, r_small, r_big);
     let r = R::select(ax.gt(one), s(f64::NAN), r);
     canon(r.copysign(x))
@@ -662,31 +684,47 @@ pub fn expm1<R: Real>(x: R) -> R {
     let e = hxs * ((r1 - t) / (s::<R>(6.0) - r * t));
     let (k0, km1, k1) = (k.eq(s(0.0)), k.eq(s(-1.0)), k.eq(s(1.0)));
     // k = 0
-    let ra = when(k0, || r - (r * e - hxs));
+    let ra = when(
+        k0,
+        #[inline(always)]
+        || r - (r * e - hxs),
+    );
     let e = (r * (e - cc) - cc) - hxs;
     // k = -1
-    let rb = when(km1, || half * (r - e) - half);
+    let rb = when(
+        km1,
+        #[inline(always)]
+        || half * (r - e) - half,
+    );
     // k = 1
-    let rc = when(k1, || {
-        R::select(
-            r.lt(s(-0.25)),
-            s::<R>(-2.0) * (e - (r + half)),
-            one + s::<R>(2.0) * (r - e),
-        )
-    });
+    let rc = when(
+        k1,
+        #[inline(always)]
+        || {
+            R::select(
+                r.lt(s(-0.25)),
+                s::<R>(-2.0) * (e - (r + half)),
+                one + s::<R>(2.0) * (r - e),
+            )
+        },
+    );
     // Other k, scaled by 2^k: k <= -2 or k > 56: (1 - (e - r)) 2^k - 1; 2 <= k < 20:
     // ((1 - 2^-k) - (e - r)) 2^k; 20 <= k <= 56: ((r - (e + 2^-k)) + 1) 2^k.
-    let rd = when(k0.or(km1).or(k1).not(), || {
-        let far = k.le(s(-2.0)).or(k.gt(s(56.0)));
-        let tk = (-(k.clamp_(s(0.0), s(60.0)))).exp2i();
-        let pre = R::select(
-            far,
-            one - (e - r),
-            R::select(k.lt(s(20.0)), (one - tk) - (e - r), (r - (e + tk)) + one),
-        );
-        let sc = scale2(pre, k);
-        R::select(far, sc - one, sc)
-    });
+    let rd = when(
+        k0.or(km1).or(k1).not(),
+        #[inline(always)]
+        || {
+            let far = k.le(s(-2.0)).or(k.gt(s(56.0)));
+            let tk = (-(k.clamp_(s(0.0), s(60.0)))).exp2i();
+            let pre = R::select(
+                far,
+                one - (e - r),
+                R::select(k.lt(s(20.0)), (one - tk) - (e - r), (r - (e + tk)) + one),
+            );
+            let sc = scale2(pre, k);
+            R::select(far, sc - one, sc)
+        },
+    );
     let res = R::select(k0, ra, R::select(km1, rb, R::select(k1, rc, rd)));
     canon(R::select(x.eq(s(0.0)), x, res))
 }
@@ -702,19 +740,23 @@ pub fn tanh<R: Real>(x: R) -> R {
     let two = s::<R>(2.0);
     let ax = x.abs();
     let (big, tiny) = (ax.ge(s(22.0)), ax.lt(s(pow2(-28))));
-    let z = when(big.or(tiny).not(), || {
-        let ge1 = ax.ge(s(1.0));
-        let arg = R::select(ge1, two * ax, -(two * ax));
-        let t = expm1(arg.min_(s(44.0)));
-        // u = n / (t + 2) with n = 2 (|x| >= 1) or -t, the denominator and the quotient
-        // corrected to double-double (one rounding left besides expm1's).
-        let n = R::select(ge1, two, -t);
-        let (d, dl) = two_sum(t, two);
-        let q = n / d;
-        let (p, pe) = two_prod(q, d);
-        let u = q + (((n - p) - pe) - q * dl) / d;
-        R::select(ge1, s::<R>(1.0) - u, u)
-    });
+    let z = when(
+        big.or(tiny).not(),
+        #[inline(always)]
+        || {
+            let ge1 = ax.ge(s(1.0));
+            let arg = R::select(ge1, two * ax, -(two * ax));
+            let t = expm1(arg.min_(s(44.0)));
+            // u = n / (t + 2) with n = 2 (|x| >= 1) or -t, the denominator and the quotient
+            // corrected to double-double (one rounding left besides expm1's).
+            let n = R::select(ge1, two, -t);
+            let (d, dl) = two_sum(t, two);
+            let q = n / d;
+            let (p, pe) = two_prod(q, d);
+            let u = q + (((n - p) - pe) - q * dl) / d;
+            R::select(ge1, s::<R>(1.0) - u, u)
+        },
+    );
     let z = R::select(big, s(1.0), z);
     let z = R::select(tiny, ax, z);
     R::select(x.is_nan(), s(f64::NAN), z.copysign(x))

@@ -6,6 +6,8 @@
 //! holds its compact [`Track`] (a polyline's segments on the heap, only as many as used),
 //! which evaluates with the same operations, so to the same bits.
 
+use crate::kernels;
+
 /// Maximum number of segments of a [`Path::Polyline`].
 pub const MAX_SEGMENTS: usize = 8;
 
@@ -223,7 +225,7 @@ fn paper_line(t: f64) -> RefPoint {
 /// Case 2 of the paper at `t`.
 #[inline(always)]
 fn paper_curve(t: f64) -> RefPoint {
-    let (s, c) = (0.0025 * t).sin_cos();
+    let (s, c) = kernels::sin_cos(0.0025 * t);
     RefPoint {
         p: [4.5 * t, 250.0 * s, 0.1 * t],
         dp: [4.5, 250.0 * 0.0025 * c, 0.1],
@@ -265,9 +267,9 @@ fn sinusoid(
     amp_z: f64,
     omega_z: f64,
 ) -> RefPoint {
-    let (sc, cc) = chi.sin_cos();
-    let (s, c) = (omega * t + phase).sin_cos();
-    let (sz, cz) = (omega_z * t).sin_cos();
+    let (sc, cc) = kernels::sin_cos(chi);
+    let (s, c) = kernels::sin_cos(omega * t + phase);
+    let (sz, cz) = kernels::sin_cos(omega_z * t);
     let lat = amp * s;
     let dlat = amp * omega * c;
     let ddlat = -amp * omega * omega * s;
@@ -299,7 +301,7 @@ fn helix(
     z0: f64,
     climb: f64,
 ) -> RefPoint {
-    let (s, c) = (phase + omega * t).sin_cos();
+    let (s, c) = kernels::sin_cos(phase + omega * t);
     RefPoint {
         p: [cx + radius * c, cy + radius * s, z0 + climb * t],
         dp: [-radius * omega * s, radius * omega * c, climb],

@@ -19,12 +19,12 @@
 //! parts, allocated once when the loop is built, hold only what is in use.
 
 use crate::control::{saturate, smc_lanes, ControllerKind, Opsmc, SmcOutput};
-use crate::disturbance::{Disturbance, PreparedDisturbance, Process, StageCursor};
+use crate::disturbance::{Disturbance, LaneCursor, PreparedDisturbance, Process};
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg_lanes, GuidanceLaw, GuidanceOutput};
 use crate::kernels;
-use crate::lanes::{Mask, Real};
+use crate::lanes::{Lanes, Mask, Real};
 use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, NOMINAL, PSI, U};
 use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
@@ -846,12 +846,8 @@ pub fn integrate_pack<R: Real, const L: usize>(
     let nominal = Vehicle::<R>::gather(|i| &get(i).nominal);
     let l: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| get(i).og.l[c]));
     let lk: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| get(i).og.lk[c]));
-    let mut cur: [StageCursor; L] = std::array::from_fn(|i| get(i).dist.cursor(holds[src(i)].t));
-    let value = |cur: &[StageCursor; L]| -> [R; 4] {
-        let v: [[f64; 4]; L] = std::array::from_fn(|i| cur[i].value(&get(i).dist));
-        std::array::from_fn(|c| R::from_fn(|i| v[i][c]))
-    };
-    let mut f_start = value(&cur);
+    let mut cur = LaneCursor::<R>::new(|i| &get(i).dist, |i| holds[src(i)].t);
+    let mut f_start = cur.value();
     for (i, out) in f0.iter_mut().enumerate().take(n) {
         *out = std::array::from_fn(|c| f_start[c].lane(i));
     }
@@ -868,21 +864,16 @@ pub fn integrate_pack<R: Real, const L: usize>(
         u_cmd,
         filter,
     };
-    let advance = |cur: &mut [StageCursor; L]| {
-        for (i, c) in cur.iter_mut().enumerate() {
-            c.advance(&get(i).dist);
-        }
-    };
     let half = R::splat(0.5 * h);
     let full = R::splat(h);
     let sixth = R::splat(h / 6.0);
     let two = R::splat(2.0);
     for _ in 0..n_sub {
         // The disturbance at the stage times t_j + {0, h/2, h/2, h}.
-        advance(&mut cur);
-        let f_mid = value(&cur);
-        advance(&mut cur);
-        let f_end = value(&cur);
+        cur.advance();
+        let f_mid = cur.value();
+        cur.advance();
+        let f_end = cur.value();
         let psi0 = x[PSI];
         // One sin/cos per control period; the later steps rotate from it.
         let same = psi0.eq(psi_k);
@@ -1125,3 +1116,74 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
     };
     Ok(tr)
 }
+
+/// The closed loop's two per-period computations over packs of `L` loops, each compiled
+/// for the vector unit of its lane width: `f64` (one loop, portable code), `Lanes<4>`
+/// (AVX2 when the CPU has it) and `Lanes<8>` (AVX-512F when the CPU has it); without the
+/// feature the same generic code runs portably, with the same bits. The batch's dispatch
+/// level picks the lane width (see [`crate::lanes::level`]).
+pub trait Pack<const L: usize>: Real {
+    /// [`integrate_pack`] in these lanes.
+    fn integrate(loops: &mut [Option<&mut ClosedLoop>; L], holds: &[Hold], f0: &mut [[f64; 4]]);
+    /// [`evaluate_pack`] in these lanes.
+    fn evaluate(loops: &[Option<&ClosedLoop>; L], out: &mut [Evaluation]);
+}
+
+impl Pack<1> for f64 {
+    #[inline(always)]
+    fn integrate(loops: &mut [Option<&mut ClosedLoop>; 1], holds: &[Hold], f0: &mut [[f64; 4]]) {
+        integrate_pack::<f64, 1>(loops, holds, f0)
+    }
+    #[inline(always)]
+    fn evaluate(loops: &[Option<&ClosedLoop>; 1], out: &mut [Evaluation]) {
+        evaluate_pack::<f64, 1>(loops, out)
+    }
+}
+
+/// Implements [`Pack`] for `Lanes<$n>` with functions compiled for `$feature`.
+macro_rules! simd_pack {
+    ($n:literal, $feature:tt, $int:ident, $eval:ident) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $feature)]
+        unsafe fn $int(
+            loops: &mut [Option<&mut ClosedLoop>; $n],
+            holds: &[Hold],
+            f0: &mut [[f64; 4]],
+        ) {
+            integrate_pack::<Lanes<$n>, $n>(loops, holds, f0)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $feature)]
+        unsafe fn $eval(loops: &[Option<&ClosedLoop>; $n], out: &mut [Evaluation]) {
+            evaluate_pack::<Lanes<$n>, $n>(loops, out)
+        }
+
+        impl Pack<$n> for Lanes<$n> {
+            #[inline]
+            fn integrate(
+                loops: &mut [Option<&mut ClosedLoop>; $n],
+                holds: &[Hold],
+                f0: &mut [[f64; 4]],
+            ) {
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!($feature) {
+                    // SAFETY: the CPU has the feature the function is compiled for.
+                    return unsafe { $int(loops, holds, f0) };
+                }
+                integrate_pack::<Lanes<$n>, $n>(loops, holds, f0)
+            }
+            #[inline]
+            fn evaluate(loops: &[Option<&ClosedLoop>; $n], out: &mut [Evaluation]) {
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!($feature) {
+                    // SAFETY: as above.
+                    return unsafe { $eval(loops, out) };
+                }
+                evaluate_pack::<Lanes<$n>, $n>(loops, out)
+            }
+        }
+    };
+}
+simd_pack!(4, "avx2", integrate_avx2, evaluate_avx2);
+simd_pack!(8, "avx512f", integrate_avx512, evaluate_avx512);

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use crate::env::episode::step_pack;
 use crate::env::{Env, EnvParams, ResetPlan, StepInfo};
 use crate::error::{CoreError, Result};
-use crate::lanes::{Lanes, Level, Real};
+use crate::lanes::{Lanes, Level};
+use crate::sim::Pack;
 
 /// When a finished episode is reset.
 #[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
@@ -507,48 +508,14 @@ fn step_chunk(
 ) -> Result<()> {
     match level {
         Level::Scalar => step_lanes::<f64, 1>(params, autoreset, envs, actions, obs, out),
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the level is only set when the CPU has the feature (`Level::supported`).
-        Level::Avx2 => unsafe { step_avx2(params, autoreset, envs, actions, obs, out) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        Level::Avx512 => unsafe { step_avx512(params, autoreset, envs, actions, obs, out) },
-        #[cfg(not(target_arch = "x86_64"))]
-        _ => step_lanes::<f64, 1>(params, autoreset, envs, actions, obs, out),
+        Level::Avx2 => step_lanes::<Lanes<4>, 4>(params, autoreset, envs, actions, obs, out),
+        Level::Avx512 => step_lanes::<Lanes<8>, 8>(params, autoreset, envs, actions, obs, out),
     }
 }
 
-/// [`step_lanes`] in packs of 4 compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn step_avx2(
-    params: &EnvParams,
-    autoreset: Autoreset,
-    envs: (&mut [Env], &mut [bool]),
-    actions: &[f32],
-    obs: (&mut [f32], &mut [f32]),
-    out: &mut [EnvOut],
-) -> Result<()> {
-    step_lanes::<Lanes<4>, 4>(params, autoreset, envs, actions, obs, out)
-}
-
-/// [`step_lanes`] in packs of 8 compiled for AVX-512F.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn step_avx512(
-    params: &EnvParams,
-    autoreset: Autoreset,
-    envs: (&mut [Env], &mut [bool]),
-    actions: &[f32],
-    obs: (&mut [f32], &mut [f32]),
-    out: &mut [EnvOut],
-) -> Result<()> {
-    step_lanes::<Lanes<8>, 8>(params, autoreset, envs, actions, obs, out)
-}
-
 /// The body of [`step_chunk`] for lanes `R` of width `L`.
-#[inline(always)]
-fn step_lanes<R: Real, const L: usize>(
+#[inline]
+fn step_lanes<R: Pack<L>, const L: usize>(
     params: &EnvParams,
     autoreset: Autoreset,
     (envs, needs): (&mut [Env], &mut [bool]),
@@ -629,7 +596,7 @@ type Row<'r> = (&'r mut bool, &'r mut [f32], &'r mut [f32], &'r mut EnvOut);
 /// Steps a pack of `m` envs ([`step_pack`]) and hands each env's outcome on (same-step
 /// autoreset included); empties the pack.
 #[inline(always)]
-fn flush<R: Real, const L: usize>(
+fn flush<R: Pack<L>, const L: usize>(
     params: &EnvParams,
     autoreset: Autoreset,
     pack: &mut [Option<&mut Env>; L],

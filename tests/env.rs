@@ -1202,8 +1202,11 @@ fn check_action(p: &EnvParams, env: &mut Env, cl: &mut uuv_gym::ClosedLoop, acti
         ActionMode::Gains => {
             let mut gs = p.base.gains;
             for (j, name) in uuv_gym::env::SCHEDULED_GAINS.iter().enumerate() {
-                gs.set(name, g(&p.base.gains, name) * p.gain_range.powf(a[j]))
-                    .unwrap();
+                gs.set(
+                    name,
+                    g(&p.base.gains, name) * uuv_gym::kernels::pow(p.gain_range, a[j]),
+                )
+                .unwrap();
             }
             cl.set_control_gains(&gs);
             Input::Residual(Tau::ZERO)

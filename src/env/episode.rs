@@ -4,6 +4,7 @@
 //! the error bounds. Nothing non-finite is ever written to an observation, a reward or an
 //! info: such a value ends the episode as diverged first.
 
+use crate::kernels;
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
@@ -17,11 +18,10 @@ use super::scenario::{
 use crate::config::PAPER_DURATION;
 use crate::disturbance::{Disturbance, PreparedDisturbance, Process};
 use crate::error::Result;
-use crate::lanes::Real;
 use crate::model::{ssa, Tau};
 use crate::params::{Gains, Perturbation};
 use crate::reference::PAPER_INITIAL_STATE;
-use crate::sim::{evaluate_pack, integrate_pack, ClosedLoop, Evaluation, Hold, Input, Metrics};
+use crate::sim::{ClosedLoop, Evaluation, Hold, Input, Metrics, Pack};
 
 /// Outcome of one decision.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -132,13 +132,13 @@ impl Env {
                     None => draw_perturbation(r.perturbation, rng),
                 };
                 let rp = cfg.path.eval(0.0);
-                let theta = rp.dp[1].atan2(rp.dp[0]);
+                let theta = kernels::atan2(rp.dp[1], rp.dp[0]);
                 let along = uniform(rng, -r.along_offset, r.along_offset);
                 let cross = uniform(rng, -r.cross_offset, r.cross_offset);
                 let depth = uniform(rng, -r.depth_offset, r.depth_offset);
                 let head = uniform(rng, -r.heading_error, r.heading_error);
                 let speed = uniform(rng, r.speed[0], r.speed[1]);
-                let (st, ct) = theta.sin_cos();
+                let (st, ct) = kernels::sin_cos(theta);
                 cfg.initial_state = [
                     rp.p[0] + along * ct - cross * st,
                     rp.p[1] + along * st + cross * ct,
@@ -317,7 +317,7 @@ impl Env {
                 // >= 0 inside the validated gain and gain_range ranges.
                 let mut g = p.base.gains.as_array();
                 for (gj, aj) in g.iter_mut().zip(&a[..SCHEDULED_GAINS.len()]) {
-                    *gj *= p.gain_range.powf(*aj);
+                    *gj *= kernels::pow(p.gain_range, *aj);
                 }
                 self.cl.set_control_gains(&Gains::from_array(g));
                 reevaluate = true;
@@ -506,7 +506,7 @@ struct Decision {
 /// error bounds) leaves the pack; the others go on. The same function is [`Env::step`]
 /// with `R = f64`, so every dispatch level gives the same bits.
 #[inline(always)]
-pub fn step_pack<R: Real, const L: usize>(
+pub fn step_pack<R: Pack<L>, const L: usize>(
     envs: &mut [Option<&mut Env>; L],
     p: &EnvParams,
     actions: &[&[f32]],
@@ -569,7 +569,7 @@ pub fn step_pack<R: Real, const L: usize>(
             ) {
                 *slot = Some(&mut e.cl);
             }
-            integrate_pack::<R, L>(&mut loops, &holds[..m], &mut f0);
+            R::integrate(&mut loops, &holds[..m], &mut f0);
         }
         for ((e, d), a) in envs.iter_mut().flatten().zip(dec.iter_mut()).zip(active) {
             if let (Some(d), true) = (d, a) {
@@ -608,7 +608,7 @@ pub fn step_pack<R: Real, const L: usize>(
 /// [`evaluate_pack`] of the envs of `envs` selected by `want`, their evaluations written
 /// in order into `evs`.
 #[inline(always)]
-fn evaluate_some<R: Real, const L: usize>(
+fn evaluate_some<R: Pack<L>, const L: usize>(
     envs: &[Option<&mut Env>; L],
     want: &[bool; L],
     evs: &mut [Evaluation; L],
@@ -620,6 +620,6 @@ fn evaluate_some<R: Real, const L: usize>(
         w += 1;
     }
     if w > 0 {
-        evaluate_pack::<R, L>(&loops, &mut evs[..]);
+        R::evaluate(&loops, &mut evs[..]);
     }
 }

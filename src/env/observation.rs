@@ -4,6 +4,7 @@
 //! ends as diverged first), [`EnvParams::obs_bounds`](super::EnvParams::obs_bounds) and
 //! the exported [`layout`] read the same rows.
 
+use crate::kernels;
 use serde::Serialize;
 
 use super::args::ActionMode;
@@ -126,18 +127,18 @@ pub const TAU_BASE: [Row; 3] = [
 pub fn quantities(s: &PendingSample, t: f64) -> [f64; OBS_BASE] {
     let g = &s.guidance;
     let st = &s.state;
-    let beta = st[5].atan2(st[4]);
+    let beta = kernels::atan2(st[5], st[4]);
     let chi_e = st[3] + beta - g.theta;
     let psi_e = st[3] - s.refs.psi;
-    let speed_ref = s.reference.dp[0].hypot(s.reference.dp[1]);
+    let speed_ref = kernels::hypot(s.reference.dp[0], s.reference.dp[1]);
     [
         g.xe,
         g.ye,
         g.ze,
-        chi_e.sin(),
-        chi_e.cos(),
-        psi_e.sin(),
-        psi_e.cos(),
+        kernels::sin(chi_e),
+        kernels::cos(chi_e),
+        kernels::sin(psi_e),
+        kernels::cos(psi_e),
         s.smc.u_e,
         st[4],
         st[5],

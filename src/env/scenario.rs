@@ -5,6 +5,7 @@
 // Channel loops index several per-channel arrays at once.
 #![allow(clippy::needless_range_loop)]
 
+use crate::kernels;
 use rand::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
@@ -202,7 +203,11 @@ pub fn draw_path(f: PathFamily, rng: &mut Xoshiro256PlusPlus) -> Path {
                 }
                 let len = uniform(rng, 400.0, 1500.0);
                 let z = (wp[j][2] + uniform(rng, -15.0, 15.0)).clamp(5.0, 80.0);
-                wp[j + 1] = [wp[j][0] + len * chi.cos(), wp[j][1] + len * chi.sin(), z];
+                wp[j + 1] = [
+                    wp[j][0] + len * kernels::cos(chi),
+                    wp[j][1] + len * kernels::sin(chi),
+                    z,
+                ];
                 speeds[j] = uniform(rng, 3.0, 6.0);
             }
             Path::polyline_through(&wp[..=n], &speeds[..n]).unwrap_or(Path::PaperLine)
@@ -276,7 +281,8 @@ pub fn draw_disturbance(
                     let omega = uniform(rng, 0.005, 0.1);
                     let amp = s * amp0 * uniform(rng, 0.25, 1.0) * 2.0 / n as f64;
                     let ph = uniform(rng, 0.0, TAU);
-                    d.sines.add_term(ch, omega, amp * ph.cos(), amp * ph.sin());
+                    d.sines
+                        .add_term(ch, omega, amp * kernels::cos(ph), amp * kernels::sin(ph));
                 }
             }
         }
@@ -311,7 +317,7 @@ pub fn min_horizontal_speed(path: &Path) -> f64 {
         Path::PaperLine | Path::PaperCurve => 3.0,
         Path::Polyline { n, vel, .. } => vel[..n.min(MAX_SEGMENTS)]
             .iter()
-            .map(|v| v[0].hypot(v[1]))
+            .map(|v| kernels::hypot(v[0], v[1]))
             .fold(f64::INFINITY, f64::min),
         Path::Sinusoid {
             speed, amp, omega, ..
