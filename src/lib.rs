@@ -17,7 +17,9 @@
 //! | [`disturbance`] | Eq. 27 | 9 |
 //! | [`sim`] | Eq. 28; ZOH + RK4; run end | 2, 8, 10, 11 |
 //! | [`env`] | RL episode on top of the above | 2 (envelope) |
-//! | [`vec_env`] | many episodes, threads, autoreset | |
+//! | [`vec_env`] | many episodes, threads, autoreset, SIMD packs | |
+//! | [`lanes`] | `f64` and SIMD lanes behind one trait; dispatch level | |
+//! | [`kernels`] | deterministic sin/cos, atan2, asin, tanh, exp, ln, pow, hypot | |
 //!
 //! Python bindings live in `python` (feature `python`) and nowhere else.
 

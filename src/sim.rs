@@ -9,8 +9,11 @@
 //! Section 2 (revision 2, [`crate::model::in_envelope`]) or with a non-finite input, and
 //! the state at t_final is checked too (SPEC Sections 2, 11).
 //!
-//! The augmented state is a fixed-size nalgebra vector ([`AugmentedState`]), so the RK4
-//! stages read as the method's vector formulas.
+//! The augmented state is stored as a fixed-size nalgebra vector ([`AugmentedState`]).
+//! The controller's evaluation ([`evaluate_pack`]) and the period's integration
+//! ([`integrate_pack`]) are written once over [`Real`], so they step one loop (`f64`) or a
+//! pack of 4 or 8 side by side in SIMD lanes ([`Pack`]) with the same operations in every
+//! lane: [`simulate`], the env and the batch's every dispatch level give the same bits.
 //!
 //! [`ClosedLoop`] steps one control period without allocating, so the RL environments
 //! and the batch step many of them with the same code as [`simulate`]. It is compact: the
