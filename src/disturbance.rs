@@ -5,9 +5,10 @@
 //! A disturbance is a sum over frequencies omega_j of a_j sin(omega_j t) + b_j cos(omega_j
 //! t) per channel, plus a `bias` held constant over each control period (set between
 //! periods, for steps and Gauss-Markov processes). Within a control period the sinusoids
-//! are needed at the 2 n_sub + 1 distinct RK stage times t_k + m h/2; [`StageCursor`]
-//! evaluates sin/cos once at t_k and rotates by the precomputed half-step angle, so one
-//! period costs one sin/cos pair per frequency instead of one per stage and component.
+//! are needed at the 2 n_sub + 1 distinct RK stage times t_k + m h/2; [`LaneCursor`]
+//! evaluates sin/cos once at t_k and rotates by the precomputed half-step angle (over the
+//! lanes of a SIMD pack), so one period costs one sin/cos pair per frequency instead of
+//! one per stage and component.
 //!
 //! [`Disturbance`] is the configuration's fixed-size value (all channels of up to
 //! [`MAX_FREQS`] frequencies); a closed loop holds its compact [`PreparedDisturbance`]
@@ -190,7 +191,7 @@ pub struct Term {
 /// summed onto the bias in frequency order as there, and a dropped (+0, +0) entry adds
 /// +0 * s + +0 * c = +-0, which leaves every sum unchanged but a -0.0 one; so a channel
 /// whose bias is -0.0 (rare: a zero-amplitude process) is summed with the dropped entries
-/// put back ([`StageCursor::value`]).
+/// put back ([`LaneCursor::value`]).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq, Default)]
 pub struct PreparedDisturbance {
     #[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX_FREQS>")]
@@ -230,19 +231,7 @@ impl PreparedDisturbance {
 
     /// f(t), evaluated directly (the same bits as [`Disturbance::eval`]).
     pub fn eval(&self, t: f64) -> [f64; 4] {
-        self.cursor(t).value(self)
-    }
-
-    /// A cursor at t_k that yields f at t_k, t_k + h/2, t_k + h, ... (h as given to
-    /// [`Disturbance::prepared`]).
-    #[inline]
-    pub fn cursor(&self, t_k: f64) -> StageCursor {
-        let mut sc = [[0.0; 2]; MAX_FREQS];
-        for (v, fr) in sc.iter_mut().zip(self.freqs.iter()) {
-            let (s, c) = kernels::sin_cos(fr.omega * t_k);
-            *v = [s, c];
-        }
-        StageCursor { sc }
+        LaneCursor::<f64>::new(|_| self, |_| t).value()
     }
 
     /// The invariants of a loaded value: at most [`MAX_FREQS`] frequencies, terms of
@@ -268,60 +257,6 @@ impl PreparedDisturbance {
                 .windows(2)
                 .all(|w| (w[0].ch, w[0].j) < (w[1].ch, w[1].j))
             && self.bias.iter().all(|x| finite(*x))
-    }
-
-    /// Channel `ch` summed over every frequency with the dropped (+0, +0) entries put
-    /// back, exactly as [`Disturbance`] sums it (needed only from a -0.0 bias).
-    #[cold]
-    #[inline(never)]
-    fn value_dense(&self, sc: &[[f64; 2]; MAX_FREQS], ch: usize) -> f64 {
-        let mut f = self.bias[ch];
-        let mut terms = self.terms.iter().filter(|t| t.ch as usize == ch).peekable();
-        for (j, &[s, c]) in sc.iter().enumerate().take(self.freqs.len()) {
-            let (a, b) = match terms.next_if(|t| t.j as usize == j) {
-                Some(t) => (t.a, t.b),
-                None => (0.0, 0.0),
-            };
-            f += a * s + b * c;
-        }
-        f
-    }
-}
-
-/// Sin/cos of every frequency at the current stage time (see
-/// [`PreparedDisturbance::cursor`]).
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy)]
-pub struct StageCursor {
-    sc: [[f64; 2]; MAX_FREQS],
-}
-
-impl StageCursor {
-    /// f at the current stage time.
-    #[inline(always)]
-    pub fn value(&self, d: &PreparedDisturbance) -> [f64; 4] {
-        let mut f = d.bias;
-        for t in d.terms.iter() {
-            let [s, c] = self.sc[t.j as usize];
-            f[t.ch as usize & 3] += t.a * s + t.b * c;
-        }
-        if d.bias.iter().any(|b| b.to_bits() == NEG_ZERO) {
-            for (ch, fc) in f.iter_mut().enumerate() {
-                if d.bias[ch].to_bits() == NEG_ZERO {
-                    *fc = d.value_dense(&self.sc, ch);
-                }
-            }
-        }
-        f
-    }
-
-    /// Moves the cursor on by h/2.
-    #[inline(always)]
-    pub fn advance(&mut self, d: &PreparedDisturbance) {
-        for (v, fr) in self.sc.iter_mut().zip(d.freqs.iter()) {
-            let [s, c] = *v;
-            let [cr, sr] = fr.rot;
-            *v = [s * cr + c * sr, c * cr - s * sr];
-        }
     }
 }
 
@@ -429,7 +364,9 @@ pub const MAX_LANES: usize = 8;
 /// control period, stepped side by side in the lanes of `R` (the SIMD batch; `R = f64`
 /// with `L = 1` for one loop). Frequencies and terms are laid out densely over the
 /// lanes, a lane's missing entries masked out with [`Real::select`], so every lane sums
-/// exactly the terms [`StageCursor::value`] sums, in the same order: the same bits.
+/// exactly its own terms in the order of (channel, frequency), as the dense sum of
+/// [`Disturbance::eval`] does, skipping only the exact no-op (+0, +0) terms (all of them
+/// kept from a -0.0 bias): the same bits.
 pub struct LaneCursor<R: Real> {
     nf: usize,
     rot: [[R; 2]; MAX_FREQS],
@@ -478,7 +415,7 @@ impl<R: Real> LaneCursor<R> {
                 has[ch][j][i] = true;
             }
             // From a -0.0 bias every frequency of the lane is summed, zeros included
-            // (PreparedDisturbance::value_dense).
+            // (as the dense per-frequency sum of [`Disturbance::eval`] does).
             for ch in 0..4 {
                 if di.bias[ch].to_bits() == NEG_ZERO {
                     for h in has[ch].iter_mut().take(di.freqs.len()) {
@@ -543,11 +480,11 @@ mod tests {
                 for t in [0.0, 1.0, 20.0, 40.0, 50.0, 1234.5] {
                     let (want, got) = (d.eval(t), p.eval(t));
                     assert_eq!(want.map(f64::to_bits), got.map(f64::to_bits), "t = {t}");
-                    let mut cur = p.cursor(t);
+                    let mut cur = LaneCursor::<f64>::new(|_| &p, |_| t);
                     for m in 1..=4 {
-                        cur.advance(&p);
+                        cur.advance();
                         let dense = d.eval(t + m as f64 * 0.5 * h);
-                        let stage = cur.value(&p);
+                        let stage = cur.value();
                         for (a, b) in dense.iter().zip(stage) {
                             assert!((a - b).abs() <= 1e-9 * (1.0 + a.abs()));
                         }

@@ -586,6 +586,19 @@ impl Level {
     }
 }
 
+/// The error for `name` = `value`, a level this CPU lacks.
+fn unsupported(name: &str, value: &str) -> crate::CoreError {
+    let have: Vec<String> = Level::available()
+        .iter()
+        .map(|l| format!("{:?}", l.name()))
+        .collect();
+    crate::CoreError::invalid(
+        name,
+        value,
+        format!("a level this CPU supports: {}", have.join(", ")),
+    )
+}
+
 /// The level in use: 0 = not yet chosen, else 1 + the index in [`Level::ALL`].
 static ACTIVE: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
 
@@ -596,18 +609,7 @@ pub fn level_from_env() -> crate::Result<Level> {
         Ok(v) if !v.is_empty() => {
             let l = Level::parse(&v)?;
             if !l.supported() {
-                return Err(crate::CoreError::invalid(
-                    SIMD_ENV_VAR,
-                    format!("{v:?}"),
-                    format!(
-                        "a level this CPU supports: {}",
-                        Level::available()
-                            .iter()
-                            .map(|l| format!("{:?}", l.name()))
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
-                ));
+                return Err(unsupported(SIMD_ENV_VAR, &format!("{v:?}")));
             }
             Ok(l)
         }
@@ -633,18 +635,7 @@ pub fn level() -> Level {
 /// lacks it).
 pub fn set_level(l: Level) -> crate::Result<()> {
     if !l.supported() {
-        return Err(crate::CoreError::invalid(
-            "level",
-            format!("{:?}", l.name()),
-            format!(
-                "a level this CPU supports: {}",
-                Level::available()
-                    .iter()
-                    .map(|l| format!("{:?}", l.name()))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        ));
+        return Err(unsupported("level", &format!("{:?}", l.name())));
     }
     ACTIVE.store(1 + l as u8, std::sync::atomic::Ordering::Relaxed);
     Ok(())

@@ -357,28 +357,11 @@ pub struct Evaluation {
     diff_next: DifferenceState,
 }
 
-/// The shared nominal vehicle [`NOMINAL`] as a zero-sized field of [`ClosedLoop`]: it
-/// dereferences to the static, so that `&self.nominal` is a `&Vehicle` and no loop holds
-/// a copy.
-#[derive(Debug, Clone, Copy, Default)]
-struct Nominal;
-
-impl std::ops::Deref for Nominal {
-    type Target = Vehicle;
-
-    #[inline(always)]
-    fn deref(&self) -> &Vehicle {
-        &NOMINAL
-    }
-}
-
 /// One vehicle's closed loop, stepped one control period at a time.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 pub struct ClosedLoop {
+    /// The perturbed plant; controller and observer use the shared [`NOMINAL`].
     plant: Vehicle,
-    /// Controller and observer model: always [`NOMINAL`] (not stored).
-    #[serde(skip)]
-    nominal: Nominal,
     gains: Gains,
     og: ScaledGains,
     controller: ControllerKind,
@@ -413,7 +396,6 @@ impl ClosedLoop {
             .copy_from_slice(&cfg.initial_state[U..]);
         Ok(ClosedLoop {
             plant,
-            nominal: Nominal,
             gains: cfg.gains,
             og: ScaledGains::new(&cfg.gains.observer, &NOMINAL, cfg.observer_gains),
             controller: cfg.controller,
@@ -846,7 +828,7 @@ pub fn integrate_pack<R: Real, const L: usize>(
     let psi_cmd = hold(&|hd: &Hold| hd.psi_cmd);
     let u_cmd = hold(&|hd: &Hold| hd.u_cmd);
     let plant = Vehicle::<R>::gather(|i| &get(i).plant);
-    let nominal = Vehicle::<R>::gather(|i| &get(i).nominal);
+    let nominal = Vehicle::<R>::splat(&NOMINAL);
     let l: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| get(i).og.l[c]));
     let lk: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| get(i).og.lk[c]));
     let mut cur = LaneCursor::<R>::new(|i| &get(i).dist, |i| holds[src(i)].t);

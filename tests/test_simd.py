@@ -26,6 +26,8 @@ from uuv_gym.commands import bench
 from uuv_gym.commands.bench.running import _run_chunk, zero_spec
 from uuv_gym.commands.bench.suites import core_config
 
+from test_envs import assert_bitwise  # the suite's one bitwise comparison
+
 ROOT = Path(__file__).resolve().parents[1]
 LEVELS = ("scalar", "avx2", "avx512")
 AVAILABLE = list(_core.simd_info()["available"])
@@ -69,20 +71,6 @@ def restore_level() -> Iterator[None]:
     before = _core.simd_info()["active"]
     yield
     _core.set_simd(before)
-
-
-def bits(x: Any) -> np.ndarray:
-    return np.ascontiguousarray(x, dtype=np.float64).view(np.uint64)
-
-
-def assert_bitwise(a: Any, b: Any, what: str) -> None:
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    assert a.shape == b.shape, f"{what}: shapes {a.shape} vs {b.shape}"
-    bad = np.flatnonzero(bits(a).ravel() != bits(b).ravel())
-    assert bad.size == 0, (
-        f"{what}: {bad.size} entries differ, first at flat index {bad[0]}: "
-        f"{a.ravel()[bad[0]]!r} vs {b.ravel()[bad[0]]!r}"
-    )
 
 
 def _env(level: str | None) -> dict[str, str]:
