@@ -371,18 +371,24 @@ pub struct LaneCursor<R: Real> {
     nf: usize,
     rot: [[R; 2]; MAX_FREQS],
     sc: [[R; 2]; MAX_FREQS],
-    a: [[R; MAX_FREQS]; 4],
-    b: [[R; MAX_FREQS]; 4],
-    has: [[R::M; MAX_FREQS]; 4],
+    /// The (channel, frequency) slots that some lane sums, channel by channel in
+    /// frequency order: channel ch owns slots `ch_end[ch - 1] .. ch_end[ch]`.
+    ch_end: [u8; 4],
+    /// Frequency index of each slot.
+    slot_j: [u8; MAX_TERMS],
+    /// Coefficients of each slot per lane (+0 where a lane has no term there).
+    a: [R; MAX_TERMS],
+    b: [R; MAX_TERMS],
+    /// The lanes that sum each slot.
+    has: [R::M; MAX_TERMS],
     bias: [R; 4],
 }
 
-#[allow(clippy::needless_range_loop)] // (channel, frequency) tables indexed together
 impl<R: Real> LaneCursor<R> {
     /// The cursor at t_k = `t(i)` for lane i's disturbance `d(i)` (i < `R::LANES`).
     #[inline(always)]
     pub fn new<'a>(d: impl Fn(usize) -> &'a PreparedDisturbance, t: impl Fn(usize) -> f64) -> Self {
-        let lanes = R::LANES;
+        let lanes = R::LANES.min(MAX_LANES);
         let nf = (0..lanes).map(|i| d(i).freqs.len()).max().unwrap_or(0);
         let zero = R::splat(0.0);
         let off = R::mask_from_fn(|_| false);
@@ -390,13 +396,15 @@ impl<R: Real> LaneCursor<R> {
             nf,
             rot: [[R::splat(1.0), zero]; MAX_FREQS],
             sc: [[zero, R::splat(1.0)]; MAX_FREQS],
-            a: [[zero; MAX_FREQS]; 4],
-            b: [[zero; MAX_FREQS]; 4],
-            has: [[off; MAX_FREQS]; 4],
+            ch_end: [0; 4],
+            slot_j: [0; MAX_TERMS],
+            a: [zero; MAX_TERMS],
+            b: [zero; MAX_TERMS],
+            has: [off; MAX_TERMS],
             bias: std::array::from_fn(|ch| R::from_fn(|i| d(i).bias[ch])),
         };
         let tk = R::from_fn(&t);
-        for j in 0..nf {
+        for j in 0..nf.min(MAX_FREQS) {
             let omega = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.omega));
             let rc = R::from_fn(|i| d(i).freqs.get(j).map_or(1.0, |f| f.rot[0]));
             let rs = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.rot[1]));
@@ -404,29 +412,43 @@ impl<R: Real> LaneCursor<R> {
             let (s, c) = kernels::sin_cos(omega * tk);
             cur.sc[j] = [s, c];
         }
-        // Each lane's terms into the dense (channel, frequency) tables, one pass per lane.
-        let mut has = [[[false; MAX_LANES]; MAX_FREQS]; 4];
-        for i in 0..lanes.min(MAX_LANES) {
+        // Which lanes sum each (channel, frequency): their terms, and from a -0.0 bias
+        // every frequency of the lane, zeros included (as the dense per-frequency sum of
+        // [`Disturbance::eval`] does).
+        let mut bits = [[0u8; MAX_FREQS]; 4];
+        for i in 0..lanes {
             let di = d(i);
             for t in di.terms.iter() {
-                let (ch, j) = (t.ch as usize & 3, t.j as usize % MAX_FREQS);
-                cur.a[ch][j].set_lane(i, t.a);
-                cur.b[ch][j].set_lane(i, t.b);
-                has[ch][j][i] = true;
+                bits[t.ch as usize & 3][t.j as usize % MAX_FREQS] |= 1 << i;
             }
-            // From a -0.0 bias every frequency of the lane is summed, zeros included
-            // (as the dense per-frequency sum of [`Disturbance::eval`] does).
-            for ch in 0..4 {
+            for (ch, row) in bits.iter_mut().enumerate() {
                 if di.bias[ch].to_bits() == NEG_ZERO {
-                    for h in has[ch].iter_mut().take(di.freqs.len()) {
-                        h[i] = true;
+                    for b in row.iter_mut().take(di.freqs.len()) {
+                        *b |= 1 << i;
                     }
                 }
             }
         }
-        for ch in 0..4 {
-            for j in 0..nf {
-                cur.has[ch][j] = R::mask_from_fn(|i| has[ch][j][i]);
+        // The slots in use, in the order of the sum; a slot no lane sums is an exact
+        // no-op of every lane's sum and is left out.
+        let mut slot_of = [[0u8; MAX_FREQS]; 4];
+        let mut ns = 0;
+        for (ch, row) in bits.iter().enumerate() {
+            for (j, &lane_bits) in row.iter().enumerate().take(nf) {
+                if lane_bits != 0 {
+                    slot_of[ch][j] = ns as u8;
+                    cur.slot_j[ns] = j as u8;
+                    cur.has[ns] = R::mask_from_fn(|i| lane_bits >> i & 1 == 1);
+                    ns += 1;
+                }
+            }
+            cur.ch_end[ch] = ns as u8;
+        }
+        for i in 0..lanes {
+            for t in d(i).terms.iter() {
+                let s = slot_of[t.ch as usize & 3][t.j as usize % MAX_FREQS] as usize;
+                cur.a[s].set_lane(i, t.a);
+                cur.b[s].set_lane(i, t.b);
             }
         }
         cur
@@ -436,11 +458,14 @@ impl<R: Real> LaneCursor<R> {
     #[inline(always)]
     pub fn value(&self) -> [R; 4] {
         let mut f = self.bias;
+        let mut s = 0;
         for (ch, fc) in f.iter_mut().enumerate() {
-            for j in 0..self.nf {
-                let [s, c] = self.sc[j];
-                let sum = *fc + (self.a[ch][j] * s + self.b[ch][j] * c);
-                *fc = R::select(self.has[ch][j], sum, *fc);
+            let end = (self.ch_end[ch] as usize).min(MAX_TERMS);
+            while s < end {
+                let [sn, c] = self.sc[self.slot_j[s] as usize % MAX_FREQS];
+                let sum = *fc + (self.a[s] * sn + self.b[s] * c);
+                *fc = R::select(self.has[s], sum, *fc);
+                s += 1;
             }
         }
         f
@@ -449,7 +474,7 @@ impl<R: Real> LaneCursor<R> {
     /// Moves the cursor on by h/2.
     #[inline(always)]
     pub fn advance(&mut self) {
-        for j in 0..self.nf {
+        for j in 0..self.nf.min(MAX_FREQS) {
             let [s, c] = self.sc[j];
             let [cr, sr] = self.rot[j];
             self.sc[j] = [s * cr + c * sr, c * cr - s * sr];

@@ -293,9 +293,23 @@ impl Real for f64 {
 #[repr(transparent)]
 pub struct Lanes<const N: usize>(pub [f64; N]);
 
-/// N lane flags.
+/// N lane flags, each all ones (set) or all zeros, as the vector compares produce them
+/// and the blends read them (no conversion between the two in the hot loops).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct LaneMask<const N: usize>(pub [bool; N]);
+pub struct LaneMask<const N: usize>(pub [u64; N]);
+
+impl<const N: usize> LaneMask<N> {
+    /// The lane flag of `b`.
+    #[inline(always)]
+    fn flag(b: bool) -> u64 {
+        (b as u64).wrapping_neg()
+    }
+    /// Whether lane i is set.
+    #[inline(always)]
+    pub fn get(self, i: usize) -> bool {
+        (self.0[i] as i64) < 0
+    }
+}
 
 impl<const N: usize> Mask for LaneMask<N> {
     #[inline(always)]
@@ -320,11 +334,11 @@ impl<const N: usize> Mask for LaneMask<N> {
     }
     #[inline(always)]
     fn any(self) -> bool {
-        self.0.iter().fold(false, |a, b| a | b)
+        self.0.iter().fold(0, |a, b| a | b) != 0
     }
     #[inline(always)]
     fn all(self) -> bool {
-        self.0.iter().fold(true, |a, b| a & b)
+        self.0.iter().fold(u64::MAX, |a, b| a & b) != 0
     }
 }
 
@@ -349,9 +363,9 @@ impl<const N: usize> Lanes<N> {
     }
     #[inline(always)]
     fn cmp(self, o: Self, f: impl Fn(f64, f64) -> bool) -> LaneMask<N> {
-        let mut m = [false; N];
+        let mut m = [0; N];
         for i in 0..N {
-            m[i] = f(self.0[i], o.0[i]);
+            m[i] = LaneMask::<N>::flag(f(self.0[i], o.0[i]));
         }
         LaneMask(m)
     }
@@ -410,9 +424,9 @@ impl<const N: usize> Real for Lanes<N> {
     }
     #[inline(always)]
     fn mask_from_fn(mut f: impl FnMut(usize) -> bool) -> LaneMask<N> {
-        let mut m = [false; N];
+        let mut m = [0; N];
         for (i, x) in m.iter_mut().enumerate() {
-            *x = f(i);
+            *x = LaneMask::<N>::flag(f(i));
         }
         LaneMask(m)
     }
@@ -446,7 +460,7 @@ impl<const N: usize> Real for Lanes<N> {
     }
     #[inline(always)]
     fn sign_bit(self) -> LaneMask<N> {
-        LaneMask(self.0.map(f64::is_sign_negative))
+        LaneMask(self.0.map(|x| ((x.to_bits() as i64) >> 63) as u64))
     }
     #[inline(always)]
     fn lt(self, o: Self) -> LaneMask<N> {
@@ -470,16 +484,16 @@ impl<const N: usize> Real for Lanes<N> {
     }
     #[inline(always)]
     fn is_finite(self) -> LaneMask<N> {
-        LaneMask(self.0.map(f64::is_finite))
+        LaneMask(self.0.map(|x| LaneMask::<N>::flag(x.is_finite())))
     }
     #[inline(always)]
     fn is_nan(self) -> LaneMask<N> {
-        LaneMask(self.0.map(f64::is_nan))
+        LaneMask(self.0.map(|x| LaneMask::<N>::flag(x.is_nan())))
     }
     #[inline(always)]
     fn select(m: LaneMask<N>, a: Self, b: Self) -> Self {
         Lanes(std::array::from_fn(
-            |i| if m.0[i] { a.0[i] } else { b.0[i] },
+            |i| if m.get(i) { a.0[i] } else { b.0[i] },
         ))
     }
     #[inline(always)]

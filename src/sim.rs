@@ -735,41 +735,53 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             })
         }
     };
-    let lane3 = |v: &[R; 3], i: usize| Tau::new(v[0].lane(i), v[1].lane(i), v[2].lane(i));
+    // Each output's lanes stored once, then read per loop (a lane index that varies at
+    // run time would otherwise re-store the whole vector for every loop).
+    let col = |v: R| -> [f64; L] { std::array::from_fn(|i| v.lane(i)) };
+    let cols = |v: &[R]| -> [[f64; L]; 8] {
+        std::array::from_fn(|c| v.get(c).map_or([0.0; L], |&x| col(x)))
+    };
+    let s = cols(&s);
+    let g = cols(&[xe, ye, ze, theta, theta_dot, psi_d, u_d]);
+    let rf = cols(&refs);
+    let sm = cols(&[u_e, psi_e, s_psi, s_z, psi_cmd]);
+    let (tau_nom, tau_base, tau_opt, fhat) =
+        (cols(&tau_nom), cols(&tau_base), cols(&tau_opt), cols(&fhat));
+    let tau3 = |v: &[[f64; L]; 8], i: usize| Tau::new(v[0][i], v[1][i], v[2][i]);
     for (i, ev) in out.iter_mut().enumerate().take(n) {
         *ev = Evaluation {
             sample: PendingSample {
                 t: ts[i],
-                state: std::array::from_fn(|j| s[j].lane(i)),
+                state: std::array::from_fn(|j| s[j][i]),
                 guidance: GuidanceOutput {
-                    xe: xe.lane(i),
-                    ye: ye.lane(i),
-                    ze: ze.lane(i),
-                    theta: theta.lane(i),
-                    theta_dot: theta_dot.lane(i),
-                    psi_d: psi_d.lane(i),
-                    u_d: u_d.lane(i),
+                    xe: g[0][i],
+                    ye: g[1][i],
+                    ze: g[2][i],
+                    theta: g[3][i],
+                    theta_dot: g[4][i],
+                    psi_d: g[5][i],
+                    u_d: g[6][i],
                 },
                 reference: rps[i],
                 refs: References {
-                    psi: refs[0].lane(i),
-                    r: refs[1].lane(i),
-                    r_dot: refs[2].lane(i),
-                    u: refs[3].lane(i),
-                    u_dot: refs[4].lane(i),
+                    psi: rf[0][i],
+                    r: rf[1][i],
+                    r_dot: rf[2][i],
+                    u: rf[3][i],
+                    u_dot: rf[4][i],
                 },
                 smc: SmcOutput {
-                    tau: lane3(&tau_nom, i),
-                    u_e: u_e.lane(i),
-                    psi_e: psi_e.lane(i),
-                    s_psi: s_psi.lane(i),
-                    s_z: s_z.lane(i),
+                    tau: tau3(&tau_nom, i),
+                    u_e: sm[0][i],
+                    psi_e: sm[1][i],
+                    s_psi: sm[2][i],
+                    s_z: sm[3][i],
                 },
-                tau_base: lane3(&tau_base, i),
-                fhat: std::array::from_fn(|c| fhat[c].lane(i)),
+                tau_base: tau3(&tau_base, i),
+                fhat: std::array::from_fn(|c| fhat[c][i]),
             },
-            tau_opt: lane3(&tau_opt, i),
-            psi_cmd: psi_cmd.lane(i),
+            tau_opt: tau3(&tau_opt, i),
+            psi_cmd: sm[4][i],
             diff_next: diff_next[i],
         };
     }
@@ -812,31 +824,33 @@ pub fn integrate_pack<R: Real, const L: usize>(
     if n == 0 {
         return;
     }
+    // Lanes past the loops present repeat loop 0 (their results are dropped).
     let src = |i: usize| if i < n { i } else { 0 };
-    let get = |i: usize| -> &ClosedLoop {
-        match &loops[src(i)] {
-            Some(c) => c,
-            None => unreachable!("lanes map to the loops present"),
-        }
-    };
-    let (h, n_sub, filter) = {
-        let c = get(0);
-        (c.h, c.n_sub, c.derivative == DerivativeMode::Filter)
-    };
-    let hold = |f: &dyn Fn(&Hold) -> f64| R::from_fn(|i| f(&holds[src(i)]));
-    let tau: [R; 3] = std::array::from_fn(|c| hold(&|hd: &Hold| hd.tau[c]));
-    let psi_cmd = hold(&|hd: &Hold| hd.psi_cmd);
-    let u_cmd = hold(&|hd: &Hold| hd.u_cmd);
-    let plant = Vehicle::<R>::gather(|i| &get(i).plant);
+    let cl: [&ClosedLoop; L] = std::array::from_fn(|i| match &loops[src(i)] {
+        Some(c) => &**c,
+        None => unreachable!("lanes map to the loops present"),
+    });
+    let hd: [&Hold; L] = std::array::from_fn(|i| &holds[src(i)]);
+    let (h, n_sub, filter) = (
+        cl[0].h,
+        cl[0].n_sub,
+        cl[0].derivative == DerivativeMode::Filter,
+    );
+    let tau: [R; 3] = std::array::from_fn(|c| R::from_fn(|i| hd[i].tau[c]));
+    let psi_cmd = R::from_fn(|i| hd[i].psi_cmd);
+    let u_cmd = R::from_fn(|i| hd[i].u_cmd);
+    let plant = Vehicle::<R>::gather(|i| &cl[i].plant);
     let nominal = Vehicle::<R>::splat(&NOMINAL);
-    let l: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| get(i).og.l[c]));
-    let lk: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| get(i).og.lk[c]));
-    let mut cur = LaneCursor::<R>::new(|i| &get(i).dist, |i| holds[src(i)].t);
+    let l: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.l[c]));
+    let lk: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.lk[c]));
+    let mut cur = LaneCursor::<R>::new(|i| &cl[i].dist, |i| hd[i].t);
     let mut f_start = cur.value();
+    let f_lanes: [[f64; L]; 4] =
+        std::array::from_fn(|c| std::array::from_fn(|i| f_start[c].lane(i)));
     for (i, out) in f0.iter_mut().enumerate().take(n) {
-        *out = std::array::from_fn(|c| f_start[c].lane(i));
+        *out = std::array::from_fn(|c| f_lanes[c][i]);
     }
-    let mut x: [R; N_AUG] = std::array::from_fn(|j| R::from_fn(|i| get(i).x[j]));
+    let mut x: [R; N_AUG] = std::array::from_fn(|j| R::from_fn(|i| cl[i].x[j]));
     let psi_k = x[PSI];
     let (s_k, c_k) = kernels::sin_cos(psi_k);
     let ode = PackOde {
@@ -880,9 +894,10 @@ pub fn integrate_pack<R: Real, const L: usize>(
         }
         f_start = f_end;
     }
+    let x_lanes: [[f64; L]; N_AUG] = std::array::from_fn(|j| std::array::from_fn(|i| x[j].lane(i)));
     for (i, cl) in loops.iter_mut().take(n).flatten().enumerate() {
-        for (j, xj) in x.iter().enumerate() {
-            cl.x[j] = xj.lane(i);
+        for (j, xj) in x_lanes.iter().enumerate() {
+            cl.x[j] = xj[i];
         }
         cl.k += 1;
     }
@@ -891,11 +906,7 @@ pub fn integrate_pack<R: Real, const L: usize>(
 /// `x + k a`, entry by entry.
 #[inline(always)]
 fn axpy<R: Real>(x: &[R; N_AUG], k: &[R; N_AUG], a: R) -> [R; N_AUG] {
-    let mut o = *x;
-    for (oj, kj) in o.iter_mut().zip(k) {
-        *oj += *kj * a;
-    }
-    o
+    std::array::from_fn(|j| x[j] + k[j] * a)
 }
 
 /// The augmented ODE of a pack over one control period: plant (Eq. 2) and nominal
