@@ -231,7 +231,9 @@ impl PreparedDisturbance {
 
     /// f(t), evaluated directly (the same bits as [`Disturbance::eval`]).
     pub fn eval(&self, t: f64) -> [f64; 4] {
-        LaneCursor::<f64>::new(|_| self, |_| t).value()
+        let mut tables = DistTables::<f64>::default();
+        tables.load(|_| self);
+        LaneCursor::new(&tables, self.bias, |_| t).value()
     }
 
     /// The invariants of a loaded value: at most [`MAX_FREQS`] frequencies, terms of
@@ -357,20 +359,25 @@ impl Process {
     }
 }
 
-/// Most lanes of a [`LaneCursor`] (AVX-512's 8).
+/// Most lanes of a [`DistTables`] (AVX-512's 8).
 pub const MAX_LANES: usize = 8;
 
-/// The sinusoids of L prepared disturbances (one per lane) at the RK stage times of one
-/// control period, stepped side by side in the lanes of `R` (the SIMD batch; `R = f64`
-/// with `L = 1` for one loop). Frequencies and terms are laid out densely over the
-/// lanes, a lane's missing entries masked out with [`Real::select`], so every lane sums
-/// exactly its own terms in the order of (channel, frequency), as the dense sum of
-/// [`Disturbance::eval`] does, skipping only the exact no-op (+0, +0) terms (all of them
-/// kept from a -0.0 bias): the same bits.
-pub struct LaneCursor<R: Real> {
+/// [`MAX_FREQS`] rounded up to a power of two.
+const SC_LEN: usize = MAX_FREQS.next_power_of_two();
+
+/// The fixed part of L prepared disturbances (one per lane) laid out over the lanes of
+/// `R` (the SIMD batch; `R = f64` for one loop): frequencies, half-step rotations and the
+/// terms. Frequencies and terms are laid out densely over the lanes, a lane's missing
+/// entries masked out with [`Real::select`], so every lane sums exactly its own terms in
+/// the order of (channel, frequency), as the dense sum of [`Disturbance::eval`] does,
+/// skipping only the exact no-op (+0, +0) terms (all of them kept from a -0.0 bias):
+/// the same bits. Built once and reused while the lanes' disturbances keep their terms
+/// and the -0.0 pattern of their biases ([`DistTables::matches`]); [`LaneCursor`] steps
+/// the sinusoids of one control period from it.
+pub struct DistTables<R: Real> {
     nf: usize,
+    omega: [R; MAX_FREQS],
     rot: [[R; 2]; MAX_FREQS],
-    sc: [[R; 2]; MAX_FREQS],
     /// The (channel, frequency) slots that some lane sums, channel by channel in
     /// frequency order: channel ch owns slots `ch_end[ch - 1] .. ch_end[ch]`.
     ch_end: [u8; 4],
@@ -381,36 +388,67 @@ pub struct LaneCursor<R: Real> {
     b: [R; MAX_TERMS],
     /// The lanes that sum each slot.
     has: [R::M; MAX_TERMS],
-    bias: [R; 4],
+    /// The lanes and channels whose bias was -0.0 when the tables were built (bit
+    /// 4 i + ch).
+    neg_zero: u32,
 }
 
-impl<R: Real> LaneCursor<R> {
-    /// The cursor at t_k = `t(i)` for lane i's disturbance `d(i)` (i < `R::LANES`).
+impl<R: Real> Default for DistTables<R> {
+    /// Empty tables (no frequency, no slot).
     #[inline(always)]
-    pub fn new<'a>(d: impl Fn(usize) -> &'a PreparedDisturbance, t: impl Fn(usize) -> f64) -> Self {
-        let lanes = R::LANES.min(MAX_LANES);
-        let nf = (0..lanes).map(|i| d(i).freqs.len()).max().unwrap_or(0);
+    fn default() -> Self {
         let zero = R::splat(0.0);
         let off = R::mask_from_fn(|_| false);
-        let mut cur = LaneCursor {
-            nf,
-            rot: [[R::splat(1.0), zero]; MAX_FREQS],
-            sc: [[zero, R::splat(1.0)]; MAX_FREQS],
+        DistTables {
+            nf: 0,
+            omega: std::array::from_fn(|_| zero),
+            rot: std::array::from_fn(|_| [zero; 2]),
             ch_end: [0; 4],
             slot_j: [0; MAX_TERMS],
-            a: [zero; MAX_TERMS],
-            b: [zero; MAX_TERMS],
-            has: [off; MAX_TERMS],
-            bias: std::array::from_fn(|ch| R::from_fn(|i| d(i).bias[ch])),
-        };
-        let tk = R::from_fn(&t);
-        for j in 0..nf.min(MAX_FREQS) {
-            let omega = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.omega));
+            a: std::array::from_fn(|_| zero),
+            b: std::array::from_fn(|_| zero),
+            has: std::array::from_fn(|_| off),
+            neg_zero: 0,
+        }
+    }
+}
+
+impl<R: Real> DistTables<R> {
+    /// The lanes and channels of `d` whose bias is -0.0 (bit 4 i + ch).
+    #[inline(always)]
+    pub fn neg_zero_of<'a>(d: impl Fn(usize) -> &'a PreparedDisturbance) -> u32 {
+        let mut bits = 0;
+        for i in 0..R::LANES.min(MAX_LANES) {
+            for (ch, b) in d(i).bias.iter().enumerate() {
+                bits |= ((b.to_bits() == NEG_ZERO) as u32) << (4 * i + ch);
+            }
+        }
+        bits
+    }
+
+    /// Whether tables built from disturbances with the same terms fit biases with this
+    /// -0.0 pattern ([`DistTables::neg_zero_of`]).
+    #[inline(always)]
+    pub fn matches(&self, neg_zero: u32) -> bool {
+        self.neg_zero == neg_zero
+    }
+
+    /// Lays out lane i's disturbance `d(i)` (i < `R::LANES`), overwriting the tables.
+    #[inline(always)]
+    pub fn load<'a>(&mut self, d: impl Fn(usize) -> &'a PreparedDisturbance) {
+        let lanes = R::LANES.min(MAX_LANES);
+        let nf = (0..lanes)
+            .map(|i| d(i).freqs.len())
+            .max()
+            .unwrap_or(0)
+            .min(MAX_FREQS);
+        self.nf = nf;
+        self.neg_zero = Self::neg_zero_of(&d);
+        for j in 0..nf {
+            self.omega[j] = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.omega));
             let rc = R::from_fn(|i| d(i).freqs.get(j).map_or(1.0, |f| f.rot[0]));
             let rs = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.rot[1]));
-            cur.rot[j] = [rc, rs];
-            let (s, c) = kernels::sin_cos(omega * tk);
-            cur.sc[j] = [s, c];
+            self.rot[j] = [rc, rs];
         }
         // Which lanes sum each (channel, frequency): their terms, and from a -0.0 bias
         // every frequency of the lane, zeros included (as the dense per-frequency sum of
@@ -430,41 +468,71 @@ impl<R: Real> LaneCursor<R> {
             }
         }
         // The slots in use, in the order of the sum; a slot no lane sums is an exact
-        // no-op of every lane's sum and is left out.
+        // no-op of every lane's sum and is left out. Every lane's coefficients start at
+        // +0 (a -0.0 bias sums +0 * s + +0 * c where the lane has no term).
+        let zero = R::splat(0.0);
         let mut slot_of = [[0u8; MAX_FREQS]; 4];
         let mut ns = 0;
         for (ch, row) in bits.iter().enumerate() {
             for (j, &lane_bits) in row.iter().enumerate().take(nf) {
                 if lane_bits != 0 {
                     slot_of[ch][j] = ns as u8;
-                    cur.slot_j[ns] = j as u8;
-                    cur.has[ns] = R::mask_from_fn(|i| lane_bits >> i & 1 == 1);
+                    self.slot_j[ns] = j as u8;
+                    self.has[ns] = R::mask_from_fn(|i| lane_bits >> i & 1 == 1);
+                    self.a[ns] = zero;
+                    self.b[ns] = zero;
                     ns += 1;
                 }
             }
-            cur.ch_end[ch] = ns as u8;
+            self.ch_end[ch] = ns as u8;
         }
         for i in 0..lanes {
             for t in d(i).terms.iter() {
                 let s = slot_of[t.ch as usize & 3][t.j as usize % MAX_FREQS] as usize;
-                cur.a[s].set_lane(i, t.a);
-                cur.b[s].set_lane(i, t.b);
+                self.a[s].set_lane(i, t.a);
+                self.b[s].set_lane(i, t.b);
             }
         }
-        cur
+    }
+}
+
+/// The sinusoids of a [`DistTables`]' lanes at the RK stage times of one control period,
+/// from t_k on, with each lane's bias.
+pub struct LaneCursor<'t, R: Real> {
+    tables: &'t DistTables<R>,
+    /// sin, cos per frequency; padded to a power of two so that a slot's index needs no
+    /// bounds check.
+    sc: [[R; 2]; SC_LEN],
+    bias: [R; 4],
+}
+
+impl<'t, R: Real> LaneCursor<'t, R> {
+    /// The cursor at t_k = `t(i)` in lane i, with bias `bias[ch]`; the tables must be
+    /// those of the lanes' disturbances (with their -0.0 bias pattern).
+    #[inline(always)]
+    pub fn new(tables: &'t DistTables<R>, bias: [R; 4], t: impl Fn(usize) -> f64) -> Self {
+        let zero = R::splat(0.0);
+        let mut sc = [[zero; 2]; SC_LEN];
+        let tk = R::from_fn(&t);
+        for (scj, &omega) in sc.iter_mut().zip(&tables.omega).take(tables.nf) {
+            let (s, c) = kernels::sin_cos(omega * tk);
+            *scj = [s, c];
+        }
+        LaneCursor { tables, sc, bias }
     }
 
     /// f at the current stage time, lane by lane.
     #[inline(always)]
     pub fn value(&self) -> [R; 4] {
+        let tb = self.tables;
         let mut f = self.bias;
         let mut s = 0;
         for (ch, fc) in f.iter_mut().enumerate() {
-            let end = (self.ch_end[ch] as usize).min(MAX_TERMS);
+            let end = (tb.ch_end[ch] as usize).min(MAX_TERMS);
             while s < end {
-                let [sn, c] = self.sc[self.slot_j[s] as usize % MAX_FREQS];
-                let sum = *fc + (self.a[s] * sn + self.b[s] * c);
-                *fc = R::select(self.has[s], sum, *fc);
+                let [sn, c] = self.sc[tb.slot_j[s] as usize & (SC_LEN - 1)];
+                let sum = *fc + (tb.a[s] * sn + tb.b[s] * c);
+                *fc = R::select(tb.has[s], sum, *fc);
                 s += 1;
             }
         }
@@ -474,10 +542,15 @@ impl<R: Real> LaneCursor<R> {
     /// Moves the cursor on by h/2.
     #[inline(always)]
     pub fn advance(&mut self) {
-        for j in 0..self.nf.min(MAX_FREQS) {
-            let [s, c] = self.sc[j];
-            let [cr, sr] = self.rot[j];
-            self.sc[j] = [s * cr + c * sr, c * cr - s * sr];
+        for (scj, rot) in self
+            .sc
+            .iter_mut()
+            .zip(&self.tables.rot)
+            .take(self.tables.nf)
+        {
+            let [s, c] = *scj;
+            let [cr, sr] = *rot;
+            *scj = [s * cr + c * sr, c * cr - s * sr];
         }
     }
 }
@@ -505,7 +578,9 @@ mod tests {
                 for t in [0.0, 1.0, 20.0, 40.0, 50.0, 1234.5] {
                     let (want, got) = (d.eval(t), p.eval(t));
                     assert_eq!(want.map(f64::to_bits), got.map(f64::to_bits), "t = {t}");
-                    let mut cur = LaneCursor::<f64>::new(|_| &p, |_| t);
+                    let mut tables = DistTables::<f64>::default();
+                    tables.load(|_| &p);
+                    let mut cur = LaneCursor::new(&tables, p.bias, |_| t);
                     for m in 1..=4 {
                         cur.advance();
                         let dense = d.eval(t + m as f64 * 0.5 * h);

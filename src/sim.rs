@@ -22,7 +22,9 @@
 //! parts, allocated once when the loop is built, hold only what is in use.
 
 use crate::control::{saturate, smc_lanes, ControllerKind, Opsmc, SmcOutput};
-use crate::disturbance::{Disturbance, LaneCursor, PreparedDisturbance, Process};
+use crate::disturbance::{
+    DistTables, Disturbance, LaneCursor, PreparedDisturbance, Process, MAX_LANES,
+};
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg_lanes, GuidanceLaw, GuidanceOutput};
@@ -544,11 +546,19 @@ impl ClosedLoop {
     /// [`ClosedLoop::apply`]).
     #[inline]
     pub fn step(&mut self, input: Input) -> Option<Sample> {
+        self.step_with(input, &mut PackFixed::default())
+    }
+
+    /// [`ClosedLoop::step`] reusing `fixed` from the previous period of this loop (its
+    /// plant, gains and disturbance terms unchanged since), as [`simulate`] does.
+    #[inline]
+    fn step_with(&mut self, input: Input, fixed: &mut PackFixed<f64>) -> Option<Sample> {
         if self.check_envelope() {
             return None;
         }
         let ev = self.evaluate();
-        self.advance(&ev, input)
+        let (tau, f) = self.apply_with(&ev, input, fixed)?;
+        Some(ev.sample.complete(tau, f))
     }
 
     /// Everything the controller computes at the current sample t_k (guidance,
@@ -580,9 +590,20 @@ impl ClosedLoop {
     /// flagged diverged is non-finite).
     #[inline]
     pub fn apply(&mut self, ev: &Evaluation, input: Input) -> Option<(Tau, [f64; 4])> {
+        self.apply_with(ev, input, &mut PackFixed::default())
+    }
+
+    /// [`ClosedLoop::apply`] with `fixed` as in [`ClosedLoop::step_with`].
+    #[inline]
+    fn apply_with(
+        &mut self,
+        ev: &Evaluation,
+        input: Input,
+        fixed: &mut PackFixed<f64>,
+    ) -> Option<(Tau, [f64; 4])> {
         let (tau, hold) = self.commit(ev, input)?;
         let mut f = [[0.0; 4]];
-        integrate_pack::<f64, 1>(&mut [Some(self)], &[hold], &mut f);
+        integrate_pack::<f64, 1>(&mut [Some(self)], &[hold], &mut f, fixed);
         Some((tau, f[0]))
     }
 
@@ -818,6 +839,7 @@ pub fn integrate_pack<R: Real, const L: usize>(
     loops: &mut [Option<&mut ClosedLoop>; L],
     holds: &[Hold],
     f0: &mut [[f64; 4]],
+    fixed: &mut PackFixed<R>,
 ) {
     let n = loops.iter().take_while(|c| c.is_some()).count();
     debug_assert!(R::LANES == L && n >= 1 && holds.len() >= n);
@@ -839,11 +861,9 @@ pub fn integrate_pack<R: Real, const L: usize>(
     let tau: [R; 3] = std::array::from_fn(|c| R::from_fn(|i| hd[i].tau[c]));
     let psi_cmd = R::from_fn(|i| hd[i].psi_cmd);
     let u_cmd = R::from_fn(|i| hd[i].u_cmd);
-    let plant = Vehicle::<R>::gather(|i| &cl[i].plant);
-    let nominal = Vehicle::<R>::splat(&NOMINAL);
-    let l: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.l[c]));
-    let lk: [R; 4] = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.lk[c]));
-    let mut cur = LaneCursor::<R>::new(|i| &cl[i].dist, |i| hd[i].t);
+    fixed.load(&cl);
+    let bias = std::array::from_fn(|ch| R::from_fn(|i| cl[i].dist.bias[ch]));
+    let mut cur = LaneCursor::new(&fixed.dist, bias, |i| hd[i].t);
     let mut f_start = cur.value();
     let f_lanes: [[f64; L]; 4] =
         std::array::from_fn(|c| std::array::from_fn(|i| f_start[c].lane(i)));
@@ -854,10 +874,10 @@ pub fn integrate_pack<R: Real, const L: usize>(
     let psi_k = x[PSI];
     let (s_k, c_k) = kernels::sin_cos(psi_k);
     let ode = PackOde {
-        plant,
-        nominal,
-        l,
-        lk,
+        plant: &fixed.plant,
+        nominal: &fixed.nominal,
+        l: &fixed.l,
+        lk: &fixed.lk,
         tau,
         psi_cmd,
         u_cmd,
@@ -903,6 +923,57 @@ pub fn integrate_pack<R: Real, const L: usize>(
     }
 }
 
+/// What the loops of a pack hold fixed from one control period to the next, laid out over
+/// the lanes once and reused: plant coefficients, observer gains and the disturbance
+/// tables. [`integrate_pack`] rebuilds it when the pack's loops are not the ones it was
+/// built for, or when a bias's -0.0 pattern changed; a caller keeps one only while the
+/// loops' plant, gains and disturbance terms stay as they are (over the periods of one
+/// decision, or of one [`simulate`] run).
+pub struct PackFixed<R: Real> {
+    /// Addresses of the loops in the lanes when built (none yet: all zero).
+    key: [usize; MAX_LANES],
+    plant: Vehicle<R>,
+    nominal: Vehicle<R>,
+    l: [R; 4],
+    lk: [R; 4],
+    dist: DistTables<R>,
+}
+
+impl<R: Real> Default for PackFixed<R> {
+    #[inline(always)]
+    fn default() -> Self {
+        let zero = R::splat(0.0);
+        PackFixed {
+            key: [0; MAX_LANES],
+            plant: Vehicle::<R>::splat(&NOMINAL),
+            nominal: Vehicle::<R>::splat(&NOMINAL),
+            l: [zero; 4],
+            lk: [zero; 4],
+            dist: DistTables::default(),
+        }
+    }
+}
+
+impl<R: Real> PackFixed<R> {
+    /// Lays out the loops `cl` (one per lane), unless it already holds them.
+    #[inline(always)]
+    fn load<const L: usize>(&mut self, cl: &[&ClosedLoop; L]) {
+        let mut key = [0; MAX_LANES];
+        for (k, c) in key.iter_mut().zip(cl) {
+            *k = *c as *const ClosedLoop as usize;
+        }
+        let neg_zero = DistTables::<R>::neg_zero_of(|i| &cl[i].dist);
+        if key == self.key && self.dist.matches(neg_zero) {
+            return;
+        }
+        self.key = key;
+        self.plant = Vehicle::<R>::gather(|i| &cl[i].plant);
+        self.l = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.l[c]));
+        self.lk = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.lk[c]));
+        self.dist.load(|i| &cl[i].dist);
+    }
+}
+
 /// `x + k a`, entry by entry.
 #[inline(always)]
 fn axpy<R: Real>(x: &[R; N_AUG], k: &[R; N_AUG], a: R) -> [R; N_AUG] {
@@ -911,18 +982,18 @@ fn axpy<R: Real>(x: &[R; N_AUG], k: &[R; N_AUG], a: R) -> [R; N_AUG] {
 
 /// The augmented ODE of a pack over one control period: plant (Eq. 2) and nominal
 /// (observer, Eq. 25) coefficients, observer gains, the held input and filter commands.
-struct PackOde<R> {
-    plant: Vehicle<R>,
-    nominal: Vehicle<R>,
-    l: [R; 4],
-    lk: [R; 4],
+struct PackOde<'f, R> {
+    plant: &'f Vehicle<R>,
+    nominal: &'f Vehicle<R>,
+    l: &'f [R; 4],
+    lk: &'f [R; 4],
     tau: [R; 3],
     psi_cmd: R,
     u_cmd: R,
     filter: bool,
 }
 
-impl<R: Real> PackOde<R> {
+impl<R: Real> PackOde<'_, R> {
     /// Derivative of the augmented state: plant (Eq. 2), observer (Eq. 25) and command
     /// filters (SPEC Section 5), with sin/cos of the state's heading given.
     #[inline(always)]
@@ -933,8 +1004,8 @@ impl<R: Real> PackOde<R> {
         self.plant
             .derivative_sc(&block(x, 0), sp, cp, &self.tau, f, &mut pl);
         observer_derivative(
-            &self.nominal,
-            (&self.l, &self.lk),
+            self.nominal,
+            (self.l, self.lk),
             &block(x, OBS),
             &block(x, U),
             &self.tau,
@@ -1086,11 +1157,12 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
     let mut cl = ClosedLoop::new(cfg)?;
     let mut tr = Trajectory::with_capacity(if record { n as usize } else { 0 });
     let mut last_valid = cl.state();
+    let mut fixed = PackFixed::default();
     while cl.k() < n {
         if interrupt_requested() {
             break;
         }
-        match cl.step(Input::Residual(Tau::ZERO)) {
+        match cl.step_with(Input::Residual(Tau::ZERO), &mut fixed) {
             Some(s) => {
                 last_valid = s.state;
                 if record {
@@ -1120,15 +1192,25 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
 /// level picks the lane width (see [`crate::lanes::level`]).
 pub trait Pack<const L: usize>: Real {
     /// [`integrate_pack`] in these lanes.
-    fn integrate(loops: &mut [Option<&mut ClosedLoop>; L], holds: &[Hold], f0: &mut [[f64; 4]]);
+    fn integrate(
+        loops: &mut [Option<&mut ClosedLoop>; L],
+        holds: &[Hold],
+        f0: &mut [[f64; 4]],
+        fixed: &mut PackFixed<Self>,
+    );
     /// [`evaluate_pack`] in these lanes.
     fn evaluate(loops: &[Option<&ClosedLoop>; L], out: &mut [Evaluation]);
 }
 
 impl Pack<1> for f64 {
     #[inline(always)]
-    fn integrate(loops: &mut [Option<&mut ClosedLoop>; 1], holds: &[Hold], f0: &mut [[f64; 4]]) {
-        integrate_pack::<f64, 1>(loops, holds, f0)
+    fn integrate(
+        loops: &mut [Option<&mut ClosedLoop>; 1],
+        holds: &[Hold],
+        f0: &mut [[f64; 4]],
+        fixed: &mut PackFixed<f64>,
+    ) {
+        integrate_pack::<f64, 1>(loops, holds, f0, fixed)
     }
     #[inline(always)]
     fn evaluate(loops: &[Option<&ClosedLoop>; 1], out: &mut [Evaluation]) {
@@ -1145,8 +1227,9 @@ macro_rules! simd_pack {
             loops: &mut [Option<&mut ClosedLoop>; $n],
             holds: &[Hold],
             f0: &mut [[f64; 4]],
+            fixed: &mut PackFixed<Lanes<$n>>,
         ) {
-            integrate_pack::<Lanes<$n>, $n>(loops, holds, f0)
+            integrate_pack::<Lanes<$n>, $n>(loops, holds, f0, fixed)
         }
 
         #[cfg(target_arch = "x86_64")]
@@ -1161,13 +1244,14 @@ macro_rules! simd_pack {
                 loops: &mut [Option<&mut ClosedLoop>; $n],
                 holds: &[Hold],
                 f0: &mut [[f64; 4]],
+                fixed: &mut PackFixed<Self>,
             ) {
                 #[cfg(target_arch = "x86_64")]
                 if std::arch::is_x86_feature_detected!($feature) {
                     // SAFETY: the CPU has the feature the function is compiled for.
-                    return unsafe { $int(loops, holds, f0) };
+                    return unsafe { $int(loops, holds, f0, fixed) };
                 }
-                integrate_pack::<Lanes<$n>, $n>(loops, holds, f0)
+                integrate_pack::<Lanes<$n>, $n>(loops, holds, f0, fixed)
             }
             #[inline]
             fn evaluate(loops: &[Option<&ClosedLoop>; $n], out: &mut [Evaluation]) {

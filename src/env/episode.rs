@@ -21,7 +21,7 @@ use crate::error::Result;
 use crate::model::{ssa, Tau};
 use crate::params::{Gains, Perturbation};
 use crate::reference::PAPER_INITIAL_STATE;
-use crate::sim::{ClosedLoop, Evaluation, Hold, Input, Metrics, Pack};
+use crate::sim::{ClosedLoop, Evaluation, Hold, Input, Metrics, Pack, PackFixed};
 
 /// Outcome of one decision.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -521,6 +521,9 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
     let mut holds = [Hold::default(); L];
     let mut f0 = [[0.0; 4]; L];
     let mut evs = [Evaluation::default(); L];
+    // The pack's fixed coefficients, laid out at the first period and reused while the
+    // same loops go on (the decision's gains are set by `begin`).
+    let mut fixed = PackFixed::<R>::default();
     for j in 0..p.hold {
         // The envelope checks, then one evaluation of the samples that need one.
         let mut go = [false; L];
@@ -569,7 +572,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
             ) {
                 *slot = Some(&mut e.cl);
             }
-            R::integrate(&mut loops, &holds[..m], &mut f0);
+            R::integrate(&mut loops, &holds[..m], &mut f0, &mut fixed);
         }
         for ((e, d), a) in envs.iter_mut().flatten().zip(dec.iter_mut()).zip(active) {
             if let (Some(d), true) = (d, a) {
