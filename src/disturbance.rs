@@ -233,7 +233,7 @@ impl PreparedDisturbance {
     pub fn eval(&self, t: f64) -> [f64; 4] {
         let mut tables = DistTables::<f64>::default();
         tables.load(|_| self);
-        LaneCursor::new(&tables, self.bias, |_| t).value()
+        LaneCursor::new(&mut tables, self.bias, |_| t).value()
     }
 
     /// The invariants of a loaded value: at most [`MAX_FREQS`] frequencies, terms of
@@ -363,26 +363,34 @@ impl Process {
 pub const MAX_LANES: usize = 8;
 
 /// [`MAX_FREQS`] rounded up to a power of two.
-const SC_LEN: usize = MAX_FREQS.next_power_of_two();
+const MAX_COLS: usize = MAX_FREQS.next_power_of_two();
 
 /// The fixed part of L prepared disturbances (one per lane) laid out over the lanes of
-/// `R` (the SIMD batch; `R = f64` for one loop): frequencies, half-step rotations and the
-/// terms. Frequencies and terms are laid out densely over the lanes, a lane's missing
-/// entries masked out with [`Real::select`], so every lane sums exactly its own terms in
-/// the order of (channel, frequency), as the dense sum of [`Disturbance::eval`] does,
-/// skipping only the exact no-op (+0, +0) terms (all of them kept from a -0.0 bias):
-/// the same bits. Built once and reused while the lanes' disturbances keep their terms
-/// and the -0.0 pattern of their biases ([`DistTables::matches`]); [`LaneCursor`] steps
-/// the sinusoids of one control period from it.
+/// `R` (the SIMD batch; `R = f64` for one loop), and the sinusoids of the current control
+/// period ([`LaneCursor`]).
+///
+/// Every lane sums exactly its own terms, channel by channel in frequency order, as the
+/// dense sum of [`Disturbance::eval`] does, skipping only the exact no-op (+0, +0) terms
+/// (all of them kept from a -0.0 bias): the same bits. The sum runs over slots, each a
+/// term per lane (a lane without one is masked out with [`Real::select`]); a slot reads
+/// the sine and cosine of its column: column j is each lane's j-th frequency, and a slot
+/// is a (channel, frequency) pair that some lane sums.
+///
+/// Built once and reused while the lanes' disturbances keep their terms and the -0.0
+/// pattern of their biases ([`DistTables::matches`]).
 pub struct DistTables<R: Real> {
-    nf: usize,
+    /// Columns in use.
+    nc: usize,
     omega: [R; MAX_FREQS],
+    /// Rotation (cos, sin) of omega h/2 per column.
     rot: [[R; 2]; MAX_FREQS],
-    /// The (channel, frequency) slots that some lane sums, channel by channel in
-    /// frequency order: channel ch owns slots `ch_end[ch - 1] .. ch_end[ch]`.
+    /// sin, cos per column at the cursor's stage time; padded to a power of two so that
+    /// a slot's index needs no bounds check.
+    sc: [[R; 2]; MAX_COLS],
+    /// Channel ch owns slots `ch_end[ch - 1] .. ch_end[ch]`.
     ch_end: [u8; 4],
-    /// Frequency index of each slot.
-    slot_j: [u8; MAX_TERMS],
+    /// Column of each slot.
+    col: [u8; MAX_TERMS],
     /// Coefficients of each slot per lane (+0 where a lane has no term there).
     a: [R; MAX_TERMS],
     b: [R; MAX_TERMS],
@@ -394,17 +402,18 @@ pub struct DistTables<R: Real> {
 }
 
 impl<R: Real> Default for DistTables<R> {
-    /// Empty tables (no frequency, no slot).
+    /// Empty tables (no column, no slot).
     #[inline(always)]
     fn default() -> Self {
         let zero = R::splat(0.0);
         let off = R::mask_from_fn(|_| false);
         DistTables {
-            nf: 0,
+            nc: 0,
             omega: std::array::from_fn(|_| zero),
             rot: std::array::from_fn(|_| [zero; 2]),
+            sc: std::array::from_fn(|_| [zero; 2]),
             ch_end: [0; 4],
-            slot_j: [0; MAX_TERMS],
+            col: [0; MAX_TERMS],
             a: std::array::from_fn(|_| zero),
             b: std::array::from_fn(|_| zero),
             has: std::array::from_fn(|_| off),
@@ -437,25 +446,16 @@ impl<R: Real> DistTables<R> {
     #[inline(always)]
     pub fn load<'a>(&mut self, d: impl Fn(usize) -> &'a PreparedDisturbance) {
         let lanes = R::LANES.min(MAX_LANES);
-        let nf = (0..lanes)
-            .map(|i| d(i).freqs.len())
-            .max()
-            .unwrap_or(0)
-            .min(MAX_FREQS);
-        self.nf = nf;
+        let zero = R::splat(0.0);
         self.neg_zero = Self::neg_zero_of(&d);
-        for j in 0..nf {
-            self.omega[j] = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.omega));
-            let rc = R::from_fn(|i| d(i).freqs.get(j).map_or(1.0, |f| f.rot[0]));
-            let rs = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.rot[1]));
-            self.rot[j] = [rc, rs];
-        }
-        // Which lanes sum each (channel, frequency): their terms, and from a -0.0 bias
+        // What each lane sums per channel, in order: its terms, and from a -0.0 bias
         // every frequency of the lane, zeros included (as the dense per-frequency sum of
-        // [`Disturbance::eval`] does).
+        // [`Disturbance::eval`] does). Bit i of `bits[ch][j]`: lane i sums (ch, j).
         let mut bits = [[0u8; MAX_FREQS]; 4];
+        let mut nf = 0;
         for i in 0..lanes {
             let di = d(i);
+            nf = nf.max(di.freqs.len().min(MAX_FREQS));
             for t in di.terms.iter() {
                 bits[t.ch as usize & 3][t.j as usize % MAX_FREQS] |= 1 << i;
             }
@@ -468,16 +468,20 @@ impl<R: Real> DistTables<R> {
             }
         }
         // The slots in use, in the order of the sum; a slot no lane sums is an exact
-        // no-op of every lane's sum and is left out. Every lane's coefficients start at
-        // +0 (a -0.0 bias sums +0 * s + +0 * c where the lane has no term).
-        let zero = R::splat(0.0);
+        // no-op of every lane's sum and is left out.
+        for j in 0..nf {
+            self.omega[j] = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.omega));
+            let rc = R::from_fn(|i| d(i).freqs.get(j).map_or(1.0, |f| f.rot[0]));
+            let rs = R::from_fn(|i| d(i).freqs.get(j).map_or(0.0, |f| f.rot[1]));
+            self.rot[j] = [rc, rs];
+        }
         let mut slot_of = [[0u8; MAX_FREQS]; 4];
         let mut ns = 0;
         for (ch, row) in bits.iter().enumerate() {
             for (j, &lane_bits) in row.iter().enumerate().take(nf) {
                 if lane_bits != 0 {
                     slot_of[ch][j] = ns as u8;
-                    self.slot_j[ns] = j as u8;
+                    self.col[ns] = j as u8;
                     self.has[ns] = R::mask_from_fn(|i| lane_bits >> i & 1 == 1);
                     self.a[ns] = zero;
                     self.b[ns] = zero;
@@ -493,16 +497,14 @@ impl<R: Real> DistTables<R> {
                 self.b[s].set_lane(i, t.b);
             }
         }
+        self.nc = nf;
     }
 }
 
 /// The sinusoids of a [`DistTables`]' lanes at the RK stage times of one control period,
 /// from t_k on, with each lane's bias.
 pub struct LaneCursor<'t, R: Real> {
-    tables: &'t DistTables<R>,
-    /// sin, cos per frequency; padded to a power of two so that a slot's index needs no
-    /// bounds check.
-    sc: [[R; 2]; SC_LEN],
+    tables: &'t mut DistTables<R>,
     bias: [R; 4],
 }
 
@@ -510,27 +512,26 @@ impl<'t, R: Real> LaneCursor<'t, R> {
     /// The cursor at t_k = `t(i)` in lane i, with bias `bias[ch]`; the tables must be
     /// those of the lanes' disturbances (with their -0.0 bias pattern).
     #[inline(always)]
-    pub fn new(tables: &'t DistTables<R>, bias: [R; 4], t: impl Fn(usize) -> f64) -> Self {
-        let zero = R::splat(0.0);
-        let mut sc = [[zero; 2]; SC_LEN];
+    pub fn new(tables: &'t mut DistTables<R>, bias: [R; 4], t: impl Fn(usize) -> f64) -> Self {
         let tk = R::from_fn(&t);
-        for (scj, &omega) in sc.iter_mut().zip(&tables.omega).take(tables.nf) {
+        let nc = tables.nc.min(MAX_FREQS);
+        for (scj, &omega) in tables.sc.iter_mut().zip(&tables.omega).take(nc) {
             let (s, c) = kernels::sin_cos(omega * tk);
             *scj = [s, c];
         }
-        LaneCursor { tables, sc, bias }
+        LaneCursor { tables, bias }
     }
 
     /// f at the current stage time, lane by lane.
     #[inline(always)]
     pub fn value(&self) -> [R; 4] {
-        let tb = self.tables;
+        let tb = &*self.tables;
         let mut f = self.bias;
         let mut s = 0;
         for (ch, fc) in f.iter_mut().enumerate() {
             let end = (tb.ch_end[ch] as usize).min(MAX_TERMS);
             while s < end {
-                let [sn, c] = self.sc[tb.slot_j[s] as usize & (SC_LEN - 1)];
+                let [sn, c] = tb.sc[tb.col[s] as usize & (MAX_COLS - 1)];
                 let sum = *fc + (tb.a[s] * sn + tb.b[s] * c);
                 *fc = R::select(tb.has[s], sum, *fc);
                 s += 1;
@@ -542,12 +543,9 @@ impl<'t, R: Real> LaneCursor<'t, R> {
     /// Moves the cursor on by h/2.
     #[inline(always)]
     pub fn advance(&mut self) {
-        for (scj, rot) in self
-            .sc
-            .iter_mut()
-            .zip(&self.tables.rot)
-            .take(self.tables.nf)
-        {
+        let tb = &mut *self.tables;
+        let nc = tb.nc.min(MAX_FREQS);
+        for (scj, rot) in tb.sc.iter_mut().zip(&tb.rot).take(nc) {
             let [s, c] = *scj;
             let [cr, sr] = *rot;
             *scj = [s * cr + c * sr, c * cr - s * sr];
@@ -580,7 +578,7 @@ mod tests {
                     assert_eq!(want.map(f64::to_bits), got.map(f64::to_bits), "t = {t}");
                     let mut tables = DistTables::<f64>::default();
                     tables.load(|_| &p);
-                    let mut cur = LaneCursor::new(&tables, p.bias, |_| t);
+                    let mut cur = LaneCursor::new(&mut tables, p.bias, |_| t);
                     for m in 1..=4 {
                         cur.advance();
                         let dense = d.eval(t + m as f64 * 0.5 * h);
@@ -590,6 +588,79 @@ mod tests {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    /// Four lanes of different disturbances sum each lane's own terms bit for bit as one
+    /// lane alone does: shared frequencies (the paper's), a different frequency per term
+    /// (random Fourier), -0.0 biases and an empty lane.
+    #[test]
+    fn lanes_sum_as_single_lanes_in_both_layouts() {
+        use crate::lanes::Lanes;
+        let h = 0.05;
+        let paper = |k: f64| {
+            Disturbance::paper_with_phases(k, [[0.3 * k, 1.1], [2.0, k], [4.0, 5.0], [6.0, 0.1]])
+        };
+        let fourier = |seed: u64| {
+            let mut d = Disturbance::none();
+            let mut x = seed;
+            for ch in 0..4 {
+                for _ in 0..(x % 3 + 1) {
+                    x = x
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    let omega = 0.005 + (x >> 11) as f64 / (1u64 << 53) as f64 * 0.1;
+                    assert!(d.add_term(ch, omega, 1.0 + ch as f64, -0.5 * omega));
+                }
+            }
+            d
+        };
+        let mut neg = fourier(7);
+        neg.bias = [0.25, -0.0, 0.0, -0.0];
+        let mut neg_paper = paper(1.5);
+        neg_paper.bias = [-0.0, 1.0, -0.0, 0.0];
+        let mut small_neg = Disturbance::none();
+        assert!(small_neg.add_term(2, 0.03, 0.5, 0.25));
+        small_neg.bias = [-0.0, 0.0, 0.5, -0.0];
+        let none = Disturbance::none;
+        let sets: [[Disturbance; 4]; 4] = [
+            [paper(1.0), paper(0.5), neg_paper, paper(0.8)],
+            [fourier(1), fourier(2), fourier(3), none()],
+            [fourier(4), fourier(5), fourier(6), small_neg],
+            [fourier(1), neg, fourier(2), none()],
+        ];
+        for ds in sets {
+            let ps: Vec<PreparedDisturbance> = ds.iter().map(|d| d.prepared(h)).collect();
+            let mut wide = DistTables::<Lanes<4>>::default();
+            wide.load(|i| &ps[i]);
+            let ts = [0.0, 17.3, 1234.5, 2999.9];
+            let bias = std::array::from_fn(|ch| Lanes(std::array::from_fn(|i| ps[i].bias[ch])));
+            let mut cur = LaneCursor::new(&mut wide, bias, |i| ts[i]);
+            let mut one: Vec<DistTables<f64>> = ps
+                .iter()
+                .map(|p| {
+                    let mut t = DistTables::<f64>::default();
+                    t.load(|_| p);
+                    t
+                })
+                .collect();
+            let mut single: Vec<LaneCursor<f64>> = one
+                .iter_mut()
+                .zip(&ps)
+                .zip(ts)
+                .map(|((t, p), tk)| LaneCursor::new(t, p.bias, move |_| tk))
+                .collect();
+            for stage in 0..5 {
+                let v = cur.value();
+                for (i, c) in single.iter().enumerate() {
+                    let want = c.value();
+                    for ch in 0..4 {
+                        assert_eq!(v[ch].0[i].to_bits(), want[ch].to_bits(), "{stage} {i} {ch}");
+                    }
+                }
+                cur.advance();
+                single.iter_mut().for_each(|c| c.advance());
             }
         }
     }

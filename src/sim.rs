@@ -863,7 +863,7 @@ pub fn integrate_pack<R: Real, const L: usize>(
     let u_cmd = R::from_fn(|i| hd[i].u_cmd);
     fixed.load(&cl);
     let bias = std::array::from_fn(|ch| R::from_fn(|i| cl[i].dist.bias[ch]));
-    let mut cur = LaneCursor::new(&fixed.dist, bias, |i| hd[i].t);
+    let mut cur = LaneCursor::new(&mut fixed.dist, bias, |i| hd[i].t);
     let mut f_start = cur.value();
     let f_lanes: [[f64; L]; 4] =
         std::array::from_fn(|c| std::array::from_fn(|i| f_start[c].lane(i)));
