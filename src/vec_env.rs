@@ -613,7 +613,17 @@ fn flush<R: Pack<L>, const L: usize>(
                 *slot = &mut ob[..];
             }
         }
-        step_pack::<R, L>(pack, params, &acts[..m], &mut o[..m], &mut infos[..m]);
+        if L > 1 && m <= L / 4 {
+            // A pack this sparse (the tail of a batch, N = 1) steps faster one env at a
+            // time, with the same bits (every lane runs the scalar operations).
+            for k in 0..m {
+                let mut one = [pack[k].as_deref_mut()];
+                let (ok, ik) = (&mut o[k..=k], &mut infos[k..=k]);
+                step_pack::<f64, 1>(&mut one, params, &acts[k..=k], ok, ik);
+            }
+        } else {
+            step_pack::<R, L>(pack, params, &acts[..m], &mut o[..m], &mut infos[..m]);
+        }
     }
     for ((env, row), info) in pack.iter_mut().zip(rows.iter_mut()).zip(infos).take(m) {
         let (Some(env), Some((needs, ob, fo, res))) = (env.take(), row.take()) else {
