@@ -8,7 +8,8 @@
 //! are needed at the 2 n_sub + 1 distinct RK stage times t_k + m h/2; [`LaneCursor`]
 //! evaluates sin/cos once at t_k and rotates by the precomputed half-step angle (over the
 //! lanes of a SIMD pack), so one period costs one sin/cos pair per frequency instead of
-//! one per stage and component.
+//! one per stage and component. [`DistTables`] lays the lanes' frequencies and terms out
+//! once, for as many periods as they stay the same.
 //!
 //! [`Disturbance`] is the configuration's fixed-size value (all channels of up to
 //! [`MAX_FREQS`] frequencies); a closed loop holds its compact [`PreparedDisturbance`]

@@ -14,6 +14,8 @@
 //! ([`integrate_pack`]) are written once over [`Real`], so they step one loop (`f64`) or a
 //! pack of 4 or 8 side by side in SIMD lanes ([`Pack`]) with the same operations in every
 //! lane: [`simulate`], the env and the batch's every dispatch level give the same bits.
+//! What a pack's loops hold fixed from period to period (plant coefficients, observer
+//! gains, disturbance tables) is laid out over the lanes once per decision ([`PackFixed`]).
 //!
 //! [`ClosedLoop`] steps one control period without allocating, so the RL environments
 //! and the batch step many of them with the same code as [`simulate`]. It is compact: the
