@@ -57,13 +57,17 @@ fn to_pyerr(e: CoreError) -> PyErr {
     PyValueError::new_err(cut(&e.to_string(), 2400))
 }
 
-/// A caught panic as an [`InternalError`].
-fn panic_err(p: Box<dyn Any + Send>) -> PyErr {
-    let msg = p
-        .downcast_ref::<&str>()
+/// A caught panic's message.
+fn panic_msg(p: &(dyn Any + Send)) -> String {
+    p.downcast_ref::<&str>()
         .map(|s| s.to_string())
         .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "unknown panic".into());
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+/// A caught panic as an [`InternalError`].
+fn panic_err(p: Box<dyn Any + Send>) -> PyErr {
+    let msg = panic_msg(&*p);
     InternalError::new_err(format!("uuv_gym internal error (please report): {msg}"))
 }
 
@@ -1139,11 +1143,41 @@ fn set_simd(level: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
 }
 
 /// The native module `uuv_gym._core`.
+/// Loads NumPy's C API (rust-numpy's capsule) now, once, instead of at the first array
+/// a call returns. Loading it runs Python code (NumPy's version check); on the main
+/// thread a pending Ctrl-C would raise `KeyboardInterrupt` inside it, which rust-numpy
+/// turns into a panic, so a long call that finished just as Ctrl-C came would end in a
+/// `PanicException` instead of `KeyboardInterrupt`. A helper thread runs no signal
+/// handlers, so the load there cannot be interrupted.
+fn load_numpy_api(py: Python<'_>) -> PyResult<()> {
+    let loaded = py.detach(|| {
+        std::thread::Builder::new()
+            .name("uuv-gym-numpy".into())
+            .spawn(|| {
+                catch_unwind(|| {
+                    Python::attach(|py| {
+                        PyArray1::<f64>::zeros(py, 0, false);
+                    })
+                })
+            })
+            .map_err(|e| format!("cannot start a thread: {e}"))?
+            .join()
+            .map_err(|p| panic_msg(&*p))?
+            .map_err(|p| panic_msg(&*p))
+    });
+    loaded.map_err(|e| {
+        pyo3::exceptions::PyImportError::new_err(format!(
+            "uuv_gym._core cannot load NumPy's C API: {e}"
+        ))
+    })
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     // An invalid or unsupported UUV_GYM_SIMD is refused at import, with its message.
     lanes::level_from_env().map_err(to_pyerr)?;
+    load_numpy_api(py)?;
     m.add_class::<BatchCore>()?;
     m.add_class::<StepResult>()?;
     m.add("InternalError", py.get_type::<InternalError>())?;

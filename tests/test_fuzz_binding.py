@@ -267,6 +267,29 @@ def test_ctrl_c_stops_simulate_with_many_samples() -> None:
     )
 
 
+def test_ctrl_c_during_the_first_call_is_a_keyboard_interrupt() -> None:
+    # The first call of a fresh interpreter returns NumPy arrays. A Ctrl-C that comes
+    # while it runs (the short, inline path) is pending when it returns; had NumPy's C
+    # API been loaded only then, its Python code would raise KeyboardInterrupt inside
+    # rust-numpy, which panics (PanicException, exit code 1, where a CLI needs 130).
+    res = run_isolated("""
+        import signal, threading, time
+        from uuv_gym import _core
+        main = threading.main_thread().ident
+        threading.Timer(0.005, lambda: signal.pthread_kill(main, signal.SIGINT)).start()
+        try:
+            _core.simulate("paper-line", "opsmc_do", t_final=3000.0, record=True)
+            time.sleep(5)
+            print("returned")
+        except KeyboardInterrupt:
+            print("KeyboardInterrupt")
+        except BaseException as e:
+            print(type(e).__name__)
+    """)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["KeyboardInterrupt"], res.stdout + res.stderr
+
+
 def test_ctrl_c_stops_single_env_step_and_requires_reset() -> None:
     env = envs.TrackResidualEnv(decision_period=1000.0, n_sub=1000, scenario="paper-line")
     env.reset(seed=0)
