@@ -13,7 +13,7 @@ use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
 use pyo3::create_exception;
-use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyImportError, PyKeyboardInterrupt, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{
     PyBool, PyBytes, PyDict, PyFloat, PyFrozenSet, PyInt, PyList, PySet, PyString, PyTuple,
@@ -1142,7 +1142,6 @@ fn set_simd(level: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
     lanes::set_level(l).map_err(to_pyerr)
 }
 
-/// The native module `uuv_gym._core`.
 /// Loads NumPy's C API (rust-numpy's capsule) now, once, instead of at the first array
 /// a call returns. Loading it runs Python code (NumPy's version check); on the main
 /// thread a pending Ctrl-C would raise `KeyboardInterrupt` inside it, which rust-numpy
@@ -1154,24 +1153,21 @@ fn load_numpy_api(py: Python<'_>) -> PyResult<()> {
         std::thread::Builder::new()
             .name("uuv-gym-numpy".into())
             .spawn(|| {
-                catch_unwind(|| {
-                    Python::attach(|py| {
-                        PyArray1::<f64>::zeros(py, 0, false);
-                    })
+                Python::attach(|py| {
+                    PyArray1::<f64>::zeros(py, 0, false);
                 })
             })
             .map_err(|e| format!("cannot start a thread: {e}"))?
+            // A failed load panics in rust-numpy; the join catches it.
             .join()
-            .map_err(|p| panic_msg(&*p))?
             .map_err(|p| panic_msg(&*p))
     });
     loaded.map_err(|e| {
-        pyo3::exceptions::PyImportError::new_err(format!(
-            "uuv_gym._core cannot load NumPy's C API: {e}"
-        ))
+        PyImportError::new_err(format!("uuv_gym._core cannot load NumPy's C API: {e}"))
     })
 }
 
+/// The native module `uuv_gym._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
