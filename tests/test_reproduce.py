@@ -235,6 +235,30 @@ def test_percent_change_helper() -> None:
                         rel_tol=1e-6)
 
 
+def test_perf_pairs_each_figure_with_the_baseline_timings_around_it() -> None:
+    """``paired`` times the baseline before the first figure and after every figure, and
+    gives each figure the mean of the two timings on either side of it."""
+    from uuv_gym.commands.perf import paired
+
+    events: list[str] = []
+    clock_values = iter([10.0, 20.0, 40.0, 100.0, 7.0])
+
+    def clock() -> float:
+        events.append("clock")
+        return next(clock_values)
+
+    def figure(name: str) -> Any:
+        def run() -> str:
+            events.append(name)
+            return name
+        return run
+
+    out = paired([figure("a"), figure("b"), figure("c")], clock)
+    assert events == ["clock", "a", "clock", "b", "clock", "c", "clock"]
+    assert out == [("a", 15.0), ("b", 30.0), ("c", 70.0)]
+    assert paired([], clock) == [] and events[-1] == "clock"
+
+
 def test_perf_quick_runs_and_writes_json(tmp_path: Path) -> None:
     """``uuv-gym perf --quick`` runs every section and writes its JSON (no timing is
     asserted: the numbers are only checked to be positive)."""
@@ -257,11 +281,16 @@ def test_perf_quick_runs_and_writes_json(tmp_path: Path) -> None:
     assert set(data["levels"]) == set(info["available"])
     for level in info["available"]:
         sim, env = data["levels"][level]["sim"], data["levels"][level]["env"]
-        assert sim["speedup"] > 0 and sim["speedup_recorded"] > 0
+        assert sim["speedup"] > 0 and sim["speedup_recorded"] > 0 and sim["paired"]
+        lo, hi = sim["speedup_range"]
+        assert 0 < lo <= sim["speedup"] <= hi
+        assert env["paired"] and len(env["numpy_us_per_step_at"]["2"]) == len(env["native"]["2"])
         assert set(env["native"]) == {"1", "2"}
         assert all(v > 0 for row in env["ratio_numpy"].values() for v in row.values())
         assert "256" in env["native"]["2"] and env["single_ratio_numpy"] > 0
     assert data["env"]["native"] == data["levels"][info["active"]]["env"]["native"]
     assert data["numpy"]["numpy_us_per_step"] > 0
+    lo, hi = data["numpy_us_per_step_range"]
+    assert 0 < lo <= hi
     assert data["targets"]["vector_256_2threads"] == 700e3
     assert _core.simd_info() == info  # the forced levels were undone

@@ -7,15 +7,19 @@ first; every speed is then measured at each level this CPU supports, forced with
 :func:`uuv_gym._core.set_simd` (the level in use is restored after), and the top-level
 figures of ``--json`` are the dispatch level's (``levels`` holds them all). The
 baseline is the straightforward NumPy implementation :mod:`uuv_gym._numpy_reference` of
-the paper's loop, timed once over 30 s of simulated time (1 s with
-``--quick``); every figure gets its ratio to it. Targets (:data:`TARGETS`) are shown,
-never asserted. Sections:
+the paper's loop, timed over 30 s of simulated time (1 s with ``--quick``) once at the
+start and again on both sides of every figure: each ratio is taken against the mean of
+the two NumPy timings next to its own figure (:func:`paired`), so a machine whose speed
+changes between phases (a shared VM can swing by 2x within seconds) gives the same
+ratios in a fast and in a slow phase. Targets (:data:`TARGETS`) are shown, never
+asserted. Sections:
 
 ``sim``
     A 3000-s paper-line ``opsmc_do`` run of the Rust core (metrics only, and with every
     array recorded through :func:`uuv_gym.simulate`): wall time per run (median of
-    ``--repeats``), simulated seconds per wall second, time per control step, and the
-    NumPy loop's time per control step over the core's.
+    ``--repeats`` rounds), simulated seconds per wall second, time per control step, and
+    the NumPy loop's time per control step over the core's (the median of the rounds'
+    ratios, each round timed between two NumPy runs, with the range over the rounds).
 ``env``
     The native vector env (TrackResidual, 1-s decisions) at N = 1, 16, 256, 4096 with 1
     and 2 threads (env steps per second; the headline is N = 256 with 2 threads);
@@ -59,13 +63,16 @@ __all__ = [
     "TARGETS",
     "add_arguments",
     "at_levels",
+    "bench_baselines",
     "bench_env",
     "bench_sim",
     "cpu_name",
     "format_soak",
     "numpy_reference",
+    "paired",
     "run",
     "soak",
+    "time_numpy_step",
 ]
 
 #: The env ids of the soak.
@@ -88,15 +95,6 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine()
-
-
-def _median_time(fn: Callable[[], Any], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def _rss_bytes() -> int:
@@ -139,19 +137,68 @@ def numpy_reference(ref_seconds: float = 30.0, repeats: int = 3) -> dict[str, fl
         ``numpy_s_per_run`` (the 3000-s run, extrapolated).
     """
     from uuv_gym import _core
-    from uuv_gym._numpy_reference import simulate_reference
 
     steps = int(round(_core.PAPER_DURATION / 0.1))
+    us = statistics.median(time_numpy_step(ref_seconds) for _ in range(repeats))
+    return {"numpy_us_per_step": us, "numpy_s_per_run": us * 1e-6 * steps}
+
+
+def time_numpy_step(ref_seconds: float = 30.0) -> float:
+    """One timed run of the NumPy reference loop of the paper-line ``opsmc_do`` run over
+    ``ref_seconds`` of simulated time: its cost per control step [us]."""
+    from uuv_gym._numpy_reference import simulate_reference
+
     n_ref = int(round(ref_seconds / 0.1))
-    t_ref = _median_time(
-        lambda: simulate_reference("paper-line", "opsmc_do", t_final=ref_seconds), repeats
-    )
-    ref_step = t_ref / n_ref
-    return {"numpy_us_per_step": ref_step * 1e6, "numpy_s_per_run": ref_step * steps}
+    t0 = time.perf_counter()
+    simulate_reference("paper-line", "opsmc_do", t_final=ref_seconds)
+    return (time.perf_counter() - t0) / n_ref * 1e6
+
+
+def paired(figures: list[Callable[[], Any]],
+           clock: Callable[[], float]) -> list[tuple[Any, float]]:
+    """Measure each figure between two timings of the baseline.
+
+    ``clock()`` runs before the first figure and after every figure (so a timing between
+    two figures serves both), and each figure is returned with the mean of the two
+    timings on either side of it: the baseline's speed at the moment the figure was
+    measured, whatever the machine did between figures.
+
+    Parameters
+    ----------
+    figures : list of callable
+        The measurements, in order.
+    clock : callable
+        Times the baseline once (e.g. :func:`time_numpy_step`).
+
+    Returns
+    -------
+    list of (value, float)
+        Each figure's value and the mean baseline timing around it.
+    """
+    marks = [clock()]
+    out: list[tuple[Any, float]] = []
+    for fig in figures:
+        value = fig()
+        marks.append(clock())
+        out.append((value, 0.5 * (marks[-2] + marks[-1])))
+    return out
+
+
+def _with_baseline(figures: list[Callable[[], Any]], numpy_us_per_step: float | None,
+                   ref_seconds: float | None) -> list[tuple[Any, float]]:
+    """Each figure with the NumPy cost per control step [us] its ratio uses: the fixed
+    ``numpy_us_per_step`` when given, else the NumPy timings around it over
+    ``ref_seconds`` (:func:`paired`), else NaN (no ratio)."""
+    if numpy_us_per_step is not None:
+        return [(fig(), numpy_us_per_step) for fig in figures]
+    if ref_seconds is not None:
+        ref_s = ref_seconds
+        return paired(figures, lambda: time_numpy_step(ref_s))
+    return [(fig(), math.nan) for fig in figures]
 
 
 def bench_sim(repeats: int = 11, ref_seconds: float = 30.0,
-              numpy_us_per_step: float | None = None) -> dict[str, float]:
+              numpy_us_per_step: float | None = None) -> dict[str, Any]:
     """Benchmark the closed loop of ``simulate`` (single thread, at the active SIMD
     level).
 
@@ -162,38 +209,56 @@ def bench_sim(repeats: int = 11, ref_seconds: float = 30.0,
     ref_seconds : float
         Simulated seconds for the NumPy baseline (extrapolated per control step).
     numpy_us_per_step : float, optional
-        The NumPy loop's cost per control step [us] measured earlier in the same run
-        (:func:`numpy_reference`); measured here when None.
+        A fixed NumPy cost per control step [us] for every ratio (measured earlier, e.g.
+        by :func:`numpy_reference`). When None (the default), each round -- one
+        metrics-only run and one recorded run -- is timed between two NumPy runs of
+        ``ref_seconds`` (:func:`paired`) and the ratios are per round.
 
     Returns
     -------
     dict
         ``ms_per_run`` (metrics only), ``ms_per_run_recorded``, ``ns_per_step``,
-        ``sim_s_per_wall_s``, ``numpy_us_per_step``, ``numpy_s_per_run`` (extrapolated),
-        ``speedup`` (NumPy time per step / core time per step, metrics only) and
-        ``speedup_recorded`` (the same for ``simulate()`` recording every array).
+        ``sim_s_per_wall_s`` (medians over the rounds), ``numpy_us_per_step`` (median
+        of the NumPy timings used) and ``numpy_us_per_step_range`` ([min, max]),
+        ``numpy_s_per_run`` (extrapolated), ``speedup``
+        (NumPy time per step / core time per step, metrics only: the median of the
+        rounds' ratios), ``speedup_recorded`` (the same for ``simulate()`` recording
+        every array), ``speedup_range`` and ``speedup_recorded_range`` ([min, max] over
+        the rounds) and ``paired`` (whether the ratios are per round).
     """
     from uuv_gym import _core, simulate
 
     # A paper run: PAPER_DURATION at the default dt of 0.1 s.
     steps = int(round(_core.PAPER_DURATION / 0.1))
     _core.simulate("paper-line", "opsmc_do", record=False)  # warm-up
-    t_run = _median_time(
-        lambda: _core.simulate("paper-line", "opsmc_do", record=False), repeats
-    )
-    t_rec = _median_time(lambda: simulate("paper-line", "opsmc_do"), repeats)
-    if numpy_us_per_step is None:
-        numpy_us_per_step = numpy_reference(ref_seconds)["numpy_us_per_step"]
-    ref_step = numpy_us_per_step * 1e-6
+
+    def round_() -> tuple[float, float]:
+        t0 = time.perf_counter()
+        _core.simulate("paper-line", "opsmc_do", record=False)
+        t1 = time.perf_counter()
+        simulate("paper-line", "opsmc_do")
+        return t1 - t0, time.perf_counter() - t1
+
+    rounds = _with_baseline([round_] * repeats, numpy_us_per_step, ref_seconds)
+    t_run = statistics.median(r[0] for r, _ in rounds)
+    t_rec = statistics.median(r[1] for r, _ in rounds)
+    all_us = [us for _, us in rounds]
+    ref_us = statistics.median(all_us)
+    ratios = [us * 1e-6 / (r[0] / steps) for r, us in rounds]
+    ratios_rec = [us * 1e-6 / (r[1] / steps) for r, us in rounds]
     return {
         "ms_per_run": t_run * 1e3,
         "ms_per_run_recorded": t_rec * 1e3,
         "ns_per_step": t_run / steps * 1e9,
         "sim_s_per_wall_s": _core.PAPER_DURATION / t_run,
-        "numpy_us_per_step": numpy_us_per_step,
-        "numpy_s_per_run": ref_step * steps,
-        "speedup": ref_step / (t_run / steps),
-        "speedup_recorded": ref_step / (t_rec / steps),
+        "numpy_us_per_step": ref_us,
+        "numpy_us_per_step_range": [min(all_us), max(all_us)],
+        "numpy_s_per_run": ref_us * 1e-6 * steps,
+        "speedup": statistics.median(ratios),
+        "speedup_recorded": statistics.median(ratios_rec),
+        "speedup_range": [min(ratios), max(ratios)],
+        "speedup_recorded_range": [min(ratios_rec), max(ratios_rec)],
+        "paired": numpy_us_per_step is None,
     }
 
 
@@ -258,8 +323,8 @@ def _python_vector_steps_per_s(make: Callable[[], Any], n: int, seconds: float) 
 
 
 def bench_env(seconds: float = 1.0, sizes: tuple[int, ...] = (1, 16, 256, 4096),
-              memory_envs: int = 100_000, numpy_us_per_step: float | None = None,
-              baselines: bool = True) -> dict[str, Any]:
+              numpy_us_per_step: float | None = None,
+              ref_seconds: float | None = None) -> dict[str, Any]:
     """Benchmark the environments (at the active SIMD level).
 
     Parameters
@@ -268,86 +333,123 @@ def bench_env(seconds: float = 1.0, sizes: tuple[int, ...] = (1, 16, 256, 4096),
         Minimum timing window per figure.
     sizes : tuple of int
         Batch sizes of the native vector env.
-    memory_envs : int
-        Batch size for the memory figure (0 skips it).
     numpy_us_per_step : float, optional
-        The NumPy loop's cost per control step [us] (:func:`numpy_reference`); when
-        given, every rate gets its ratio to the NumPy closed loop of the same simulated
-        time (an estimate: the reference has no env, so its cost counts the closed loop
-        only, not the scenario draw, reward or observation).
-    baselines : bool
-        Also measure the level-independent figures: SyncVectorEnv at N = 256 and the
-        memory per env.
+        A fixed NumPy cost per control step [us] (:func:`numpy_reference`) for every
+        ratio to the NumPy closed loop of the same simulated time (an estimate: the
+        reference has no env, so its cost counts the closed loop only, not the scenario
+        draw, reward or observation).
+    ref_seconds : float, optional
+        When given (and ``numpy_us_per_step`` is not), the NumPy loop is timed over this
+        many simulated seconds before the first figure and after each one
+        (:func:`paired`), and each ratio uses the NumPy timings next to its figure.
+        With neither, no ratios.
 
     Returns
     -------
     dict
         ``native`` {threads: {N: steps/s}}, ``single_0p1`` (gym.make steps/s with 0.1-s
-        decisions); with ``numpy_us_per_step``: ``numpy_env_steps_per_s`` (1-s
-        decisions, ``numpy_control_steps_per_decision`` control steps each),
-        ``numpy_single_steps_per_s`` (0.1-s decisions), ``ratio_numpy``
-        {threads: {N: ratio}} and ``single_ratio_numpy``; with ``baselines``:
-        ``sync_256`` (SyncVectorEnv steps/s at N = 256), ``ratio_256_2threads``,
-        ``bytes_per_env`` and ``memory_envs``.
+        decisions); with a NumPy baseline: ``numpy_us_per_step`` (median) and
+        ``numpy_us_per_step_range``, ``numpy_us_per_step_at`` {threads: {N: us}},
+        ``numpy_env_steps_per_s`` (1-s decisions, ``numpy_control_steps_per_decision``
+        control steps each), ``numpy_single_steps_per_s`` (0.1-s decisions),
+        ``ratio_numpy`` {threads: {N: ratio}}, ``single_ratio_numpy`` and ``paired``.
     """
     import gymnasium as gym
 
     import uuv_gym  # noqa: F401  (registers the ids)
     from uuv_gym._core import BatchCore
 
-    native: dict[int, dict[int, float]] = {}
-    for threads in (1, 2):
-        native[threads] = {n: _vector_steps_per_s(n, threads, seconds) for n in sizes}
-    env = gym.make("uuv_gym/TrackResidual-v0", decision_period=0.1)
-    env.reset(seed=0)
-    a = np.zeros(3, dtype=np.float32)
-    steps, t0 = 0, time.perf_counter()
-    while True:
-        _, _, term, trunc, _ = env.step(a)
-        steps += 1
-        if term or trunc:
-            env.reset()
-        el = time.perf_counter() - t0
-        if el >= seconds and steps >= 100:
-            break
-    env.close()
-    out: dict[str, Any] = {"native": native, "single_0p1": steps / el}
-    if numpy_us_per_step is not None:
+    def single() -> float:
+        env = gym.make("uuv_gym/TrackResidual-v0", decision_period=0.1)
+        env.reset(seed=0)
+        a = np.zeros(3, dtype=np.float32)
+        steps, t0 = 0, time.perf_counter()
+        while True:
+            _, _, term, trunc, _ = env.step(a)
+            steps += 1
+            if term or trunc:
+                env.reset()
+            el = time.perf_counter() - t0
+            if el >= seconds and steps >= 100:
+                break
+        env.close()
+        return steps / el
+
+    keys = [(threads, n) for threads in (1, 2) for n in sizes]
+
+    def vector(threads: int, n: int) -> Callable[[], float]:
+        return lambda: _vector_steps_per_s(n, threads, seconds)
+
+    figures = [vector(th, n) for th, n in keys]
+    figures.append(single)
+    measured = _with_baseline(figures, numpy_us_per_step, ref_seconds)
+    native: dict[int, dict[int, float]] = {1: {}, 2: {}}
+    numpy_at: dict[int, dict[int, float]] = {1: {}, 2: {}}
+    for (th, n), (rate, us) in zip(keys, measured):
+        native[th][n] = rate
+        numpy_at[th][n] = us
+    single_rate, single_us = measured[-1]
+    out: dict[str, Any] = {"native": native, "single_0p1": single_rate}
+    if numpy_us_per_step is not None or ref_seconds is not None:
         # One decision of the benchmarked envs is decision_period / dt control steps of
         # the same loop (dt 0.1 s, two RK4 sub-steps, as the reference).
         probe = BatchCore("residual", 1, {}, 0)
         per_decision = round(probe.decision_period / probe.dt)
-        numpy_env = 1.0 / (per_decision * numpy_us_per_step * 1e-6)
-        numpy_single = 1.0 / (numpy_us_per_step * 1e-6)
+        all_us = [us for _, us in measured]
+        ref_us = statistics.median(all_us)
         out["numpy_control_steps_per_decision"] = per_decision
-        out["numpy_env_steps_per_s"] = numpy_env
-        out["numpy_single_steps_per_s"] = numpy_single
-        out["ratio_numpy"] = {th: {n: r / numpy_env for n, r in row.items()}
-                              for th, row in native.items()}
-        out["single_ratio_numpy"] = out["single_0p1"] / numpy_single
-    if baselines:
-        sync_n = 256
-        sync = _python_vector_steps_per_s(
-            lambda: gym.vector.SyncVectorEnv(
-                [lambda: gym.make("uuv_gym/TrackResidual-v0") for _ in range(sync_n)]
-            ),
-            sync_n,
-            max(seconds, 2.0),
-        )
-        bytes_per_env = float("nan")
-        if memory_envs > 0:
-            before = _rss_bytes()
-            core = BatchCore("residual", memory_envs, {}, 0)
-            after = _rss_bytes()
-            bytes_per_env = (after - before) / memory_envs
-            del core
-        out.update({
-            "sync_256": sync,
-            "ratio_256_2threads": native[2].get(256, float("nan")) / sync,
-            "bytes_per_env": bytes_per_env,
-            "memory_envs": memory_envs,
-        })
+        out["numpy_us_per_step"] = ref_us
+        out["numpy_us_per_step_range"] = [min(all_us), max(all_us)]
+        out["numpy_env_steps_per_s"] = 1.0 / (per_decision * ref_us * 1e-6)
+        out["numpy_single_steps_per_s"] = 1.0 / (ref_us * 1e-6)
+        out["numpy_us_per_step_at"] = numpy_at
+        out["ratio_numpy"] = {
+            th: {n: r * per_decision * numpy_at[th][n] * 1e-6 for n, r in row.items()}
+            for th, row in native.items()
+        }
+        out["single_ratio_numpy"] = single_rate * single_us * 1e-6
+        out["paired"] = numpy_us_per_step is None
     return out
+
+
+def bench_baselines(seconds: float = 1.0, memory_envs: int = 100_000) -> dict[str, Any]:
+    """The level-independent figures: ``gymnasium.vector.SyncVectorEnv`` of the single
+    env at N = 256, and the memory per env of a large batch.
+
+    Parameters
+    ----------
+    seconds : float
+        Minimum timing window (at least 2 s are used).
+    memory_envs : int
+        Batch size for the memory figure (0 skips it).
+
+    Returns
+    -------
+    dict
+        ``sync_256`` (steps/s), ``bytes_per_env`` (resident-set growth per env; NaN
+        when skipped) and ``memory_envs``.
+    """
+    import gymnasium as gym
+
+    import uuv_gym  # noqa: F401  (registers the ids)
+    from uuv_gym._core import BatchCore
+
+    sync_n = 256
+    sync = _python_vector_steps_per_s(
+        lambda: gym.vector.SyncVectorEnv(
+            [lambda: gym.make("uuv_gym/TrackResidual-v0") for _ in range(sync_n)]
+        ),
+        sync_n,
+        max(seconds, 2.0),
+    )
+    bytes_per_env = float("nan")
+    if memory_envs > 0:
+        before = _rss_bytes()
+        core = BatchCore("residual", memory_envs, {}, 0)
+        after = _rss_bytes()
+        bytes_per_env = (after - before) / memory_envs
+        del core
+    return {"sync_256": sync, "bytes_per_env": bytes_per_env, "memory_envs": memory_envs}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -575,40 +677,47 @@ def run(args: argparse.Namespace) -> int:
     print(f"SIMD dispatch: {active} ({simd['lanes']} lanes; detected {simd['detected']}; "
           f"available {', '.join(levels)}; UUV_GYM_SIMD {env_var}); every level below is "
           "forced with set_simd, the top-level figures are the dispatch level's")
-    ref = numpy_reference(ref_seconds=1.0 if args.quick else 30.0)
+    ref_s = 1.0 if args.quick else 30.0
+    ref = numpy_reference(ref_seconds=ref_s)
     results["numpy"] = ref
     us = ref["numpy_us_per_step"]
-    print(f"NumPy reference loop (uuv_gym._numpy_reference): {us:.1f} us/control step, "
-          f"{ref['numpy_s_per_run']:.2f} s per 3000-s run (extrapolated)")
+    print(f"NumPy reference loop (uuv_gym._numpy_reference): {us:.1f} us/control step at "
+          f"the start, {ref['numpy_s_per_run']:.2f} s per 3000-s run (extrapolated); it is "
+          f"timed again ({ref_s:g} simulated s) on both sides of every figure below, and "
+          "each ratio uses the mean of the two timings next to its figure")
+    numpy_seen: list[float] = [us]
     per_level: dict[str, dict[str, Any]] = {level: {} for level in levels}
     if "sim" in sections:
         repeats = 2 if args.quick else args.repeats
-        sims = at_levels(levels, lambda: bench_sim(repeats, numpy_us_per_step=us))
+        sims = at_levels(levels, lambda: bench_sim(repeats, ref_seconds=ref_s))
         for level, r in sims.items():
             per_level[level]["sim"] = r
+            numpy_seen.extend(r["numpy_us_per_step_range"])
         results["sim"] = sims[active]
         t_sim, t_rec = TARGETS["sim_speedup"], TARGETS["recorded_speedup"]
-        print("\n3000-s paper-line opsmc_do run, single thread (median); x NumPy = the NumPy "
-              "loop's time / the core's:")
+        print(f"\n3000-s paper-line opsmc_do run, single thread, {repeats} rounds (medians); "
+              "x NumPy = the NumPy loop's time / the core's, median [range] of the rounds' "
+              "ratios:")
         print(f"  {'level':<7} {'metrics only':>14} {'ns/step':>8} {'sim s/wall s':>13} "
-              f"{'x NumPy':>8}   {'simulate() rec.':>16} {'x NumPy':>8}")
+              f"{'x NumPy':>16}   {'simulate() rec.':>16} {'x NumPy':>16}")
         for level, r in sims.items():
+            lo, hi = r["speedup_range"]
+            lo_r, hi_r = r["speedup_recorded_range"]
             print(f"  {level:<7} {r['ms_per_run']:11.2f} ms {r['ns_per_step']:8.0f} "
-                  f"{r['sim_s_per_wall_s']:13.0f} {r['speedup']:7.0f}x   "
-                  f"{r['ms_per_run_recorded']:13.2f} ms {r['speedup_recorded']:7.0f}x")
+                  f"{r['sim_s_per_wall_s']:13.0f} {r['speedup']:5.0f}x [{lo:3.0f}-{hi:3.0f}]   "
+                  f"{r['ms_per_run_recorded']:13.2f} ms "
+                  f"{r['speedup_recorded']:5.0f}x [{lo_r:3.0f}-{hi_r:3.0f}]")
         print(f"  targets: metrics only >= {t_sim:.0f}x NumPy, simulate() recorded >= "
               f"{t_rec:.0f}x NumPy")
     if "env" in sections:
         seconds = 0.05 if args.quick else args.seconds
         sizes = (1, 16, 256) if args.quick else (1, 16, 256, 4096)
         envs = at_levels(levels, lambda: bench_env(
-            seconds=seconds, sizes=sizes, memory_envs=0, numpy_us_per_step=us,
-            baselines=False))
-        base = bench_env(seconds=seconds, sizes=(256,),
-                         memory_envs=1000 if args.quick else 100_000,
-                         numpy_us_per_step=us, baselines=True)
+            seconds=seconds, sizes=sizes, ref_seconds=ref_s))
+        base = bench_baselines(seconds=seconds, memory_envs=1000 if args.quick else 100_000)
         for level, e in envs.items():
             per_level[level]["env"] = e
+            numpy_seen.extend(e["numpy_us_per_step_range"])
         e = {**envs[active]}
         for k in ("sync_256", "bytes_per_env", "memory_envs"):
             e[k] = base[k]
@@ -622,7 +731,8 @@ def run(args: argparse.Namespace) -> int:
         print("\nNative vector env, TrackResidual, 1-s decisions: env steps/s, and x NumPy "
               f"(its loop's {e['numpy_control_steps_per_decision']} control steps per "
               "decision, closed loop only: no scenario draw, reward or observation; "
-              f"{e['numpy_env_steps_per_s']:.0f} steps/s):")
+              f"{e['numpy_env_steps_per_s']:.0f} steps/s at the median NumPy timing; each "
+              "ratio uses the timings next to its own figure):")
         print("  level   threads " + "".join(f"{'N=' + str(n):>12}" for n in sizes)
               + "   " + "".join(f"{'x N=' + str(n):>9}" for n in sizes))
         for level, el in envs.items():
@@ -642,6 +752,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"memory per env (batch of {e['memory_envs']}): {e['bytes_per_env']:.0f} bytes "
               f"(target <= {TARGETS['bytes_per_env']:.0f})")
     results["levels"] = per_level
+    results["numpy_us_per_step_range"] = [min(numpy_seen), max(numpy_seen)]
+    print(f"NumPy loop over this run: {min(numpy_seen):.1f}-{max(numpy_seen):.1f} us/control "
+          "step (the machine's speed changed by this much; the paired ratios cancel it)")
     if args.json:
         atomic_write(args.json, json.dumps(results, indent=2, default=str) + "\n",
                      option="--json")
