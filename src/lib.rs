@@ -20,6 +20,7 @@
 //! | [`vec_env`] | many episodes, threads, autoreset, SIMD packs | |
 //! | [`lanes`] | `f64` and SIMD lanes behind one trait; dispatch level | |
 //! | [`kernels`] | deterministic sin/cos, atan2, asin, tanh, exp, ln, pow, hypot | |
+//! | [`pool`] | recording buffers reused between runs | 11 |
 //!
 //! Python bindings live in `python` (feature `python`) and nowhere else.
 
@@ -36,6 +37,7 @@ pub mod lanes;
 pub mod model;
 pub mod observer;
 pub mod params;
+pub mod pool;
 pub mod reference;
 pub mod sim;
 pub mod vec_env;
@@ -45,4 +47,6 @@ mod python;
 
 pub use error::{CoreError, Result};
 pub use model::Tau;
-pub use sim::{simulate, ClosedLoop, Input, LoopConfig, Metrics, Sample, Scenario, Trajectory};
+pub use sim::{
+    simulate, simulate_into, ClosedLoop, Input, LoopConfig, Metrics, Sample, Scenario, Trajectory,
+};

@@ -27,6 +27,7 @@ use crate::env::{ActionMode, StepInfo};
 use crate::error::CoreError;
 use crate::lanes::{self, Level};
 use crate::params::{Gains, COEFFICIENT_NAMES, GAIN_NAMES};
+use crate::pool;
 use crate::sim::{self, Trajectory};
 use crate::vec_env::{Autoreset, Batch, EnvOut};
 
@@ -466,14 +467,41 @@ fn metrics_dict<'py>(py: Python<'py>, m: &sim::Metrics) -> PyResult<Bound<'py, P
     Ok(d)
 }
 
+/// The memory of recorded arrays handed to NumPy (their `base`): a buffer of
+/// [`pool::RECORDING`], returned to the pool when the last array on it is freed, so the
+/// next recorded run writes into resident pages (see [`crate::pool`]). Never mutated
+/// after construction (frozen), so the arrays' data pointer stays valid while they live.
+#[pyclass(module = "uuv_gym._core", frozen)]
+struct PooledBuffer {
+    data: Vec<f64>,
+}
+
+impl Drop for PooledBuffer {
+    fn drop(&mut self) {
+        pool::RECORDING.give(std::mem::take(&mut self.data));
+    }
+}
+
+/// `data` as an array of `cols` columns (1-D when `cols` is 0) on a [`PooledBuffer`].
+fn pooled_array<'py>(py: Python<'py>, data: Vec<f64>, cols: usize) -> PyResult<Bound<'py, PyAny>> {
+    use numpy::ndarray::{ArrayView1, ArrayView2};
+    let owner = Bound::new(py, PooledBuffer { data })?;
+    let v = &owner.get().data[..];
+    let base = owner.clone().into_any();
+    // SAFETY: `base` owns the buffer `v` views and is the array's base object, so the
+    // buffer lives as long as the array; it is frozen, so it is never reallocated.
+    Ok(match v.len().checked_div(cols) {
+        None => unsafe { PyArray1::borrow_from_array(&ArrayView1::from(v), base) }.into_any(),
+        Some(rows) => {
+            let view = ArrayView2::from_shape((rows, cols), v)
+                .map_err(|e| InternalError::new_err(format!("recorded array shape: {e}")))?;
+            unsafe { PyArray2::borrow_from_array(&view, base) }.into_any()
+        }
+    })
+}
+
 fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {
-    let n = tr.len();
     let d = PyDict::new(py);
-    let one =
-        |d: &Bound<'py, PyDict>, k: &str, v: Vec<f64>| d.set_item(k, PyArray1::from_vec(py, v));
-    let two = |d: &Bound<'py, PyDict>, k: &str, v: Vec<f64>, c: usize| -> PyResult<()> {
-        d.set_item(k, PyArray1::from_vec(py, v).reshape([n, c])?)
-    };
     d.set_item("metrics", metrics_dict(py, &tr.metrics)?)?;
     d.set_item("diverged", tr.diverged)?;
     d.set_item("t_end", tr.t_end)?;
@@ -481,23 +509,28 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, 
         "final_state",
         PyArray1::from_vec(py, tr.final_state.to_vec()),
     )?;
-    one(&d, "t", tr.t)?;
-    two(&d, "state", tr.state, 8)?;
-    one(&d, "xe", tr.xe)?;
-    one(&d, "ye", tr.ye)?;
-    one(&d, "ze", tr.ze)?;
-    one(&d, "psi_d", tr.psi_d)?;
-    one(&d, "u_d", tr.u_d)?;
-    one(&d, "psi_ref", tr.psi_ref)?;
-    one(&d, "r_ref", tr.r_ref)?;
-    one(&d, "rdot_ref", tr.rdot_ref)?;
-    one(&d, "u_ref", tr.u_ref)?;
-    one(&d, "udot_ref", tr.udot_ref)?;
-    two(&d, "p_d", tr.p_d, 3)?;
-    two(&d, "tau_nom", tr.tau_nom, 3)?;
-    two(&d, "tau", tr.tau, 3)?;
-    two(&d, "f", tr.f, 4)?;
-    two(&d, "fhat", tr.fhat, 4)?;
+    let arrays = [
+        ("t", tr.t, 0),
+        ("state", tr.state, 8),
+        ("xe", tr.xe, 0),
+        ("ye", tr.ye, 0),
+        ("ze", tr.ze, 0),
+        ("psi_d", tr.psi_d, 0),
+        ("u_d", tr.u_d, 0),
+        ("psi_ref", tr.psi_ref, 0),
+        ("r_ref", tr.r_ref, 0),
+        ("rdot_ref", tr.rdot_ref, 0),
+        ("u_ref", tr.u_ref, 0),
+        ("udot_ref", tr.udot_ref, 0),
+        ("p_d", tr.p_d, 3),
+        ("tau_nom", tr.tau_nom, 3),
+        ("tau", tr.tau, 3),
+        ("f", tr.f, 4),
+        ("fhat", tr.fhat, 4),
+    ];
+    for (key, data, cols) in arrays {
+        d.set_item(key, pooled_array(py, data, cols)?)?;
+    }
     Ok(d)
 }
 
@@ -519,7 +552,9 @@ fn simulate<'py>(
     let args: config::SimulateArgs = from_py(d.as_any(), "simulate")?;
     let (cfg, t_final, record) = args.loop_config().map_err(to_pyerr)?;
     let cost = (t_final / cfg.dt) * cfg.n_sub as f64;
-    let tr = detached(py, cost, move || sim::simulate(&cfg, t_final, record))?;
+    let tr = detached(py, cost, move || {
+        sim::simulate_into(&cfg, t_final, record, |n| pool::RECORDING.take(n))
+    })?;
     trajectory_dict(py, tr)
 }
 

@@ -1083,8 +1083,9 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    fn with_capacity(k: usize) -> Self {
-        let v = |n: usize| Vec::with_capacity(k * n);
+    /// Room for `k` samples in every array, each buffer from `alloc(len)`.
+    fn with_buffers(k: usize, alloc: &mut impl FnMut(usize) -> Vec<f64>) -> Self {
+        let mut v = |n: usize| alloc(k * n);
         Trajectory {
             t: v(1),
             state: v(8),
@@ -1155,9 +1156,20 @@ pub fn n_samples(t_final: f64, dt: f64) -> Result<u64> {
 
 /// Runs a closed loop for K = round(t_final / dt) samples and records it.
 pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajectory> {
+    simulate_into(cfg, t_final, record, Vec::with_capacity)
+}
+
+/// [`simulate`] recording into buffers from `alloc(len)` (each empty, with room for at
+/// least `len` values), e.g. [`crate::pool::BufferPool::take`]; the same results.
+pub fn simulate_into(
+    cfg: &LoopConfig,
+    t_final: f64,
+    record: bool,
+    mut alloc: impl FnMut(usize) -> Vec<f64>,
+) -> Result<Trajectory> {
     let n = n_samples(t_final, cfg.dt)?;
     let mut cl = ClosedLoop::new(cfg)?;
-    let mut tr = Trajectory::with_capacity(if record { n as usize } else { 0 });
+    let mut tr = Trajectory::with_buffers(if record { n as usize } else { 0 }, &mut alloc);
     let mut last_valid = cl.state();
     let mut fixed = PackFixed::default();
     while cl.k() < n {

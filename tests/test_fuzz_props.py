@@ -384,3 +384,42 @@ def test_parse_suite_raises_value_error_or_resolves(groups: Any, name: Any) -> N
         assert set(g["env"]) == set(SUITE_ENV_KEYS)
         assert_finite(g["env"], "env")
         assert math.isfinite(g["duration"]) and g["episodes"] >= 1
+
+
+@settings(max_examples=40, **SETTINGS)  # type: ignore[arg-type]
+@given(
+    runs=st.lists(
+        st.tuples(
+            st.sampled_from(["paper-line", "paper-curve"]),
+            st.sampled_from(["smc", "smc_do", "opsmc_do"]),
+            st.integers(min_value=1, max_value=2500),  # samples (0.1 s each)
+            st.booleans(),  # keep the result
+            st.booleans(),  # record
+        ),
+        min_size=1,
+        max_size=8,
+    )
+)
+def test_pooled_recordings_never_share_live_memory(runs: Any) -> None:
+    """Any sequence of recorded and unrecorded runs of any lengths, some results kept and
+    the others freed at once (their buffers back to the core's pool): every kept result
+    still holds exactly its own values at the end, and equals a fresh run of the same
+    configuration."""
+    kept: list[tuple[tuple[str, str, float], dict[str, bytes]]] = []
+    alive: list[Any] = []
+    for scenario, controller, k, keep, record in runs:
+        t_final = k * 0.1
+        if not record:
+            _core.simulate(scenario, controller, t_final=t_final, record=False)
+            continue
+        r = uuv_gym.simulate(scenario, controller, t_final=t_final)
+        if keep:
+            snap = {n: getattr(r, n).tobytes() for n in ("t", "state", "tau", "fhat")}
+            kept.append(((scenario, controller, t_final), snap))
+            alive.append(r)
+        del r  # an unkept result's buffers go back to the pool here
+    for ((scenario, controller, t_final), snap), r in zip(kept, alive):
+        for name, data in snap.items():
+            assert getattr(r, name).tobytes() == data, name
+        fresh = uuv_gym.simulate(scenario, controller, t_final=t_final)
+        assert fresh.state.tobytes() == snap["state"]

@@ -656,3 +656,51 @@ def test_default_runs_have_no_nan(scenario: str, controller: str) -> None:
         assert np.isfinite(a).all(), name
     assert all(math.isfinite(v) for v in r.metrics.values())
     assert math.isfinite(r.t_end)
+
+
+def test_recorded_arrays_survive_buffer_reuse() -> None:
+    """The recorded arrays live on buffers that go back to the core's pool when freed
+    (``uuv_gym._core.PooledBuffer``): an array still in use is never handed out again,
+    a reused buffer holds only the new run's values, and the arrays behave as owned
+    ones (writeable, C-contiguous, independent of one another)."""
+    kw: dict[str, Any] = {"t_final": 300.0}
+    first = uuv_gym.simulate("paper-line", "opsmc_do", **kw)
+    kept = first.state
+    expected = kept.copy()
+    del first
+    # Other runs, each freed at once: their buffers cycle through the pool; a diverged
+    # run (shorter arrays) and a longer one in between.
+    for scenario, controller, t_final in [("paper-curve", "smc", 300.0),
+                                          ("paper-line", "smc", 400.0),
+                                          ("paper-curve", "opsmc_do", 600.0)]:
+        r = uuv_gym.simulate(scenario, controller, t_final=t_final)
+        assert len(r) == r.state.shape[0] == r.fhat.shape[0]
+        del r
+    assert kept.tobytes() == expected.tobytes()
+    again = uuv_gym.simulate("paper-line", "opsmc_do", **kw)
+    assert again.state.tobytes() == expected.tobytes()
+    assert type(again.state.base).__name__ == "PooledBuffer"
+    for name in ARRAY_SHAPES:
+        a = getattr(again, name)
+        assert a.flags.writeable and a.flags.c_contiguous, name
+    others = {name: getattr(again, name).tobytes() for name in ARRAY_SHAPES if name != "state"}
+    again.state[0, 0] = 1e9
+    assert kept[0, 0] == expected[0, 0]
+    assert all(getattr(again, name).tobytes() == b for name, b in others.items())
+
+
+def test_recorded_runs_from_threads_match_sequential_ones() -> None:
+    """Runs from several threads at once (the core releases the GIL, so they take and
+    return pooled buffers concurrently) give each run its own buffers: every result is
+    bitwise the one of the same run made alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    jobs = [(s, c, t) for s in SCENARIOS for c in CONTROLLERS for t in (50.0, 230.0, 400.0)]
+    alone = [uuv_gym.simulate(s, c, t_final=t) for s, c, t in jobs]
+    with ThreadPoolExecutor(max_workers=4) as ex:
+        for _ in range(3):
+            together = list(ex.map(lambda j: uuv_gym.simulate(j[0], j[1], t_final=j[2]),
+                                   jobs))
+            for a, b in zip(alone, together):
+                assert_bitwise_equal(a, b)
+            del together

@@ -100,6 +100,12 @@ class SimResult:
         Time of divergence, else ``K * dt`` (the end of the last period) [s].
     final_state : ndarray, shape (8,)
         Plant state at ``t_end``.
+
+    Notes
+    -----
+    The recorded arrays are writeable, C-contiguous views on buffers the core reuses
+    (their ``base`` is a ``uuv_gym._core.PooledBuffer``; ``flags.owndata`` is false): a
+    buffer goes back to the core's bounded pool only when the last array on it is freed.
     """
 
     t: F64
