@@ -534,7 +534,12 @@ impl<'t, R: Real> LaneCursor<'t, R> {
             while s < end {
                 let [sn, c] = tb.sc[tb.col[s] as usize & (MAX_COLS - 1)];
                 let sum = *fc + (tb.a[s] * sn + tb.b[s] * c);
-                *fc = R::select(tb.has[s], sum, *fc);
+                // One lane sums every slot it has (no slot is kept that no lane sums).
+                *fc = if R::SCALAR {
+                    sum
+                } else {
+                    R::select(tb.has[s], sum, *fc)
+                };
                 s += 1;
             }
         }

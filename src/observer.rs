@@ -66,11 +66,13 @@ impl ScaledGains {
 
 /// Observer derivative (Eq. 25): `o = (uhat, vhat, what, rhat, fhat_u, fhat_v, fhat_w,
 /// fhat_r)`, measured `nu = (u, v, w, r)`, applied `tau`; writes `d = o'` in the same
-/// order. `F_u(uhat, v, w, r)` substitutes the estimate for its own channel only.
+/// order, with velocity gains `l` and disturbance gains `neg_lk = -l_f kappa` (negated
+/// once by the caller). `F_u(uhat, v, w, r)` substitutes the estimate for its own channel
+/// only.
 #[inline(always)]
 pub fn observer_derivative<R: Real>(
     veh: &Vehicle<R>,
-    (l, lk): (&[R; 4], &[R; 4]),
+    (l, neg_lk): (&[R; 4], &[R; 4]),
     o: &[R; 8],
     nu: &[R; 4],
     tau: &[R; 3],
@@ -79,7 +81,7 @@ pub fn observer_derivative<R: Real>(
     let [u, v, w, r] = *nu;
     let [u_hat, v_hat, w_hat, r_hat, fu_hat, fv_hat, fw_hat, fr_hat] = *o;
     let [l_u, l_v, l_w, l_r] = *l;
-    let [lk_u, lk_v, lk_w, lk_r] = *lk;
+    let [nlk_u, nlk_v, nlk_w, nlk_r] = *neg_lk;
     let [tau_u, tau_r, tau_w] = *tau;
     let (e_u, e_v, e_w, e_r) = (u_hat - u, v_hat - v, w_hat - w, r_hat - r);
     *d = [
@@ -87,9 +89,9 @@ pub fn observer_derivative<R: Real>(
         (veh.f_v(u, v_hat, w, r) + fv_hat) * veh.inv_m22 - l_v * e_v,
         (veh.f_w(u, v, w_hat, r) + tau_w + fw_hat) * veh.inv_m33 - l_w * e_w,
         (veh.f_r(u, v, w, r_hat) + tau_r + fr_hat) * veh.inv_i11 - l_r * e_r,
-        -lk_u * e_u,
-        -lk_v * e_v,
-        -lk_w * e_w,
-        -lk_r * e_r,
+        nlk_u * e_u,
+        nlk_v * e_v,
+        nlk_w * e_w,
+        nlk_r * e_r,
     ];
 }

@@ -879,7 +879,7 @@ pub fn integrate_pack<R: Real, const L: usize>(
         plant: &fixed.plant,
         nominal: &fixed.nominal,
         l: &fixed.l,
-        lk: &fixed.lk,
+        neg_lk: &fixed.neg_lk,
         tau,
         psi_cmd,
         u_cmd,
@@ -937,7 +937,8 @@ pub struct PackFixed<R: Real> {
     plant: Vehicle<R>,
     nominal: Vehicle<R>,
     l: [R; 4],
-    lk: [R; 4],
+    /// -l_f kappa per channel (negated once here, not in every derivative: the same bits).
+    neg_lk: [R; 4],
     dist: DistTables<R>,
 }
 
@@ -950,7 +951,7 @@ impl<R: Real> Default for PackFixed<R> {
             plant: Vehicle::<R>::splat(&NOMINAL),
             nominal: Vehicle::<R>::splat(&NOMINAL),
             l: [zero; 4],
-            lk: [zero; 4],
+            neg_lk: [zero; 4],
             dist: DistTables::default(),
         }
     }
@@ -971,7 +972,7 @@ impl<R: Real> PackFixed<R> {
         self.key = key;
         self.plant = Vehicle::<R>::gather(|i| &cl[i].plant);
         self.l = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.l[c]));
-        self.lk = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.lk[c]));
+        self.neg_lk = std::array::from_fn(|c| R::from_fn(|i| -cl[i].og.lk[c]));
         self.dist.load(|i| &cl[i].dist);
     }
 }
@@ -988,7 +989,7 @@ struct PackOde<'f, R> {
     plant: &'f Vehicle<R>,
     nominal: &'f Vehicle<R>,
     l: &'f [R; 4],
-    lk: &'f [R; 4],
+    neg_lk: &'f [R; 4],
     tau: [R; 3],
     psi_cmd: R,
     u_cmd: R,
@@ -1000,27 +1001,33 @@ impl<R: Real> PackOde<'_, R> {
     /// filters (SPEC Section 5), with sin/cos of the state's heading given.
     #[inline(always)]
     fn deriv(&self, x: &[R; N_AUG], (sp, cp): (R, R), f: &[R; 4]) -> [R; N_AUG] {
-        let mut pl = [R::splat(0.0); 8];
-        let mut obs = [R::splat(0.0); 8];
-        let mut fil = [R::splat(0.0); 4];
+        // Written in place: plant, observer, filters (zero rates without filters).
+        let mut dx = [R::splat(0.0); N_AUG];
+        let (pl, rest) = dx.split_at_mut(OBS);
+        let (obs, fil) = rest.split_at_mut(FIL - OBS);
         self.plant
-            .derivative_sc(&block(x, 0), sp, cp, &self.tau, f, &mut pl);
+            .derivative_sc(&block(x, 0), sp, cp, &self.tau, f, sub(pl));
         observer_derivative(
             self.nominal,
-            (self.l, self.lk),
+            (self.l, self.neg_lk),
             &block(x, OBS),
             &block(x, U),
             &self.tau,
-            &mut obs,
+            sub(obs),
         );
         if self.filter {
-            filter_derivative(&block(x, FIL), self.psi_cmd, self.u_cmd, &mut fil);
+            filter_derivative(&block(x, FIL), self.psi_cmd, self.u_cmd, sub(fil));
         }
-        let mut dx = [R::splat(0.0); N_AUG];
-        dx[..OBS].copy_from_slice(&pl);
-        dx[OBS..FIL].copy_from_slice(&obs);
-        dx[FIL..].copy_from_slice(&fil);
         dx
+    }
+}
+
+/// A slice of exactly `N` entries as an array (the caller's split fixes the length).
+#[inline(always)]
+fn sub<T, const N: usize>(x: &mut [T]) -> &mut [T; N] {
+    match x.try_into() {
+        Ok(a) => a,
+        Err(_) => unreachable!("the split has length {N}"),
     }
 }
 

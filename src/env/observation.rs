@@ -131,14 +131,17 @@ pub fn quantities(s: &PendingSample, t: f64) -> [f64; OBS_BASE] {
     let chi_e = st[3] + beta - g.theta;
     let psi_e = st[3] - s.refs.psi;
     let speed_ref = kernels::hypot(s.reference.dp[0], s.reference.dp[1]);
+    // One argument reduction per angle (the same bits as separate sin and cos).
+    let (sin_chi_e, cos_chi_e) = kernels::sin_cos(chi_e);
+    let (sin_psi_e, cos_psi_e) = kernels::sin_cos(psi_e);
     [
         g.xe,
         g.ye,
         g.ze,
-        kernels::sin(chi_e),
-        kernels::cos(chi_e),
-        kernels::sin(psi_e),
-        kernels::cos(psi_e),
+        sin_chi_e,
+        cos_chi_e,
+        sin_psi_e,
+        cos_psi_e,
         s.smc.u_e,
         st[4],
         st[5],
