@@ -34,6 +34,8 @@ pub trait Mask: Copy {
     fn any(self) -> bool;
     /// Whether every lane is set.
     fn all(self) -> bool;
+    /// Whether lane `i` is set (`i < LANES`).
+    fn lane(self, i: usize) -> bool;
 }
 
 impl Mask for bool {
@@ -55,6 +57,10 @@ impl Mask for bool {
     }
     #[inline(always)]
     fn all(self) -> bool {
+        self
+    }
+    #[inline(always)]
+    fn lane(self, _i: usize) -> bool {
         self
     }
 }
@@ -339,6 +345,10 @@ impl<const N: usize> Mask for LaneMask<N> {
     #[inline(always)]
     fn all(self) -> bool {
         self.0.iter().fold(u64::MAX, |a, b| a & b) != 0
+    }
+    #[inline(always)]
+    fn lane(self, i: usize) -> bool {
+        self.get(i)
     }
 }
 

@@ -568,9 +568,9 @@ impl ClosedLoop {
     /// [`ClosedLoop::state_valid`] holds.
     #[inline]
     pub fn evaluate(&self) -> Evaluation {
-        let mut out = [Evaluation::default()];
-        evaluate_pack::<f64, 1>(&[Some(self)], &mut out);
-        out[0]
+        let mut ev = Evaluation::default();
+        evaluate_pack::<f64, 1>(&[Some(self)], &mut [Some(&mut ev)], false);
+        ev
     }
 
     /// Applies an evaluation of the current sample (from [`ClosedLoop::evaluate`], with
@@ -651,18 +651,21 @@ impl ClosedLoop {
 /// (the `Some` entries, 1 to `L`, first), side by side in the `L = R::LANES` lanes of
 /// `R`: the reference (per loop), guidance (Eqs. 3-7), references (SPEC Section 5), SMC
 /// (Eqs. 10-20) with the observer estimate, OPSMC (Eq. 23) and saturation; writes loop
-/// i's [`Evaluation`] into `out[i]`. The loops must share the guidance law, derivative
-/// mode, controller and dt (a batch's do). [`ClosedLoop::evaluate`] is this with
-/// `R = f64`.
+/// i's [`Evaluation`] into `out[i]` (when `Some`; with `only_finite`, only when it is
+/// finite). Returns per loop whether its evaluation is finite: the guidance errors
+/// (x_e, y_e, z_e), `tau_base`, `tau_opt` and the observer estimate `fhat` (false past the
+/// last loop). The loops must share the guidance law, derivative mode, controller and dt
+/// (a batch's do). [`ClosedLoop::evaluate`] is this with `R = f64`.
 #[inline(always)]
 pub fn evaluate_pack<R: Real, const L: usize>(
     loops: &[Option<&ClosedLoop>; L],
-    out: &mut [Evaluation],
-) {
+    out: &mut [Option<&mut Evaluation>; L],
+    only_finite: bool,
+) -> [bool; L] {
     let n = loops.iter().take_while(|c| c.is_some()).count();
-    debug_assert!(R::LANES == L && n >= 1 && out.len() >= n);
+    debug_assert!(R::LANES == L && n >= 1);
     if n == 0 {
-        return;
+        return [false; L];
     }
     let get = |i: usize| -> &ClosedLoop {
         match loops[if i < n { i } else { 0 }] {
@@ -758,6 +761,15 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             })
         }
     };
+    let all = |v: &[R]| {
+        v.iter()
+            .fold(R::mask_from_fn(|_| true), |m, x| m.and(x.is_finite()))
+    };
+    let finite = all(&[xe, ye, ze])
+        .and(all(&tau_base))
+        .and(all(&tau_opt))
+        .and(all(&fhat));
+    let finite: [bool; L] = std::array::from_fn(|i| i < n && finite.lane(i));
     // Each output's lanes stored once, then read per loop (a lane index that varies at
     // run time would otherwise re-store the whole vector for every loop).
     let col = |v: R| -> [f64; L] { std::array::from_fn(|i| v.lane(i)) };
@@ -771,8 +783,14 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     let (tau_nom, tau_base, tau_opt, fhat) =
         (cols(&tau_nom), cols(&tau_base), cols(&tau_opt), cols(&fhat));
     let tau3 = |v: &[[f64; L]; 8], i: usize| Tau::new(v[0][i], v[1][i], v[2][i]);
-    for (i, ev) in out.iter_mut().enumerate().take(n) {
-        *ev = Evaluation {
+    for (i, slot) in out.iter_mut().enumerate().take(n) {
+        let Some(ev) = slot else {
+            continue;
+        };
+        if only_finite && !finite[i] {
+            continue;
+        }
+        **ev = Evaluation {
             sample: PendingSample {
                 t: ts[i],
                 state: std::array::from_fn(|j| s[j][i]),
@@ -808,6 +826,7 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             diff_next: diff_next[i],
         };
     }
+    finite
 }
 
 /// What the integration of one control period holds constant (zero-order hold, SPEC
@@ -1220,7 +1239,11 @@ pub trait Pack<const L: usize>: Real {
         fixed: &mut PackFixed<Self>,
     );
     /// [`evaluate_pack`] in these lanes.
-    fn evaluate(loops: &[Option<&ClosedLoop>; L], out: &mut [Evaluation]);
+    fn evaluate(
+        loops: &[Option<&ClosedLoop>; L],
+        out: &mut [Option<&mut Evaluation>; L],
+        only_finite: bool,
+    ) -> [bool; L];
 }
 
 impl Pack<1> for f64 {
@@ -1234,8 +1257,12 @@ impl Pack<1> for f64 {
         integrate_pack::<f64, 1>(loops, holds, f0, fixed)
     }
     #[inline(always)]
-    fn evaluate(loops: &[Option<&ClosedLoop>; 1], out: &mut [Evaluation]) {
-        evaluate_pack::<f64, 1>(loops, out)
+    fn evaluate(
+        loops: &[Option<&ClosedLoop>; 1],
+        out: &mut [Option<&mut Evaluation>; 1],
+        only_finite: bool,
+    ) -> [bool; 1] {
+        evaluate_pack::<f64, 1>(loops, out, only_finite)
     }
 }
 
@@ -1255,8 +1282,12 @@ macro_rules! simd_pack {
 
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $feature)]
-        unsafe fn $eval(loops: &[Option<&ClosedLoop>; $n], out: &mut [Evaluation]) {
-            evaluate_pack::<Lanes<$n>, $n>(loops, out)
+        unsafe fn $eval(
+            loops: &[Option<&ClosedLoop>; $n],
+            out: &mut [Option<&mut Evaluation>; $n],
+            only_finite: bool,
+        ) -> [bool; $n] {
+            evaluate_pack::<Lanes<$n>, $n>(loops, out, only_finite)
         }
 
         impl Pack<$n> for Lanes<$n> {
@@ -1275,13 +1306,17 @@ macro_rules! simd_pack {
                 integrate_pack::<Lanes<$n>, $n>(loops, holds, f0, fixed)
             }
             #[inline]
-            fn evaluate(loops: &[Option<&ClosedLoop>; $n], out: &mut [Evaluation]) {
+            fn evaluate(
+                loops: &[Option<&ClosedLoop>; $n],
+                out: &mut [Option<&mut Evaluation>; $n],
+                only_finite: bool,
+            ) -> [bool; $n] {
                 #[cfg(target_arch = "x86_64")]
                 if std::arch::is_x86_feature_detected!($feature) {
                     // SAFETY: as above.
-                    return unsafe { $eval(loops, out) };
+                    return unsafe { $eval(loops, out, only_finite) };
                 }
-                evaluate_pack::<Lanes<$n>, $n>(loops, out)
+                evaluate_pack::<Lanes<$n>, $n>(loops, out, only_finite)
             }
         }
     };

@@ -355,23 +355,21 @@ impl Env {
         Some(j > 0 || d.reevaluate)
     }
 
-    /// Control period `j` of a decision after [`Env::pre_period`], with the sample's new
-    /// evaluation when it asked for one: the evaluation and error-bound checks, then
-    /// [`ClosedLoop::commit`]. Returns the period's hold, or `None` (and stops the
-    /// decision) when the decision ends before the period.
+    /// Control period `j` of a decision after [`Env::pre_period`], with `fresh` =
+    /// whether the sample's new evaluation is finite when it asked for one (see
+    /// [`evaluate_some`]: a finite one is in `self.ev` already): the evaluation and
+    /// error-bound checks, then [`ClosedLoop::commit`]. Returns the period's hold, or
+    /// `None` (and stops the decision) when the decision ends before the period.
     #[inline]
     fn take_period(
         &mut self,
         p: &EnvParams,
         d: &mut Decision,
-        ev: Option<&Evaluation>,
+        fresh: Option<bool>,
     ) -> Option<Hold> {
-        if let Some(ev) = ev {
-            if !ev_finite(ev) {
-                self.diverged = true;
-                return None;
-            }
-            self.ev = *ev;
+        if fresh == Some(false) {
+            self.diverged = true;
+            return None;
         }
         // The error bounds end the episode at the first control sample beyond them,
         // like the validity envelope (so the decision period does not matter).
@@ -402,21 +400,21 @@ impl Env {
         d.acc.add(&p.reward, &self.ev.sample.guidance, &tau);
     }
 
-    /// The end of a decision: the next sample's evaluation and checks, the reward,
-    /// termination and truncation; writes the observation.
+    /// The end of a decision, with `fresh` as in [`Env::take_period`] for the next
+    /// sample's evaluation: its checks, the reward, termination and truncation; writes
+    /// the observation.
     #[inline]
     fn finish(
         &mut self,
         p: &EnvParams,
         d: &Decision,
-        ev: Option<&Evaluation>,
+        fresh: Option<bool>,
         obs: &mut [f32],
     ) -> StepInfo {
         self.steps += 1;
         let mut out_of_bounds = false;
-        if let (Some(ev), false) = (ev, self.diverged) {
-            if ev_finite(ev) {
-                self.ev = *ev;
+        if let (Some(finite), false) = (fresh, self.diverged) {
+            if finite {
                 out_of_bounds = self::out_of_bounds(&self.ev, p);
             } else {
                 self.diverged = true;
@@ -520,7 +518,6 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
     }
     let mut holds = [Hold::default(); L];
     let mut f0 = [[0.0; 4]; L];
-    let mut evs = [Evaluation::default(); L];
     // The pack's fixed coefficients, laid out at the first period and reused while the
     // same loops go on (the decision's gains are set by `begin`).
     let mut fixed = PackFixed::<R>::default();
@@ -539,19 +536,12 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
         if !go.iter().any(|g| *g) {
             break;
         }
-        evaluate_some::<R, L>(envs, &want, &mut evs);
+        let fresh = evaluate_some::<R, L>(envs, &want);
         let mut active = [false; L];
         let mut m = 0;
-        let mut w = 0;
         for (k, (e, d)) in envs.iter_mut().flatten().zip(dec.iter_mut()).enumerate() {
-            let ev = if want[k] {
-                w += 1;
-                Some(&evs[w - 1])
-            } else {
-                None
-            };
             if let (Some(d), true) = (d, go[k]) {
-                if let Some(h) = e.take_period(p, d, ev) {
+                if let Some(h) = e.take_period(p, d, fresh[k]) {
                     holds[m] = h;
                     active[k] = true;
                     m += 1;
@@ -585,8 +575,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
     for (k, e) in envs.iter().flatten().enumerate() {
         want[k] = !e.diverged && e.cl.state_valid();
     }
-    evaluate_some::<R, L>(envs, &want, &mut evs);
-    let mut w = 0;
+    let fresh = evaluate_some::<R, L>(envs, &want);
     for ((((k, e), d), o), r) in envs
         .iter_mut()
         .flatten()
@@ -596,33 +585,40 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
         .zip(out.iter_mut())
         .take(n)
     {
-        let ev = if want[k] {
-            w += 1;
-            Some(&evs[w - 1])
-        } else {
-            None
-        };
         if let Some(d) = d {
-            *r = e.finish(p, d, ev, o);
+            *r = e.finish(p, d, fresh[k], o);
         }
     }
 }
 
-/// [`evaluate_pack`] of the envs of `envs` selected by `want`, their evaluations written
-/// in order into `evs`.
+/// [`evaluate_pack`] of the envs of `envs` selected by `want`, each finite evaluation
+/// written straight into its env's `ev` (a non-finite one leaves `ev` as it was, the last
+/// sample's, for the observation of the diverged episode). Returns per env whether its
+/// evaluation was finite (`None` where not wanted).
 #[inline(always)]
 fn evaluate_some<R: Pack<L>, const L: usize>(
-    envs: &[Option<&mut Env>; L],
+    envs: &mut [Option<&mut Env>; L],
     want: &[bool; L],
-    evs: &mut [Evaluation; L],
-) {
+) -> [Option<bool>; L] {
     let mut loops: [Option<&ClosedLoop>; L] = [None; L];
+    let mut outs: [Option<&mut Evaluation>; L] = std::array::from_fn(|_| None);
+    let mut at = [0; L];
     let mut w = 0;
-    for (e, _) in envs.iter().flatten().zip(want).filter(|(_, w)| **w) {
-        loops[w] = Some(&e.cl);
-        w += 1;
+    for (k, e) in envs.iter_mut().enumerate() {
+        if let (Some(e), true) = (e, want[k]) {
+            let Env { cl, ev, .. } = &mut **e;
+            loops[w] = Some(&*cl);
+            outs[w] = Some(ev);
+            at[w] = k;
+            w += 1;
+        }
     }
+    let mut fresh = [None; L];
     if w > 0 {
-        R::evaluate(&loops, &mut evs[..]);
+        let finite = R::evaluate(&loops, &mut outs, true);
+        for (&k, f) in at.iter().zip(finite).take(w) {
+            fresh[k] = Some(f);
+        }
     }
+    fresh
 }
