@@ -289,15 +289,33 @@ impl Batch {
         let Some(pool) = self.pool.clone() else {
             unreachable!("ensure_pool builds a pool for num_threads > 1")
         };
-        let chunk = n.div_ceil(self.num_threads);
-        let mut parts = self
-            .envs
-            .chunks_mut(chunk)
-            .zip(self.needs_reset.chunks_mut(chunk))
-            .zip(actions.chunks(chunk * a))
-            .zip(obs.chunks_mut(chunk * d))
-            .zip(final_obs.chunks_mut(chunk * d))
-            .zip(out.chunks_mut(chunk));
+        let bounds = split_points(self.autoreset, &self.needs_reset, self.num_threads);
+        let mut parts: Vec<Part<'_>> = Vec::with_capacity(self.num_threads);
+        let mut rest: Part<'_> = (
+            (
+                (
+                    ((&mut self.envs[..], &mut self.needs_reset[..]), actions),
+                    obs,
+                ),
+                final_obs,
+            ),
+            out,
+        );
+        for w in bounds.windows(2) {
+            let len = w[1] - w[0];
+            let (((((envs, needs), act), o), fo), res) = rest;
+            let (e0, e1) = envs.split_at_mut(len);
+            let (n0, n1) = needs.split_at_mut(len);
+            let (a0, a1) = act.split_at(len * a);
+            let (o0, o1) = o.split_at_mut(len * d);
+            let (f0, f1) = fo.split_at_mut(len * d);
+            let (r0, r1) = res.split_at_mut(len);
+            rest = (((((e1, n1), a1), o1), f1), r1);
+            if len > 0 {
+                parts.push((((((e0, n0), a0), o0), f0), r0));
+            }
+        }
+        let mut parts = parts.into_iter();
         let first = parts.next();
         let run = move |(((((envs, needs), act), o), fo), res): Part<'_>| -> Result<()> {
             step_chunk(level, &params, autoreset, (envs, needs), act, (o, fo), res)
@@ -475,6 +493,37 @@ pub const STATE_VERSION: u32 = 4;
 /// code.
 pub const STATE_CHUNK: usize = 1024;
 
+/// Where a batch's step splits its envs among `threads` threads: `threads + 1` ascending
+/// points from 0 to N. Contiguous equal shares, except in [`Autoreset::Park`] mode, where
+/// the shares hold equal numbers of envs still running (a parked env costs next to
+/// nothing), so that a thread whose envs ended early does not wait for the other. Which
+/// thread steps an env does not change its results.
+fn split_points(autoreset: Autoreset, parked: &[bool], threads: usize) -> Vec<usize> {
+    let n = parked.len();
+    let threads = threads.max(1);
+    let chunk = n.div_ceil(threads);
+    let mut points: Vec<usize> = (0..=threads).map(|t| (t * chunk).min(n)).collect();
+    let live = parked.iter().filter(|p| !**p).count();
+    if autoreset != Autoreset::Park || live == 0 || live == n {
+        return points;
+    }
+    let per = live.div_ceil(threads);
+    let (mut seen, mut t) = (0, 1);
+    for (i, p) in parked.iter().enumerate() {
+        if !*p {
+            seen += 1;
+            if t < threads && seen == per * t {
+                points[t] = i + 1;
+                t += 1;
+            }
+        }
+    }
+    for x in &mut points[t..] {
+        *x = n;
+    }
+    points
+}
+
 fn interrupted() -> CoreError {
     CoreError::invalid("state", "an interrupt (Ctrl-C)", "an uninterrupted call")
 }
@@ -650,4 +699,40 @@ fn flush<R: Pack<L>, const L: usize>(
         };
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_points_share_running_envs_in_park_mode() {
+        let p = |s: &str| s.chars().map(|c| c == 'x').collect::<Vec<bool>>();
+        // Equal contiguous shares in the other modes and when nothing (or everything) ended.
+        assert_eq!(
+            split_points(Autoreset::NextStep, &p("xx....xx.."), 2),
+            [0, 5, 10]
+        );
+        assert_eq!(
+            split_points(Autoreset::Park, &p(".........."), 3),
+            [0, 4, 8, 10]
+        );
+        assert_eq!(split_points(Autoreset::Park, &p("xxxxxx"), 2), [0, 3, 6]);
+        // Park: four running envs, two per thread.
+        assert_eq!(
+            split_points(Autoreset::Park, &p("..xxxxxx.."), 2),
+            [0, 2, 10]
+        );
+        assert_eq!(
+            split_points(Autoreset::Park, &p("x.x.x.x.xx"), 2),
+            [0, 4, 10]
+        );
+        // More threads than running envs: the last shares are empty.
+        assert_eq!(
+            split_points(Autoreset::Park, &p("x.xx.x"), 4),
+            [0, 2, 5, 6, 6]
+        );
+        assert_eq!(split_points(Autoreset::Park, &p("."), 1), [0, 1]);
+        assert_eq!(split_points(Autoreset::Park, &[], 2), [0, 0, 0]);
+    }
 }

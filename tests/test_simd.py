@@ -425,3 +425,37 @@ def test_park_is_a_named_autoreset_mode() -> None:
         core.reset(seeds=[0, 1, 2])
         for _ in range(3):
             assert not core.step(np.zeros((3, 3), dtype=np.float32))[4]["parked"].any()
+
+
+def test_park_splits_running_envs_across_threads_with_the_same_bits() -> None:
+    """With some envs parked, a 2-thread park batch shares the running envs (not all
+    envs) evenly between its threads; every row is still bitwise the 1-thread batch's."""
+    n, steps = 150, 6  # above the core's threshold for using a second thread
+    cfg = {"max_episode_steps": steps, "autoreset_mode": "park"}
+    one = _core.BatchCore("residual", n, cfg, 3, num_threads=1)
+    two = _core.BatchCore("residual", n, cfg, 3, num_threads=2)
+    seeds = list(range(n))
+    assert one.reset(seeds=seeds).tobytes() == two.reset(seeds=seeds).tobytes()
+    rng = np.random.default_rng(7)
+    mixed = 0
+    # Stagger: after two steps, restart a clustered set (most in the first half), so
+    # that later the running envs are not spread evenly over the index range.
+    for j in range(3 * steps):
+        if j == 2:
+            late = np.zeros(n, dtype=bool)
+            late[:60] = True
+            late[140:] = True
+            assert one.reset(mask=late).tobytes() == two.reset(mask=late).tobytes()
+        a = rng.uniform(-1, 1, size=(n, 3)).astype(np.float32)
+        r1, r2 = one.step(a), two.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            assert x.tobytes() == y.tobytes(), j
+        assert set(r1[4]) == set(r2[4])
+        for k in r1[4]:
+            assert np.asarray(r1[4][k]).tobytes() == np.asarray(r2[4][k]).tobytes(), (k, j)
+        parked = r1[4]["parked"]
+        mixed += bool(parked.any() and not parked.all())
+    assert mixed >= 2  # steps with both parked and running envs to share out
+    for i in range(n):
+        s1, s2 = one.env_state(i), two.env_state(i)
+        assert repr(s1) == repr(s2), i
