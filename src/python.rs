@@ -490,14 +490,13 @@ fn pooled_array<'py>(py: Python<'py>, data: Vec<f64>, cols: usize) -> PyResult<B
     let base = owner.clone().into_any();
     // SAFETY: `base` owns the buffer `v` views and is the array's base object, so the
     // buffer lives as long as the array; it is frozen, so it is never reallocated.
-    Ok(match v.len().checked_div(cols) {
-        None => unsafe { PyArray1::borrow_from_array(&ArrayView1::from(v), base) }.into_any(),
-        Some(rows) => {
-            let view = ArrayView2::from_shape((rows, cols), v)
-                .map_err(|e| InternalError::new_err(format!("recorded array shape: {e}")))?;
-            unsafe { PyArray2::borrow_from_array(&view, base) }.into_any()
-        }
-    })
+    if cols == 0 {
+        return Ok(unsafe { PyArray1::borrow_from_array(&ArrayView1::from(v), base) }.into_any());
+    }
+    let view = ArrayView2::from_shape((v.len() / cols, cols), v)
+        .map_err(|e| InternalError::new_err(format!("recorded array shape: {e}")))?;
+    // SAFETY: as above.
+    Ok(unsafe { PyArray2::borrow_from_array(&view, base) }.into_any())
 }
 
 fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {

@@ -569,8 +569,17 @@ impl ClosedLoop {
     #[inline]
     pub fn evaluate(&self) -> Evaluation {
         let mut ev = Evaluation::default();
-        evaluate_pack::<f64, 1>(&[Some(self)], &mut [Some(&mut ev)], false);
+        self.evaluate_into(&mut ev);
         ev
+    }
+
+    /// [`ClosedLoop::evaluate`] into `ev`; returns whether everything the evaluation
+    /// hands on is finite (the rule of [`evaluate_pack`]: guidance errors, `tau_base`,
+    /// `tau_opt`, `fhat`).
+    #[inline]
+    pub fn evaluate_into(&self, ev: &mut Evaluation) -> bool {
+        let [finite] = evaluate_pack::<f64, 1>(&[Some(self)], &mut [Some(ev)], false);
+        finite
     }
 
     /// Applies an evaluation of the current sample (from [`ClosedLoop::evaluate`], with

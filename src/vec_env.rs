@@ -289,8 +289,8 @@ impl Batch {
         let Some(pool) = self.pool.clone() else {
             unreachable!("ensure_pool builds a pool for num_threads > 1")
         };
-        let bounds = split_points(self.autoreset, &self.needs_reset, self.num_threads);
-        let mut parts: Vec<Part<'_>> = Vec::with_capacity(self.num_threads);
+        let split = Split::of(self.autoreset, &self.needs_reset, self.num_threads);
+        let threads = self.num_threads;
         let mut rest: Part<'_> = (
             (
                 (
@@ -301,44 +301,45 @@ impl Batch {
             ),
             out,
         );
-        for w in bounds.windows(2) {
-            let len = w[1] - w[0];
-            let (((((envs, needs), act), o), fo), res) = rest;
-            let (e0, e1) = envs.split_at_mut(len);
-            let (n0, n1) = needs.split_at_mut(len);
-            let (a0, a1) = act.split_at(len * a);
-            let (o0, o1) = o.split_at_mut(len * d);
-            let (f0, f1) = fo.split_at_mut(len * d);
-            let (r0, r1) = res.split_at_mut(len);
-            rest = (((((e1, n1), a1), o1), f1), r1);
-            if len > 0 {
-                parts.push((((((e0, n0), a0), o0), f0), r0));
-            }
-        }
-        let mut parts = parts.into_iter();
-        let first = parts.next();
         let run = move |(((((envs, needs), act), o), fo), res): Part<'_>| -> Result<()> {
             step_chunk(level, &params, autoreset, (envs, needs), act, (o, fo), res)
         };
         // The first error of any chunk (an autoreset that failed) is returned.
         let error = std::sync::Mutex::new(None);
+        let keep = |r: Result<()>| {
+            if let Err(e) = r {
+                if let Ok(mut g) = error.lock() {
+                    g.get_or_insert(e);
+                }
+            }
+        };
         pool.in_place_scope(|scope| {
-            for part in parts {
-                let error = &error;
-                scope.spawn(move |_| {
-                    if let Err(e) = run(part) {
-                        if let Ok(mut g) = error.lock() {
-                            g.get_or_insert(e);
-                        }
-                    }
-                });
+            // The shares are cut off the front one by one (no per-step allocation); the
+            // first non-empty one is stepped here after the others are handed out.
+            let mut first = None;
+            for t in 0..threads {
+                let (((((envs, needs), act), o), fo), res) = rest;
+                let len = split.share_len(needs, t + 1 == threads);
+                let (e0, e1) = envs.split_at_mut(len);
+                let (n0, n1) = needs.split_at_mut(len);
+                let (a0, a1) = act.split_at(len * a);
+                let (o0, o1) = o.split_at_mut(len * d);
+                let (f0, f1) = fo.split_at_mut(len * d);
+                let (r0, r1) = res.split_at_mut(len);
+                rest = (((((e1, n1), a1), o1), f1), r1);
+                if len == 0 {
+                    continue;
+                }
+                let part = (((((e0, n0), a0), o0), f0), r0);
+                if first.is_none() {
+                    first = Some(part);
+                } else {
+                    let keep = &keep;
+                    scope.spawn(move |_| keep(run(part)));
+                }
             }
             if let Some(part) = first {
-                if let Err(e) = run(part) {
-                    if let Ok(mut g) = error.lock() {
-                        g.get_or_insert(e);
-                    }
-                }
+                keep(run(part));
             }
         });
         match error.into_inner() {
@@ -493,35 +494,50 @@ pub const STATE_VERSION: u32 = 4;
 /// code.
 pub const STATE_CHUNK: usize = 1024;
 
-/// Where a batch's step splits its envs among `threads` threads: `threads + 1` ascending
-/// points from 0 to N. Contiguous equal shares, except in [`Autoreset::Park`] mode, where
-/// the shares hold equal numbers of envs still running (a parked env costs next to
-/// nothing), so that a thread whose envs ended early does not wait for the other. Which
-/// thread steps an env does not change its results.
-fn split_points(autoreset: Autoreset, parked: &[bool], threads: usize) -> Vec<usize> {
-    let n = parked.len();
-    let threads = threads.max(1);
-    let chunk = n.div_ceil(threads);
-    let mut points: Vec<usize> = (0..=threads).map(|t| (t * chunk).min(n)).collect();
-    let live = parked.iter().filter(|p| !**p).count();
-    if autoreset != Autoreset::Park || live == 0 || live == n {
-        return points;
+/// How a batch's step shares its envs among its threads: contiguous shares, equal in
+/// size, except in [`Autoreset::Park`] mode with some envs parked, where each share holds
+/// an equal number of envs still running (a parked env costs next to nothing), so that a
+/// thread whose envs ended early does not wait for the other. Which thread steps an env
+/// does not change its results.
+#[derive(Debug, Clone, Copy)]
+struct Split {
+    /// Envs per share (equal shares).
+    chunk: usize,
+    /// Running envs per share (balanced shares), when balancing.
+    running: Option<usize>,
+}
+
+impl Split {
+    /// The split of envs with these parked flags among `threads` threads.
+    fn of(autoreset: Autoreset, parked: &[bool], threads: usize) -> Self {
+        let (n, threads) = (parked.len(), threads.max(1));
+        let live = match autoreset {
+            Autoreset::Park => parked.iter().filter(|p| !**p).count(),
+            _ => n,
+        };
+        Split {
+            chunk: n.div_ceil(threads),
+            running: (live != 0 && live != n).then(|| live.div_ceil(threads)),
+        }
     }
-    let per = live.div_ceil(threads);
-    let (mut seen, mut t) = (0, 1);
-    for (i, p) in parked.iter().enumerate() {
-        if !*p {
-            seen += 1;
-            if t < threads && seen == per * t {
-                points[t] = i + 1;
-                t += 1;
+
+    /// The length of the next share, cut off the front of the envs not yet shared out
+    /// (their parked flags `rest`); the `last` share takes them all.
+    fn share_len(self, rest: &[bool], last: bool) -> usize {
+        match (last, self.running) {
+            (true, _) => rest.len(),
+            (false, None) => self.chunk.min(rest.len()),
+            (false, Some(per)) => {
+                let mut seen = 0;
+                rest.iter()
+                    .position(|p| {
+                        seen += usize::from(!*p);
+                        seen == per
+                    })
+                    .map_or(rest.len(), |i| i + 1)
             }
         }
     }
-    for x in &mut points[t..] {
-        *x = n;
-    }
-    points
 }
 
 fn interrupted() -> CoreError {
@@ -704,6 +720,17 @@ fn flush<R: Pack<L>, const L: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The `threads + 1` points where a step cuts its envs ([`Split`]).
+    fn split_points(autoreset: Autoreset, parked: &[bool], threads: usize) -> Vec<usize> {
+        let split = Split::of(autoreset, parked, threads);
+        let mut points = vec![0];
+        for t in 0..threads {
+            let at = *points.last().unwrap_or(&0);
+            points.push(at + split.share_len(&parked[at..], t + 1 == threads));
+        }
+        points
+    }
 
     #[test]
     fn split_points_share_running_envs_in_park_mode() {

@@ -64,18 +64,6 @@ pub struct Env {
     saturated: u64,
 }
 
-/// Whether everything an evaluation hands on (errors, baseline input, estimate) is
-/// finite.
-#[inline]
-fn ev_finite(ev: &Evaluation) -> bool {
-    let s = &ev.sample;
-    let g = &s.guidance;
-    [g.xe, g.ye, g.ze].iter().all(|x| x.is_finite())
-        && s.tau_base.is_finite()
-        && ev.tau_opt.is_finite()
-        && s.fhat.iter().all(|x| x.is_finite())
-}
-
 fn finite_or_zero<const N: usize>(v: [f64; N]) -> [f64; N] {
     v.map(|x| if x.is_finite() { x } else { 0.0 })
 }
@@ -200,8 +188,8 @@ impl Env {
         self.saturated = 0;
         // The initial state is finite (validated), so the first sample can always be
         // evaluated, also when it starts outside the envelope.
-        self.ev = self.cl.evaluate();
-        self.diverged = !self.cl.state_valid() || !ev_finite(&self.ev);
+        let finite = self.cl.evaluate_into(&mut self.ev);
+        self.diverged = !self.cl.state_valid() || !finite;
     }
 
     /// Time [s], errors (x_e, y_e, z_e) [m] and envelope flag of the current sample
