@@ -247,28 +247,42 @@ impl<R: Real> Vehicle<R> {
     }
 
     /// Surge hydrodynamics F_u (SPEC Section 2), with hull drag -r2 C_d0 u|u|.
+    ///
+    /// F_u .. F_r are each a sum of coefficient × (velocity product), the product formed
+    /// first: the plant's and the observer's derivatives of one RK stage then share
+    /// products such as v r and r r (the compiler forms each once).
     #[inline(always)]
     pub fn f_u(&self, u: R, v: R, w: R, r: R) -> R {
-        self.m * v * r + self.xrr * r * r + self.xvr * v * r + self.xvv * v * v + self.xww * w * w
-            - self.cd * u * u.abs()
+        self.m * (v * r)
+            + self.xrr * (r * r)
+            + self.xvr * (v * r)
+            + self.xvv * (v * v)
+            + self.xww * (w * w)
+            - self.cd * (u * u.abs())
     }
 
     /// Sway hydrodynamics F_v.
     #[inline(always)]
     pub fn f_v(&self, u: R, v: R, w: R, r: R) -> R {
-        self.yr * u * r + self.ywr * w * r - self.m * u * r + self.yv * u * v + self.yvw * v * w
+        self.yr * (u * r) + self.ywr * (w * r) - self.m * (u * r)
+            + self.yv * (u * v)
+            + self.yvw * (v * w)
     }
 
     /// Heave hydrodynamics F_w (Z_w and Z_wn both multiply u w).
     #[inline(always)]
     pub fn f_w(&self, u: R, v: R, w: R, r: R) -> R {
-        self.zrr * r * r + self.zvr * v * r + self.zw_wn * u * w + self.zvv * v * v
+        self.zrr * (r * r) + self.zvr * (v * r) + self.zw_wn * (u * w) + self.zvv * (v * v)
     }
 
     /// Yaw hydrodynamics F_r.
     #[inline(always)]
     pub fn f_r(&self, u: R, v: R, w: R, r: R) -> R {
-        self.nr * u * r + self.nwr * w * r + self.nv * u * v + self.nvw * v * w + self.nprop * u * u
+        self.nr * (u * r)
+            + self.nwr * (w * r)
+            + self.nv * (u * v)
+            + self.nvw * (v * w)
+            + self.nprop * (u * u)
     }
 
     /// [`Vehicle::derivative`] with sin(psi), cos(psi) given.
@@ -341,6 +355,9 @@ pub fn ssa<R: Real>(a: R) -> R {
 /// sin and cos of `psi`, given `(s0, c0)` = sin and cos of a nearby `psi0`: for
 /// |psi - psi0| < 0.02 rad by rotating with a Taylor series of the difference (truncation
 /// below 1e-20, so the result is within a few ulp of `psi.sin_cos()`), else directly.
+/// The series' factors 1/6, 1/20, ... are multiplications by the rounded reciprocals (no
+/// division: a relative change of at most 2^-53 in each term of a series whose
+/// correction terms are below 7e-5, far below an ulp of the result).
 /// The RK stages of one step differ in heading by h r / 2 or h r, so three of their four
 /// sin/cos evaluations reduce to a few multiply-adds.
 #[inline(always)]
@@ -349,12 +366,15 @@ pub fn sin_cos_near<R: Real>(psi: R, psi0: R, s0: R, c0: R) -> (R, R) {
     let near = d.abs().lt(R::splat(0.02));
     let d2 = d * d;
     let one = R::splat(1.0);
-    let sd =
-        d * (one - d2 / R::splat(6.0) * (one - d2 / R::splat(20.0) * (one - d2 / R::splat(42.0))));
+    let sd = d
+        * (one
+            - d2 * R::splat(1.0 / 6.0)
+                * (one - d2 * R::splat(1.0 / 20.0) * (one - d2 * R::splat(1.0 / 42.0))));
     let cd = one
-        - d2 / R::splat(2.0)
+        - d2 * R::splat(0.5)
             * (one
-                - d2 / R::splat(12.0) * (one - d2 / R::splat(30.0) * (one - d2 / R::splat(56.0))));
+                - d2 * R::splat(1.0 / 12.0)
+                    * (one - d2 * R::splat(1.0 / 30.0) * (one - d2 * R::splat(1.0 / 56.0))));
     let rotated = (s0 * cd + c0 * sd, c0 * cd - s0 * sd);
     if near.all() {
         rotated
