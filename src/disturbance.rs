@@ -6,10 +6,12 @@
 //! t) per channel, plus a `bias` held constant over each control period (set between
 //! periods, for steps and Gauss-Markov processes). Within a control period the sinusoids
 //! are needed at the 2 n_sub + 1 distinct RK stage times t_k + m h/2; [`LaneCursor`]
-//! evaluates sin/cos once at t_k and rotates by the precomputed half-step angle (over the
-//! lanes of a SIMD pack), so one period costs one sin/cos pair per frequency instead of
-//! one per stage and component. [`DistTables`] lays the lanes' frequencies and terms out
-//! once, for as many periods as they stay the same.
+//! rotates sin/cos by the precomputed half-step angle from one stage to the next (over the
+//! lanes of a SIMD pack). At t_k it takes what the loop carried on from the previous
+//! period's last stage (t_{k-1} + n_sub h = t_k), and evaluates sin/cos exactly only at
+//! every [`ANCHOR_PERIODS`]-th sample or when nothing is carried, so most periods cost no
+//! sin/cos at all. [`DistTables`] lays the lanes' frequencies and terms out once, for as
+//! many periods as they stay the same.
 //!
 //! [`Disturbance`] is the configuration's fixed-size value (all channels of up to
 //! [`MAX_FREQS`] frequencies); a closed loop holds its compact [`PreparedDisturbance`]
@@ -18,7 +20,7 @@
 
 use crate::error::{CoreError, Result};
 use crate::kernels;
-use crate::lanes::Real;
+use crate::lanes::{Mask, Real};
 
 /// Maximum number of distinct frequencies.
 pub const MAX_FREQS: usize = 12;
@@ -139,7 +141,11 @@ impl Disturbance {
             .iter()
             .map(|&omega| {
                 let (s, c) = kernels::sin_cos(0.5 * h * omega);
-                Freq { omega, rot: [c, s] }
+                Freq {
+                    omega,
+                    rot: [c, s],
+                    sc: [0.0, 1.0],
+                }
             })
             .collect();
         let mut terms = Vec::new();
@@ -160,6 +166,7 @@ impl Disturbance {
             freqs,
             terms: terms.into_boxed_slice(),
             bias: self.bias,
+            carried_at: NOT_CARRIED,
         }
     }
 }
@@ -171,6 +178,9 @@ pub struct Freq {
     omega: f64,
     /// Rotation (cos, sin) of omega_j h/2.
     rot: [f64; 2],
+    /// (sin, cos) of omega_j t at the sample [`PreparedDisturbance::carried_at`]: the
+    /// last RK stage of the period before it, carried on (see [`ANCHOR_PERIODS`]).
+    sc: [f64; 2],
 }
 
 /// One term a sin(omega_j t) + b cos(omega_j t) of channel `ch`.
@@ -202,7 +212,22 @@ pub struct PreparedDisturbance {
     terms: Box<[Term]>,
     /// Piecewise-constant part [N, N, N, N m].
     pub bias: [f64; 4],
+    /// The sample index k at which each frequency's carried `sc` is sin/cos of omega_j
+    /// t_k ([`NOT_CARRIED`]: none yet).
+    carried_at: u64,
 }
+
+/// [`PreparedDisturbance::carried_at`] of a value that carries no sin/cos.
+pub const NOT_CARRIED: u64 = u64::MAX;
+
+/// sin/cos of each frequency at a control sample t_k is evaluated exactly
+/// ([`kernels::sin_cos`]) when k is a multiple of this, or when the loop carries no value
+/// for k (its first period, or a new disturbance); at every other sample it is the value
+/// the previous period's last RK stage rotated to (t_{k-1} + n_sub h = t_k), carried in
+/// the loop's [`PreparedDisturbance`]. Between two exact evaluations at most
+/// `2 n_sub ANCHOR_PERIODS` rotations accumulate their rounding (measured: see
+/// `carried_sinusoids_stay_within_their_bound` in this module's tests).
+pub const ANCHOR_PERIODS: u64 = 100;
 
 /// Most terms of a [`PreparedDisturbance`] (every channel of every frequency).
 pub const MAX_TERMS: usize = 4 * MAX_FREQS;
@@ -260,6 +285,26 @@ impl PreparedDisturbance {
                 .windows(2)
                 .all(|w| (w[0].ch, w[0].j) < (w[1].ch, w[1].j))
             && self.bias.iter().all(|x| finite(*x))
+            && self
+                .freqs
+                .iter()
+                .all(|f| f.sc.iter().all(|x| x.abs() <= 1.0 + 1e-6))
+    }
+
+    /// The carried sin/cos per frequency when they are those of sample `k` and `k` is not
+    /// an anchor ([`ANCHOR_PERIODS`]); else `None` (evaluate exactly).
+    #[inline(always)]
+    pub fn carried(&self, k: u64) -> Option<&[Freq]> {
+        (self.carried_at == k && k % ANCHOR_PERIODS != 0).then_some(&*self.freqs)
+    }
+
+    /// Stores the sin/cos `sc(j)` of each frequency j as those of sample `k`.
+    #[inline(always)]
+    pub fn carry(&mut self, k: u64, sc: impl Fn(usize) -> [f64; 2]) {
+        for (j, f) in self.freqs.iter_mut().enumerate() {
+            f.sc = sc(j);
+        }
+        self.carried_at = k;
     }
 }
 
@@ -514,13 +559,51 @@ impl<'t, R: Real> LaneCursor<'t, R> {
     /// those of the lanes' disturbances (with their -0.0 bias pattern).
     #[inline(always)]
     pub fn new(tables: &'t mut DistTables<R>, bias: [R; 4], t: impl Fn(usize) -> f64) -> Self {
+        Self::resume(tables, bias, t, |_| None)
+    }
+
+    /// [`LaneCursor::new`], where lane i takes the sin/cos its loop carries
+    /// (`carried(i)`, [`PreparedDisturbance::carried`]) instead of evaluating them; a
+    /// frequency past a lane's own (a column its terms do not use) takes (0, 1).
+    #[inline(always)]
+    pub fn resume<'c>(
+        tables: &'t mut DistTables<R>,
+        bias: [R; 4],
+        t: impl Fn(usize) -> f64,
+        carried: impl Fn(usize) -> Option<&'c [Freq]>,
+    ) -> Self {
         let tk = R::from_fn(&t);
         let nc = tables.nc.min(MAX_FREQS);
-        for (scj, &omega) in tables.sc.iter_mut().zip(&tables.omega).take(nc) {
-            let (s, c) = kernels::sin_cos(omega * tk);
-            *scj = [s, c];
+        let mut car: [Option<&[Freq]>; MAX_LANES] = [None; MAX_LANES];
+        for (i, c) in car.iter_mut().enumerate().take(R::LANES) {
+            *c = carried(i);
+        }
+        let has = R::mask_from_fn(|i| car[i].is_some());
+        let take = |j: usize, p: usize| {
+            R::from_fn(|i| match car[i] {
+                Some(f) => f.get(j).map_or([0.0, 1.0][p & 1], |f| f.sc[p & 1]),
+                None => 0.0,
+            })
+        };
+        for (j, (scj, &omega)) in tables.sc.iter_mut().zip(&tables.omega).take(nc).enumerate() {
+            *scj = if has.all() {
+                [take(j, 0), take(j, 1)]
+            } else {
+                let (s, c) = kernels::sin_cos(omega * tk);
+                if has.any() {
+                    [R::select(has, take(j, 0), s), R::select(has, take(j, 1), c)]
+                } else {
+                    [s, c]
+                }
+            };
         }
         LaneCursor { tables, bias }
+    }
+
+    /// (sin, cos) of frequency `j` (< the tables' columns) at the current stage time.
+    #[inline(always)]
+    pub fn stage_sc(&self, j: usize) -> [R; 2] {
+        self.tables.sc[j & (MAX_COLS - 1)]
     }
 
     /// f at the current stage time, lane by lane.
@@ -595,6 +678,91 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// Carried sin/cos: a fresh value carries nothing; a carried one is taken for its own
+    /// sample only and never at an anchor; a new value from `prepared` carries nothing.
+    #[test]
+    fn carried_sinusoids_are_taken_for_their_own_sample_only() {
+        let mut p = Disturbance::paper(1.0).prepared(0.05);
+        assert!(p.carried(0).is_none() && p.carried(1).is_none());
+        p.carry(7, |j| [0.25 * j as f64, 0.5]);
+        assert!(p.carried(6).is_none() && p.carried(8).is_none());
+        let f = p.carried(7).expect("carried at 7");
+        assert_eq!(f.len(), p.n_freqs());
+        assert!(f
+            .iter()
+            .enumerate()
+            .all(|(j, f)| f.sc == [0.25 * j as f64, 0.5]));
+        p.carry(ANCHOR_PERIODS, |_| [0.0, 1.0]);
+        assert!(p.carried(ANCHOR_PERIODS).is_none());
+        p.carry(ANCHOR_PERIODS + 1, |_| [0.0, 1.0]);
+        assert!(p.carried(ANCHOR_PERIODS + 1).is_some());
+        let mut bad = p.clone();
+        bad.carry(3, |_| [f64::NAN, 1.0]);
+        assert!(p.is_valid() && !bad.is_valid());
+        bad.carry(3, |_| [2.0, 0.0]);
+        assert!(!bad.is_valid());
+    }
+
+    /// Over 2.5 anchor intervals of periods (dt = 0.1 s, two RK4 steps), sin/cos carried
+    /// from period to period (as `integrate_pack` does) stay within 1e-13 of the exact
+    /// values at every stage, relative to the largest amplitude, for the paper's
+    /// frequencies and for the highest allowed (10 rad/s); at each anchor they are the
+    /// exact ones again.
+    #[test]
+    fn carried_sinusoids_stay_within_their_bound() {
+        let (dt, n_sub) = (0.1, 2u64);
+        let h = dt / n_sub as f64;
+        let mut fast = Disturbance::none();
+        for (ch, omega) in [(0, 10.0), (1, 3.7), (2, 0.01), (3, 9.99)] {
+            assert!(fast.add_term(ch, omega, 1.0, -0.5));
+        }
+        for (d, scale) in [(Disturbance::paper(1.0), 8e3), (fast, 1.5)] {
+            let mut p = d.prepared(h);
+            let mut tables = DistTables::<f64>::default();
+            tables.load(|_| &p);
+            let mut worst = [0.0f64; 2];
+            for k in 0..(5 * ANCHOR_PERIODS / 2) {
+                let tk = k as f64 * dt;
+                // The stage values without carrying (exact at each t_k), for comparison.
+                let mut fresh = DistTables::<f64>::default();
+                fresh.load(|_| &p);
+                let mut alone = LaneCursor::new(&mut fresh, p.bias, |_| tk);
+                for m in 1..=2 * n_sub {
+                    alone.advance();
+                    let (want, got) = (d.eval(tk + m as f64 * 0.5 * h), alone.value());
+                    for ch in 0..4 {
+                        worst[1] = worst[1].max((want[ch] - got[ch]).abs() / scale);
+                    }
+                }
+                let carried: Option<Vec<Freq>> = p.carried(k).map(|f| f.to_vec());
+                let mut cur =
+                    LaneCursor::resume(&mut tables, p.bias, |_| tk, |_| carried.as_deref());
+                let at = cur.value();
+                if k % ANCHOR_PERIODS == 0 {
+                    assert_eq!(
+                        at.map(f64::to_bits),
+                        d.eval(tk).map(f64::to_bits),
+                        "k = {k}"
+                    );
+                }
+                for m in 1..=2 * n_sub {
+                    cur.advance();
+                    let (want, got) = (d.eval(tk + m as f64 * 0.5 * h), cur.value());
+                    for ch in 0..4 {
+                        worst[0] = worst[0].max((want[ch] - got[ch]).abs() / scale);
+                    }
+                }
+                let sc: Vec<[f64; 2]> = (0..p.n_freqs()).map(|j| cur.stage_sc(j)).collect();
+                p.carry(k + 1, |j| sc[j]);
+            }
+            eprintln!(
+                "worst relative deviation from exact: carried {:e}, not carried {:e}",
+                worst[0], worst[1]
+            );
+            assert!(worst[0] <= 1e-12, "worst relative deviation {:e}", worst[0]);
         }
     }
 

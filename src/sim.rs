@@ -893,7 +893,12 @@ pub fn integrate_pack<R: Real, const L: usize>(
     let u_cmd = R::from_fn(|i| hd[i].u_cmd);
     fixed.load(&cl);
     let bias = std::array::from_fn(|ch| R::from_fn(|i| cl[i].dist.bias[ch]));
-    let mut cur = LaneCursor::new(&mut fixed.dist, bias, |i| hd[i].t);
+    let mut cur = LaneCursor::resume(
+        &mut fixed.dist,
+        bias,
+        |i| hd[i].t,
+        |i| cl[i].dist.carried(cl[i].k),
+    );
     let mut f_start = cur.value();
     let f_lanes: [[f64; L]; 4] =
         std::array::from_fn(|c| std::array::from_fn(|i| f_start[c].lane(i)));
@@ -950,6 +955,11 @@ pub fn integrate_pack<R: Real, const L: usize>(
             cl.x[j] = xj[i];
         }
         cl.k += 1;
+        // Each loop carries its frequencies' sin/cos at t_k + n_sub h = t_{k+1} on.
+        cl.dist.carry(cl.k, |j| {
+            let [s, c] = cur.stage_sc(j);
+            [s.lane(i), c.lane(i)]
+        });
     }
 }
 
