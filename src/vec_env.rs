@@ -578,7 +578,75 @@ fn step_chunk(
     }
 }
 
-/// The body of [`step_chunk`] for lanes `R` of width `L`.
+/// Pack groups of a step ([`pack_group`]).
+const PACK_GROUPS: usize = 4;
+
+/// The pack group of an env: its disturbance's number of sinusoid frequencies, in four
+/// bands (none; up to 5, the paper's; 6-8; 9-12). [`step_lanes`] fills each pack with
+/// envs of one group where it can, since a pack pays for the most frequencies and the
+/// union of the terms of its lanes: an env without sinusoids next to one with twelve
+/// costs as much as that one. An env's results do not depend on its pack (every lane
+/// runs the scalar operations), so grouping changes speed only.
+#[inline]
+fn pack_group(env: &Env) -> usize {
+    match env.closed_loop().disturbance().n_freqs() {
+        0 => 0,
+        1..=5 => 1,
+        6..=8 => 2,
+        _ => 3,
+    }
+}
+
+/// A pack being filled: up to `L` envs with their actions and rows.
+struct Pending<'r, const L: usize> {
+    envs: [Option<&'r mut Env>; L],
+    acts: [&'r [f32]; L],
+    rows: [Option<Row<'r>>; L],
+    m: usize,
+}
+
+impl<'r, const L: usize> Pending<'r, L> {
+    fn new() -> Self {
+        Pending {
+            envs: std::array::from_fn(|_| None),
+            acts: [&[]; L],
+            rows: std::array::from_fn(|_| None),
+            m: 0,
+        }
+    }
+
+    /// Adds an env; whether the pack is now full.
+    #[inline]
+    fn push(&mut self, env: &'r mut Env, act: &'r [f32], row: Row<'r>) -> bool {
+        let m = self.m;
+        self.envs[m] = Some(env);
+        self.acts[m] = act;
+        self.rows[m] = Some(row);
+        self.m += 1;
+        self.m == L
+    }
+
+    /// Steps the pack ([`flush`]) and empties it.
+    #[inline]
+    fn flush<R: Pack<L>>(&mut self, params: &EnvParams, autoreset: Autoreset) -> Result<()> {
+        let m = std::mem::take(&mut self.m);
+        if m == 0 {
+            return Ok(());
+        }
+        flush::<R, L>(
+            params,
+            autoreset,
+            &mut self.envs,
+            &self.acts,
+            &mut self.rows,
+            m,
+        )
+    }
+}
+
+/// The body of [`step_chunk`] for lanes `R` of width `L`: envs go into packs of their
+/// [`pack_group`]; a group's last, partial pack is merged with the other groups' into
+/// as few packs as they fill.
 #[inline]
 fn step_lanes<R: Pack<L>, const L: usize>(
     params: &EnvParams,
@@ -590,10 +658,7 @@ fn step_lanes<R: Pack<L>, const L: usize>(
 ) -> Result<()> {
     let defaults = ResetPlan::default();
     let (a, d) = (params.mode.act_dim(), params.mode.obs_dim());
-    let mut pack: [Option<&mut Env>; L] = std::array::from_fn(|_| None);
-    let mut acts: [&[f32]; L] = [&[]; L];
-    let mut rows: [Option<Row<'_>>; L] = std::array::from_fn(|_| None);
-    let mut m = 0;
+    let mut pending: [Pending<'_, L>; PACK_GROUPS] = std::array::from_fn(|_| Pending::new());
     for (((((env, nr), act), ob), fo), res) in envs
         .iter_mut()
         .zip(needs.iter_mut())
@@ -640,19 +705,24 @@ fn step_lanes<R: Pack<L>, const L: usize>(
             };
             continue;
         }
-        pack[m] = Some(env);
-        acts[m] = act;
-        rows[m] = Some((nr, ob, fo, res));
-        m += 1;
-        if m == L {
-            flush::<R, L>(params, autoreset, &mut pack, &acts, &mut rows, m)?;
-            m = 0;
+        let g = if L > 1 { pack_group(env) } else { 0 };
+        let p = &mut pending[g % PACK_GROUPS];
+        if p.push(env, act, (nr, ob, fo, res)) {
+            p.flush::<R>(params, autoreset)?;
         }
     }
-    if m > 0 {
-        flush::<R, L>(params, autoreset, &mut pack, &acts, &mut rows, m)?;
+    let mut merged = Pending::<'_, L>::new();
+    for p in pending.iter_mut() {
+        for k in 0..std::mem::take(&mut p.m) {
+            let (Some(env), Some(row)) = (p.envs[k].take(), p.rows[k].take()) else {
+                continue;
+            };
+            if merged.push(env, p.acts[k], row) {
+                merged.flush::<R>(params, autoreset)?;
+            }
+        }
     }
-    Ok(())
+    merged.flush::<R>(params, autoreset)
 }
 
 /// One env's rows in a step: its reset flag, observation, final observation, outcome.
@@ -720,6 +790,67 @@ fn flush<R: Pack<L>, const L: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Packs grouped by disturbance ([`pack_group`], at every level wider than scalar)
+    /// give every env the bits it gets at the scalar level (no packs, no groups), with
+    /// every disturbance family mixed in one batch, in all three autoreset modes, while
+    /// episodes end (truncated after 7 decisions, or terminated) and restart.
+    #[test]
+    fn grouped_packs_step_envs_as_the_scalar_level_does() {
+        use crate::config::EnvArgs;
+        use crate::env::ActionMode;
+        let args = EnvArgs {
+            max_episode_steps: 7,
+            ..EnvArgs::default()
+        };
+        let params = args.params(ActionMode::Residual).unwrap();
+        let n = 37;
+        for autoreset in [Autoreset::NextStep, Autoreset::SameStep, Autoreset::Park] {
+            let mut runs = Vec::new();
+            for level in Level::available() {
+                let mut b = Batch::new(params, n, 11, autoreset, 1).unwrap();
+                let groups: std::collections::BTreeSet<usize> =
+                    b.envs.iter().map(pack_group).collect();
+                assert!(groups.len() >= 3, "groups {groups:?}");
+                let d = b.obs_dim();
+                let mut trace = Vec::new();
+                for k in 0..12 {
+                    let act: Vec<f32> = (0..n * 3)
+                        .map(|j| ((j * 7 + k * 3) % 11) as f32 / 10.0 - 0.5)
+                        .collect();
+                    let (mut obs, mut fo) = (vec![0.0f32; n * d], vec![0.0f32; n * d]);
+                    let mut out = vec![EnvOut::default(); n];
+                    let Batch {
+                        envs, needs_reset, ..
+                    } = &mut b;
+                    step_chunk(
+                        level,
+                        &params,
+                        autoreset,
+                        (envs, needs_reset),
+                        &act,
+                        (&mut obs, &mut fo),
+                        &mut out,
+                    )
+                    .unwrap();
+                    trace.push(format!(
+                        "{:?} {:?} {:?}",
+                        obs.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                        fo.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                        out
+                    ));
+                }
+                runs.push((level, trace));
+            }
+            let (_, first) = &runs[0];
+            for (level, trace) in &runs[1..] {
+                assert!(
+                    trace == first,
+                    "{level:?} differs from scalar ({autoreset:?})"
+                );
+            }
+        }
+    }
 
     /// The `threads + 1` points where a step cuts its envs ([`Split`]).
     fn split_points(autoreset: Autoreset, parked: &[bool], threads: usize) -> Vec<usize> {
