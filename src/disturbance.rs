@@ -203,7 +203,7 @@ pub struct Term {
 /// +0 * s + +0 * c = +-0, which leaves every sum unchanged but a -0.0 one; so a channel
 /// whose bias is -0.0 (rare: a zero-amplitude process) is summed with the dropped entries
 /// put back ([`LaneCursor::value`]).
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct PreparedDisturbance {
     #[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX_FREQS>")]
     freqs: Box<[Freq]>,
@@ -218,7 +218,19 @@ pub struct PreparedDisturbance {
 }
 
 /// [`PreparedDisturbance::carried_at`] of a value that carries no sin/cos.
-pub const NOT_CARRIED: u64 = u64::MAX;
+const NOT_CARRIED: u64 = u64::MAX;
+
+impl Default for PreparedDisturbance {
+    /// No disturbance ("none"), carrying nothing.
+    fn default() -> Self {
+        PreparedDisturbance {
+            freqs: Box::default(),
+            terms: Box::default(),
+            bias: [0.0; 4],
+            carried_at: NOT_CARRIED,
+        }
+    }
+}
 
 /// sin/cos of each frequency at a control sample t_k is evaluated exactly
 /// ([`kernels::sin_cos`]) when k is a multiple of this, or when the loop carries no value
@@ -687,6 +699,8 @@ mod tests {
     fn carried_sinusoids_are_taken_for_their_own_sample_only() {
         let mut p = Disturbance::paper(1.0).prepared(0.05);
         assert!(p.carried(0).is_none() && p.carried(1).is_none());
+        let none = PreparedDisturbance::default();
+        assert!(none.is_valid() && none.carried(0).is_none() && none.carried(1).is_none());
         p.carry(7, |j| [0.25 * j as f64, 0.5]);
         assert!(p.carried(6).is_none() && p.carried(8).is_none());
         let f = p.carried(7).expect("carried at 7");

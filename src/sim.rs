@@ -857,8 +857,10 @@ pub struct Hold {
 /// period [t_k, t_k + dt] under zero-order hold with `holds[i]`, with n_sub classical RK4
 /// steps (SPEC Section 8), in the `L = R::LANES` lanes of `R`: plant (Eq. 2), observer
 /// (Eq. 25) and command filters (SPEC Section 5) as one ODE; the disturbance (Eq. 27) at
-/// each stage's own time; writes f(t_k) of loop i into `f0[i]` and advances each loop's
-/// sample index. Lanes past the last loop repeat loop 0 and are discarded. The loops must
+/// each stage's own time (its sinusoids from what each loop carried, or exact at an
+/// anchor, see [`crate::disturbance::ANCHOR_PERIODS`]); writes f(t_k) of loop i into
+/// `f0[i]`, carries each loop's sinusoids on to t_{k+1} and advances its sample index.
+/// Lanes past the last loop repeat loop 0 and are discarded. The loops must
 /// share dt, n_sub and the derivative mode (a batch's do).
 ///
 /// One function serves [`simulate`], the env (`R = f64`, `L = 1`) and the batch's SIMD
