@@ -591,19 +591,20 @@ impl<'t, R: Real> LaneCursor<'t, R> {
             *c = carried(i);
         }
         let has = R::mask_from_fn(|i| car[i].is_some());
-        let take = |j: usize, p: usize| {
-            R::from_fn(|i| match car[i] {
-                Some(f) => f.get(j).map_or([0.0, 1.0][p & 1], |f| f.sc[p & 1]),
-                None => 0.0,
-            })
+        // Column j's carried (sin, cos) per lane; (0, 1) where a lane has none there.
+        let carried_sc = |j: usize| -> [R; 2] {
+            let sc: [[f64; 2]; MAX_LANES] =
+                std::array::from_fn(|i| car[i].and_then(|f| f.get(j)).map_or([0.0, 1.0], |f| f.sc));
+            [R::from_fn(|i| sc[i][0]), R::from_fn(|i| sc[i][1])]
         };
         for (j, (scj, &omega)) in tables.sc.iter_mut().zip(&tables.omega).take(nc).enumerate() {
             *scj = if has.all() {
-                [take(j, 0), take(j, 1)]
+                carried_sc(j)
             } else {
                 let (s, c) = kernels::sin_cos(omega * tk);
                 if has.any() {
-                    [R::select(has, take(j, 0), s), R::select(has, take(j, 1), c)]
+                    let [cs, cc] = carried_sc(j);
+                    [R::select(has, cs, s), R::select(has, cc, c)]
                 } else {
                     [s, c]
                 }
