@@ -16,6 +16,14 @@
 //! Rust never contracts `a * b + c` into an FMA on its own, so the same source compiled
 //! with `#[target_feature(enable = "avx2")]` or `"avx512f"` gives the same bits as the
 //! portable build.
+//!
+//! The same holds for the one-vehicle code: at the avx2 and avx512 levels, [`simulate`],
+//! the single env's step and the batch's per-env bookkeeping run compiled for AVX2 too
+//! ([`Level::avx2_scalar`]). Their scalar operations stay the same IEEE operations in the
+//! same order; the VEX encoding only needs fewer instructions (three-operand forms, no
+//! register copies, `roundsd` for `floor`): about 18 % fewer in a 3000-s run.
+//!
+//! [`simulate`]: crate::simulate
 
 // Index loops over the lanes are the form the vectoriser maps onto one instruction.
 #![allow(clippy::needless_range_loop, clippy::assign_op_pattern)]
@@ -530,7 +538,8 @@ impl<const N: usize> Real for Lanes<N> {
     }
 }
 
-/// A dispatch level of the batch's lane kernels.
+/// A dispatch level of the batch's lane kernels (and of how the one-vehicle code is
+/// compiled, [`Level::avx2_scalar`]).
 #[derive(
     serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord,
 )]
@@ -595,6 +604,13 @@ impl Level {
         }
     }
 
+    /// Whether one-vehicle code runs compiled for AVX2 at this level (see the module
+    /// documentation): at avx2 and avx512, on a CPU with AVX2. The same bits either way.
+    #[inline]
+    pub fn avx2_scalar(self) -> bool {
+        self != Level::Scalar && Level::Avx2.supported()
+    }
+
     /// The highest level this CPU supports.
     pub fn detected() -> Level {
         Level::ALL
@@ -641,7 +657,8 @@ pub fn level_from_env() -> crate::Result<Level> {
     }
 }
 
-/// The level the batch steps with: the one set by [`set_level`], else the one of
+/// The level the batch steps with (and [`crate::simulate`] and the single env run at,
+/// [`Level::avx2_scalar`]): the one set by [`set_level`], else the one of
 /// [`level_from_env`] (the detected level when the variable is invalid; the Python
 /// module refuses to import with an invalid one).
 pub fn level() -> Level {

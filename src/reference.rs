@@ -364,7 +364,7 @@ pub enum Track {
 impl Track {
     /// Evaluates the path and its derivatives at time `t` [s] (the bits of
     /// [`Path::eval`]).
-    #[inline]
+    #[inline(always)]
     pub fn eval(&self, t: f64) -> RefPoint {
         match *self {
             Track::PaperLine => paper_line(t),

@@ -534,7 +534,7 @@ impl ClosedLoop {
     /// Checks the state at the current time against the validity envelope and marks the
     /// loop diverged when it is outside; returns whether the loop is diverged. [`simulate`]
     /// calls it at t_final = K dt, where no sample is run (SPEC Section 2, revision 2).
-    #[inline]
+    #[inline(always)]
     pub fn check_envelope(&mut self) -> bool {
         if !self.state_valid() {
             self.diverged = true;
@@ -552,8 +552,10 @@ impl ClosedLoop {
     }
 
     /// [`ClosedLoop::step`] reusing `fixed` from the previous period of this loop (its
-    /// plant, gains and disturbance terms unchanged since), as [`simulate`] does.
-    #[inline]
+    /// plant, gains and disturbance terms unchanged since), as [`simulate`] does. Always
+    /// inlined, with the evaluation and integration it calls, so that a caller compiled
+    /// for AVX2 ([`crate::lanes::Level::avx2_scalar`]) compiles the whole period so.
+    #[inline(always)]
     fn step_with(&mut self, input: Input, fixed: &mut PackFixed<f64>) -> Option<Sample> {
         if self.check_envelope() {
             return None;
@@ -566,7 +568,7 @@ impl ClosedLoop {
     /// Everything the controller computes at the current sample t_k (guidance,
     /// references, SMC, OPSMC, saturation), without changing the loop. Call only while
     /// [`ClosedLoop::state_valid`] holds.
-    #[inline]
+    #[inline(always)]
     pub fn evaluate(&self) -> Evaluation {
         let mut ev = Evaluation::default();
         self.evaluate_into(&mut ev);
@@ -576,7 +578,7 @@ impl ClosedLoop {
     /// [`ClosedLoop::evaluate`] into `ev`; returns whether everything the evaluation
     /// hands on is finite (the rule of [`evaluate_pack`]: guidance errors, `tau_base`,
     /// `tau_opt`, `fhat`).
-    #[inline]
+    #[inline(always)]
     pub fn evaluate_into(&self, ev: &mut Evaluation) -> bool {
         let [finite] = evaluate_pack::<f64, 1>(&[Some(self)], &mut [Some(ev)], false);
         finite
@@ -605,7 +607,7 @@ impl ClosedLoop {
     }
 
     /// [`ClosedLoop::apply`] with `fixed` as in [`ClosedLoop::step_with`].
-    #[inline]
+    #[inline(always)]
     fn apply_with(
         &mut self,
         ev: &Evaluation,
@@ -623,7 +625,7 @@ impl ClosedLoop {
     /// as `apply` does), leaving the integration over [t_k, t_{k+1}] to
     /// [`integrate_pack`] with the returned [`Hold`]. The loop must be integrated before
     /// it is used again.
-    #[inline]
+    #[inline(always)]
     pub fn commit(&mut self, ev: &Evaluation, input: Input) -> Option<(Tau, Hold)> {
         let smp = &ev.sample;
         let tau = match input {
@@ -1155,6 +1157,7 @@ impl Trajectory {
         }
     }
 
+    #[inline]
     fn push(&mut self, s: &Sample) {
         self.t.push(s.t);
         self.state.extend_from_slice(&s.state);
@@ -1218,21 +1221,12 @@ pub fn simulate_into(
     let mut cl = ClosedLoop::new(cfg)?;
     let mut tr = Trajectory::with_buffers(if record { n as usize } else { 0 }, &mut alloc);
     let mut last_valid = cl.state();
-    let mut fixed = PackFixed::default();
-    while cl.k() < n {
-        if interrupt_requested() {
-            break;
+    run_samples(crate::lanes::level(), &mut cl, n, |s| {
+        last_valid = s.state;
+        if record {
+            tr.push(s);
         }
-        match cl.step_with(Input::Residual(Tau::ZERO), &mut fixed) {
-            Some(s) => {
-                last_valid = s.state;
-                if record {
-                    tr.push(&s);
-                }
-            }
-            None => break,
-        }
-    }
+    });
     // The state at t_final = K dt is checked too (SPEC Section 2, revision 2).
     tr.diverged = cl.check_envelope();
     tr.metrics = cl.metrics();
@@ -1244,6 +1238,38 @@ pub fn simulate_into(
         last_valid
     };
     Ok(tr)
+}
+
+/// Steps `cl` with zero residual up to sample `n` (or until it leaves the envelope, meets
+/// a non-finite input or an interrupt is requested), handing each completed sample to
+/// `each`: the loop of [`simulate`], compiled for AVX2 where `level` says so
+/// ([`crate::lanes::Level::avx2_scalar`]; the same bits).
+#[inline]
+fn run_samples(level: crate::lanes::Level, cl: &mut ClosedLoop, n: u64, each: impl FnMut(&Sample)) {
+    #[inline(always)]
+    fn body(cl: &mut ClosedLoop, n: u64, mut each: impl FnMut(&Sample)) {
+        let mut fixed = PackFixed::default();
+        while cl.k() < n {
+            if interrupt_requested() {
+                break;
+            }
+            match cl.step_with(Input::Residual(Tau::ZERO), &mut fixed) {
+                Some(s) => each(&s),
+                None => break,
+            }
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn avx2(cl: &mut ClosedLoop, n: u64, each: impl FnMut(&Sample)) {
+        body(cl, n, each)
+    }
+    #[cfg(target_arch = "x86_64")]
+    if level.avx2_scalar() {
+        // SAFETY: the CPU has AVX2 (`avx2_scalar` checks).
+        return unsafe { avx2(cl, n, each) };
+    }
+    body(cl, n, each)
 }
 
 /// The closed loop's two per-period computations over packs of `L` loops, each compiled

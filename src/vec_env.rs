@@ -561,7 +561,9 @@ fn fnv1a(bytes: &[u8], stoppable: bool) -> Result<u64> {
 
 /// Steps one contiguous share of a batch at dispatch level `level`: resets the envs due
 /// for a next-step autoreset, steps the others in packs of the level's lane count
-/// ([`step_pack`]) and resets, in same-step mode, those whose episode ended.
+/// ([`step_pack`]) and resets, in same-step mode, those whose episode ended. At avx2 and
+/// avx512 the whole share is compiled for the level's feature, the per-env bookkeeping
+/// around the packs included ([`Level::avx2_scalar`]; the same bits).
 fn step_chunk(
     level: Level,
     params: &EnvParams,
@@ -571,8 +573,41 @@ fn step_chunk(
     obs: (&mut [f32], &mut [f32]),
     out: &mut [EnvOut],
 ) -> Result<()> {
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn avx2(
+        params: &EnvParams,
+        autoreset: Autoreset,
+        envs: (&mut [Env], &mut [bool]),
+        actions: &[f32],
+        obs: (&mut [f32], &mut [f32]),
+        out: &mut [EnvOut],
+    ) -> Result<()> {
+        step_lanes::<Lanes<4>, 4>(params, autoreset, envs, actions, obs, out)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn avx512(
+        params: &EnvParams,
+        autoreset: Autoreset,
+        envs: (&mut [Env], &mut [bool]),
+        actions: &[f32],
+        obs: (&mut [f32], &mut [f32]),
+        out: &mut [EnvOut],
+    ) -> Result<()> {
+        step_lanes::<Lanes<8>, 8>(params, autoreset, envs, actions, obs, out)
+    }
     match level {
         Level::Scalar => step_lanes::<f64, 1>(params, autoreset, envs, actions, obs, out),
+        // SAFETY (both): the CPU has the level's feature (`supported` checks).
+        #[cfg(target_arch = "x86_64")]
+        Level::Avx2 if level.supported() => unsafe {
+            avx2(params, autoreset, envs, actions, obs, out)
+        },
+        #[cfg(target_arch = "x86_64")]
+        Level::Avx512 if level.supported() => unsafe {
+            avx512(params, autoreset, envs, actions, obs, out)
+        },
         Level::Avx2 => step_lanes::<Lanes<4>, 4>(params, autoreset, envs, actions, obs, out),
         Level::Avx512 => step_lanes::<Lanes<8>, 8>(params, autoreset, envs, actions, obs, out),
     }
@@ -616,7 +651,7 @@ impl<'r, const L: usize> Pending<'r, L> {
     }
 
     /// Adds an env; whether the pack is now full.
-    #[inline]
+    #[inline(always)]
     fn push(&mut self, env: &'r mut Env, act: &'r [f32], row: Row<'r>) -> bool {
         let m = self.m;
         self.envs[m] = Some(env);
@@ -627,7 +662,7 @@ impl<'r, const L: usize> Pending<'r, L> {
     }
 
     /// Steps the pack ([`flush`]) and empties it.
-    #[inline]
+    #[inline(always)]
     fn flush<R: Pack<L>>(&mut self, params: &EnvParams, autoreset: Autoreset) -> Result<()> {
         let m = std::mem::take(&mut self.m);
         if m == 0 {
@@ -647,7 +682,7 @@ impl<'r, const L: usize> Pending<'r, L> {
 /// The body of [`step_chunk`] for lanes `R` of width `L`: envs go into packs of their
 /// [`pack_group`]; a group's last, partial pack is merged with the other groups' into
 /// as few packs as they fill.
-#[inline]
+#[inline(always)]
 fn step_lanes<R: Pack<L>, const L: usize>(
     params: &EnvParams,
     autoreset: Autoreset,

@@ -4,11 +4,13 @@
 //! `tests/data/golden.json` were written by the earlier release
 //! (`UUV_GYM_BLESS=1 cargo test --test golden`); a refactor must leave them unchanged.
 //! A deliberate numerical change (a new SPEC revision, new kernels) re-blesses them and
-//! says so in its commit.
+//! says so in its commit. Every dispatch level this CPU supports must give them (the
+//! blessing is the scalar level's).
 
 use std::collections::BTreeMap;
 
 use uuv_gym::control::ControllerKind;
+use uuv_gym::lanes::{set_level, Level};
 use uuv_gym::{simulate, LoopConfig, Scenario};
 
 /// FNV-1a over 64-bit words.
@@ -163,23 +165,45 @@ fn read_golden(text: &str) -> BTreeMap<String, String> {
         .collect()
 }
 
+/// The hashes at every dispatch level this CPU supports ([`Level::available`]): the
+/// paper runs and the single env run one-vehicle code, compiled for AVX2 at the avx2 and
+/// avx512 levels and portably at the scalar level, with the same bits.
+fn current_at_every_level() -> Vec<(Level, BTreeMap<String, String>)> {
+    let out = Level::available()
+        .into_iter()
+        .map(|level| {
+            set_level(level).unwrap();
+            (level, current())
+        })
+        .collect();
+    set_level(Level::detected()).unwrap();
+    out
+}
+
 #[test]
 fn outputs_are_bitwise_those_of_the_blessed_release() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/golden.json");
-    let got = current();
+    let all = current_at_every_level();
+    let (_, got) = &all[0];
+    assert_eq!(all[0].0, Level::Scalar);
     if std::env::var_os("UUV_GYM_BLESS").is_some() {
         let body: Vec<String> = got
             .iter()
             .map(|(k, v)| format!("  \"{k}\": \"{v}\""))
             .collect();
         std::fs::write(path, format!("{{\n{}\n}}\n", body.join(",\n"))).unwrap();
-        return;
     }
     let want = read_golden(&std::fs::read_to_string(path).unwrap());
-    assert_eq!(want.len(), got.len(), "number of hashed runs");
-    let diff: Vec<&String> = want
-        .keys()
-        .filter(|k| want.get(*k) != got.get(*k))
-        .collect();
-    assert!(diff.is_empty(), "runs whose outputs changed: {diff:?}");
+    for (level, got) in &all {
+        assert_eq!(want.len(), got.len(), "number of hashed runs");
+        let diff: Vec<&String> = want
+            .keys()
+            .filter(|k| want.get(*k) != got.get(*k))
+            .collect();
+        assert!(
+            diff.is_empty(),
+            "runs whose outputs changed at level {}: {diff:?}",
+            level.name()
+        );
+    }
 }

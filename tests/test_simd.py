@@ -9,6 +9,7 @@ partial) and the direct mode's trajectories against the scalar level's.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -293,6 +294,25 @@ def test_zero_action_equals_simulate_at_every_level(env_id: str, scenario: str,
         assert_bitwise(batch_obs[:, k], single_obs, f"{what}: batch row {k} observations")
         last = batch[-1]["metrics"]
         assert {m: last[m][k] for m in r.metrics} == r.metrics, f"{what}: row {k}"
+
+
+@pytest.mark.usefixtures("restore_level")
+@pytest.mark.parametrize("scenario, controller", [("paper-line", "opsmc_do"),
+                                                  ("paper-curve", "smc")])
+def test_simulate_identical_at_every_level(scenario: str, controller: str) -> None:
+    """simulate's loop, compiled for AVX2 at the avx2 and avx512 levels and portably at
+    the scalar one, gives the same bits in every recorded array and metric."""
+    _core.set_simd("scalar")
+    reference = uuv_gym.simulate(scenario, controller)
+    for level in AVAILABLE:
+        _core.set_simd(level)
+        r = uuv_gym.simulate(scenario, controller)
+        for f in dataclasses.fields(r):
+            got, want = getattr(r, f.name), getattr(reference, f.name)
+            if isinstance(want, np.ndarray):
+                assert_bitwise(got, want, f"{scenario} {controller} {f.name} at {level}")
+            else:
+                assert got == want, f"{scenario} {controller} {f.name} at {level}"
 
 
 def _direct_run(seed: int) -> tuple[bytes, ...]:

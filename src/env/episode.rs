@@ -273,16 +273,31 @@ impl Env {
     }
 
     /// Takes one decision with `action` (clipped to [-1, 1]; the caller checks it is
-    /// finite and of length `act_dim`) and writes the next observation.
+    /// finite and of length `act_dim`) and writes the next observation. Compiled for AVX2
+    /// at the avx2 and avx512 levels ([`crate::lanes::Level::avx2_scalar`]; the same bits).
     pub fn step(&mut self, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
-        let mut out = [StepInfo::default()];
-        step_pack::<f64, 1>(&mut [Some(self)], p, &[action], &mut [obs], &mut out);
-        out[0]
+        #[inline(always)]
+        fn body(env: &mut Env, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
+            let mut out = [StepInfo::default()];
+            step_pack::<f64, 1>(&mut [Some(env)], p, &[action], &mut [obs], &mut out);
+            out[0]
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2(env: &mut Env, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
+            body(env, p, action, obs)
+        }
+        #[cfg(target_arch = "x86_64")]
+        if crate::lanes::level().avx2_scalar() {
+            // SAFETY: the CPU has AVX2 (`avx2_scalar` checks).
+            return unsafe { avx2(self, p, action, obs) };
+        }
+        body(self, p, action, obs)
     }
 
     /// The start of a decision: the clipped action and the input it sets (gain
     /// scheduling assigns the gains here).
-    #[inline]
+    #[inline(always)]
     fn begin(&mut self, p: &EnvParams, action: &[f32]) -> Decision {
         let mut a = [0.0f64; 9];
         for (ai, x) in a.iter_mut().zip(action) {
@@ -326,7 +341,7 @@ impl Env {
     /// Returns `None` (and stops the decision) when the decision ends before period `j`,
     /// else whether the sample needs a new evaluation (every period but a decision's
     /// first, and the first too after gain scheduling).
-    #[inline]
+    #[inline(always)]
     fn pre_period(&mut self, d: &mut Decision, j: u32) -> Option<bool> {
         if !d.running {
             return None;
@@ -348,7 +363,7 @@ impl Env {
     /// [`evaluate_some`]: a finite one is in `self.ev` already): the evaluation and
     /// error-bound checks, then [`ClosedLoop::commit`]. Returns the period's hold, or
     /// `None` (and stops the decision) when the decision ends before the period.
-    #[inline]
+    #[inline(always)]
     fn take_period(
         &mut self,
         p: &EnvParams,
@@ -376,7 +391,7 @@ impl Env {
 
     /// Control period `j` of a decision after the integration: saturation count, the
     /// disturbance processes, the reward terms.
-    #[inline]
+    #[inline(always)]
     fn after_period(&mut self, p: &EnvParams, d: &mut Decision) {
         let tau = d.tau;
         if let Some(l) = p.base.tau_limits {
@@ -391,7 +406,7 @@ impl Env {
     /// The end of a decision, with `fresh` as in [`Env::take_period`] for the next
     /// sample's evaluation: its checks, the reward, termination and truncation; writes
     /// the observation.
-    #[inline]
+    #[inline(always)]
     fn finish(
         &mut self,
         p: &EnvParams,
@@ -440,6 +455,7 @@ impl Env {
     /// Writes the observation of the current sample (the table of
     /// [`observation`](super::observation)); every entry is finite and within the
     /// bounds of [`EnvParams::obs_bounds`].
+    #[inline(always)]
     pub fn observe(&self, p: &EnvParams, obs: &mut [f32]) {
         let s = &self.ev.sample;
         let q = quantities(s, self.cl.t());
