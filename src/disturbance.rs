@@ -434,6 +434,11 @@ const MAX_COLS: usize = MAX_FREQS.next_power_of_two();
 /// the sine and cosine of its column: column j is each lane's j-th frequency, and a slot
 /// is a (channel, frequency) pair that some lane sums.
 ///
+/// One lane (`R = f64`: [`crate::simulate`], the single env) sums a dense table instead,
+/// every (frequency, channel) entry with +0 where it has no term, frequency by frequency
+/// with the four channels side by side: the operations of [`Disturbance::eval`] itself,
+/// the same bits, in a form the compiler vectorises over the channels.
+///
 /// Built once and reused while the lanes' disturbances keep their terms and the -0.0
 /// pattern of their biases ([`DistTables::matches`]).
 pub struct DistTables<R: Real> {
@@ -457,6 +462,10 @@ pub struct DistTables<R: Real> {
     /// The lanes and channels whose bias was -0.0 when the tables were built (bit
     /// 4 i + ch).
     neg_zero: u32,
+    /// One lane (`R::SCALAR`): every (frequency, channel) coefficient, +0 where the lane
+    /// has no term, column by column as [`Disturbance::eval`] holds them.
+    dense_a: [[f64; 4]; MAX_FREQS],
+    dense_b: [[f64; 4]; MAX_FREQS],
 }
 
 impl<R: Real> Default for DistTables<R> {
@@ -476,6 +485,8 @@ impl<R: Real> Default for DistTables<R> {
             b: std::array::from_fn(|_| zero),
             has: std::array::from_fn(|_| off),
             neg_zero: 0,
+            dense_a: [[0.0; 4]; MAX_FREQS],
+            dense_b: [[0.0; 4]; MAX_FREQS],
         }
     }
 }
@@ -506,6 +517,24 @@ impl<R: Real> DistTables<R> {
         let lanes = R::LANES.min(MAX_LANES);
         let zero = R::splat(0.0);
         self.neg_zero = Self::neg_zero_of(&d);
+        if R::SCALAR {
+            // The dense table of the one lane (the slots are not used).
+            let d0 = d(0);
+            let nf = d0.freqs.len().min(MAX_FREQS);
+            for j in 0..nf {
+                self.omega[j] = R::splat(d0.freqs[j].omega);
+                self.rot[j] = [R::splat(d0.freqs[j].rot[0]), R::splat(d0.freqs[j].rot[1])];
+                self.dense_a[j] = [0.0; 4];
+                self.dense_b[j] = [0.0; 4];
+            }
+            for t in d0.terms.iter() {
+                let (j, ch) = (t.j as usize % MAX_FREQS, t.ch as usize & 3);
+                self.dense_a[j][ch] = t.a;
+                self.dense_b[j][ch] = t.b;
+            }
+            self.nc = nf;
+            return;
+        }
         // What each lane sums per channel, in order: its terms, and from a -0.0 bias
         // every frequency of the lane, zeros included (as the dense per-frequency sum of
         // [`Disturbance::eval`] does). Bit i of `bits[ch][j]`: lane i sums (ch, j).
@@ -624,6 +653,18 @@ impl<'t, R: Real> LaneCursor<'t, R> {
     pub fn value(&self) -> [R; 4] {
         let tb = &*self.tables;
         let mut f = self.bias;
+        if R::SCALAR {
+            // Disturbance::eval's dense sum, the channels side by side.
+            let mut g = [f[0].lane(0), f[1].lane(0), f[2].lane(0), f[3].lane(0)];
+            let nc = tb.nc.min(MAX_FREQS);
+            for ((sc, a), b) in tb.sc.iter().zip(&tb.dense_a).zip(&tb.dense_b).take(nc) {
+                let (sn, c) = (sc[0].lane(0), sc[1].lane(0));
+                for ch in 0..4 {
+                    g[ch] += a[ch] * sn + b[ch] * c;
+                }
+            }
+            return g.map(R::splat);
+        }
         let mut s = 0;
         for (ch, fc) in f.iter_mut().enumerate() {
             let end = (tb.ch_end[ch] as usize).min(MAX_TERMS);
