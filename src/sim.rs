@@ -526,7 +526,7 @@ impl ClosedLoop {
     /// Whether the state at the next sample is valid (SPEC Section 2, revision 2): the
     /// whole augmented state (plant, observer, filters) finite and the plant inside the
     /// validity envelope of [`in_envelope`].
-    #[inline]
+    #[inline(always)]
     pub fn state_valid(&self) -> bool {
         self.x.iter().skip(OBS).all(|v| v.is_finite()) && in_envelope(&self.state())
     }
@@ -687,7 +687,12 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     let c0 = get(0);
     let (law, derivative, controller, dt) = (c0.guidance, c0.derivative, c0.controller, c0.dt);
     let ts: [f64; L] = std::array::from_fn(|i| get(i).t());
-    let rps: [RefPoint; L] = std::array::from_fn(|i| get(i).path.eval(ts[i]));
+    // A loop, not `from_fn`: the paths' evaluations are then compiled into this function
+    // (for its vector unit) instead of into a closure of portable code.
+    let mut rps = [RefPoint::default(); L];
+    for (i, r) in rps.iter_mut().enumerate() {
+        *r = get(i).path.eval(ts[i]);
+    }
     let v3 = |f: &dyn Fn(&RefPoint) -> [f64; 3]| -> [R; 3] {
         std::array::from_fn(|c| R::from_fn(|i| f(&rps[i])[c]))
     };
