@@ -1118,9 +1118,10 @@ fn parse_suite<'py>(
     to_py(py, &spec)
 }
 
-/// The SIMD dispatch level of the batch: `{"active", "detected", "available", "lanes"}`
-/// (the level in use, the best one of this CPU, every one this CPU runs, lowest first,
-/// and the vehicles the active level steps together).
+/// The SIMD dispatch level: `{"active", "detected", "available", "lanes"}` (the level in
+/// use, the best one of this CPU, every one this CPU runs, lowest first, and the vehicles
+/// the active level's batch steps together). At avx2 and avx512, `simulate` and the
+/// single env run code compiled for AVX2 too (the same bits).
 #[pyfunction]
 fn simd_info(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let active = lanes::level();
@@ -1149,7 +1150,8 @@ fn simd_allowed() -> String {
     )
 }
 
-/// Forces the SIMD dispatch level of every later batch step: "scalar", "avx2" or
+/// Forces the SIMD dispatch level of every later batch step, `simulate` and single-env
+/// step: "scalar", "avx2" or
 /// "avx512" (one this CPU supports), or `None` for the default (`UUV_GYM_SIMD` when set,
 /// else the detected level). An invalid or unsupported level is a `ValueError` and
 /// changes nothing. Results are bitwise the same at every level.

@@ -100,13 +100,15 @@ def parse_suite(suite: Mapping[str, Any], rows: Optional[int] = None) -> dict[st
     ``max_result_bytes``)."""
 
 def simd_info() -> dict[str, Any]:
-    """The SIMD dispatch level of the batch: ``active`` (str, the level in use),
-    ``detected`` (str, the best one of this CPU), ``available`` (list of str, the levels
-    this CPU runs, lowest first) and ``lanes`` (int, vehicles the active level steps
-    together)."""
+    """The SIMD dispatch level: ``active`` (str, the level in use), ``detected`` (str,
+    the best one of this CPU), ``available`` (list of str, the levels this CPU runs,
+    lowest first) and ``lanes`` (int, vehicles the active level's batch steps together).
+    At ``avx2`` and ``avx512``, :func:`simulate` and the single env run code compiled
+    for AVX2 too (the same bits)."""
 
 def set_simd(level: str | None) -> None:
-    """Forces the dispatch level of every later batch step: ``"scalar"``, ``"avx2"`` or
+    """Forces the dispatch level of every later batch step, :func:`simulate` and
+    single-env step: ``"scalar"``, ``"avx2"`` or
     ``"avx512"`` (one this CPU supports), or None for the default (``UUV_GYM_SIMD`` when
     set, else the detected level). Raises ``ValueError`` naming ``level``, the value and
     the allowed ones (nothing changes). Results are bitwise the same at every level."""
