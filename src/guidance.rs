@@ -52,6 +52,7 @@ pub fn ppg(law: GuidanceLaw, g: &GuidanceGains, s: &[f64; 8], rp: &RefPoint) -> 
         [g.k_x1, g.k_x2, g.k_y1, g.k_y2],
         s,
         (&rp.p, &rp.dp, &rp.ddp),
+        &mut AngleCache::default(),
     );
     GuidanceOutput {
         xe,
@@ -64,21 +65,76 @@ pub fn ppg(law: GuidanceLaw, g: &GuidanceGains, s: &[f64; 8], rp: &RefPoint) -> 
     }
 }
 
+/// The path tangent's angle theta = atan2(y_d', x_d'), its rate theta' and sin/cos of
+/// theta: the part of [`ppg_lanes`] that depends on the reference's velocity and
+/// acceleration alone.
+#[inline(always)]
+fn path_angle<R: Real>(dp: &[R; 3], ddp: &[R; 3]) -> [R; 4] {
+    let [xd_dot, yd_dot, _] = *dp;
+    let [xd_ddot, yd_ddot, _] = *ddp;
+    let theta = kernels::atan2(yd_dot, xd_dot);
+    let theta_dot = (xd_dot * yd_ddot - yd_dot * xd_ddot) / (xd_dot * xd_dot + yd_dot * yd_dot);
+    let (st, ct) = kernels::sin_cos(theta);
+    [theta, theta_dot, st, ct]
+}
+
+/// For one loop (`R = f64`: [`crate::simulate`], the single env), the last
+/// [`path_angle`] computed, with the inputs it was computed from: reused while the
+/// reference's (x_d', y_d', x_d'', y_d'') stay bitwise the same (a straight segment: the
+/// paper's line, a polyline), which gives the same bits since it is a function of them
+/// alone. The atan2 and sin/cos it saves head the longest chain of a sample's
+/// evaluation. Keyed by bits, so that -0.0 and +0.0 (whose atan2 differ) and NaN are told
+/// apart; empty at first. A pack (`Lanes<N>`) computes the angle every time: its lanes
+/// rarely all sit on straight segments, and the lane-by-lane check costs more than it
+/// saves there.
+#[derive(Clone, Copy)]
+pub struct AngleCache<R: Real> {
+    key: Option<[R; 4]>,
+    val: [R; 4],
+}
+
+impl<R: Real> Default for AngleCache<R> {
+    #[inline(always)]
+    fn default() -> Self {
+        AngleCache {
+            key: None,
+            val: [R::splat(0.0); 4],
+        }
+    }
+}
+
+impl<R: Real> AngleCache<R> {
+    /// [`path_angle`] of `(dp, ddp)`, from the cache when it holds these inputs.
+    #[inline(always)]
+    pub fn get(&mut self, dp: &[R; 3], ddp: &[R; 3]) -> [R; 4] {
+        if !R::SCALAR {
+            return path_angle(dp, ddp);
+        }
+        let key = [dp[0], dp[1], ddp[0], ddp[1]];
+        let bits = |a: &[R; 4]| a.map(|x| x.lane(0).to_bits());
+        if self.key.map(|k| bits(&k)) != Some(bits(&key)) {
+            self.val = path_angle(dp, ddp);
+            self.key = Some(key);
+        }
+        self.val
+    }
+}
+
 /// [`ppg`] for one vehicle (`R = f64`) or a pack (`R = Lanes<N>`, the same operations in
 /// every lane): gains `k = (k_x1, k_x2, k_y1, k_y2)`, reference `(p_d, p_d', p_d'')`;
 /// returns (x_e, y_e, z_e, theta, theta', psi_d, u_d) as [`GuidanceOutput`] orders them.
+///
+/// `angles` may hold the path tangent's angle of an earlier evaluation ([`AngleCache`]).
 #[inline(always)]
 pub fn ppg_lanes<R: Real>(
     law: GuidanceLaw,
     [k_x1, k_x2, k_y1, k_y2]: [R; 4],
     s: &[R; 8],
     (p, dp, ddp): (&[R; 3], &[R; 3], &[R; 3]),
+    angles: &mut AngleCache<R>,
 ) -> [R; 7] {
     let [xd_dot, yd_dot, _] = *dp;
-    let [xd_ddot, yd_ddot, _] = *ddp;
-    let theta = kernels::atan2(yd_dot, xd_dot);
-    let theta_dot = (xd_dot * yd_ddot - yd_dot * xd_ddot) / (xd_dot * xd_dot + yd_dot * yd_dot);
-    let (st, ct) = kernels::sin_cos(theta);
+    let [theta, theta_dot, st, ct] = angles.get(dp, ddp);
     let [x_d, y_d, z_d] = *p;
     let dx = s[X] - x_d;
     let dy = s[Y] - y_d;

@@ -29,7 +29,7 @@ use crate::disturbance::{
 };
 use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
-use crate::guidance::{ppg_lanes, GuidanceLaw, GuidanceOutput};
+use crate::guidance::{ppg_lanes, AngleCache, GuidanceLaw, GuidanceOutput};
 use crate::kernels;
 use crate::lanes::{Lanes, Mask, Real};
 use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, NOMINAL, PSI, U};
@@ -560,7 +560,13 @@ impl ClosedLoop {
         if self.check_envelope() {
             return None;
         }
-        let ev = self.evaluate();
+        let mut ev = Evaluation::default();
+        let [_] = evaluate_pack::<f64, 1>(
+            &[Some(self)],
+            &mut [Some(&mut ev)],
+            false,
+            &mut fixed.angles,
+        );
         let (tau, f) = self.apply_with(&ev, input, fixed)?;
         Some(ev.sample.complete(tau, f))
     }
@@ -580,7 +586,12 @@ impl ClosedLoop {
     /// `tau_opt`, `fhat`).
     #[inline(always)]
     pub fn evaluate_into(&self, ev: &mut Evaluation) -> bool {
-        let [finite] = evaluate_pack::<f64, 1>(&[Some(self)], &mut [Some(ev)], false);
+        let [finite] = evaluate_pack::<f64, 1>(
+            &[Some(self)],
+            &mut [Some(ev)],
+            false,
+            &mut AngleCache::default(),
+        );
         finite
     }
 
@@ -672,6 +683,7 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     loops: &[Option<&ClosedLoop>; L],
     out: &mut [Option<&mut Evaluation>; L],
     only_finite: bool,
+    angles: &mut AngleCache<R>,
 ) -> [bool; L] {
     let n = loops.iter().take_while(|c| c.is_some()).count();
     debug_assert!(R::LANES == L && n >= 1);
@@ -706,7 +718,8 @@ pub fn evaluate_pack<R: Real, const L: usize>(
         gg(&|g| g.guidance.k_y1),
         gg(&|g| g.guidance.k_y2),
     ];
-    let [xe, ye, ze, theta, theta_dot, psi_d, u_d] = ppg_lanes(law, kg, &s, (&p, &dp, &ddp));
+    let [xe, ye, ze, theta, theta_dot, psi_d, u_d] =
+        ppg_lanes(law, kg, &s, (&p, &dp, &ddp), angles);
     let mut diff_next: [DifferenceState; L] = std::array::from_fn(|i| get(i).diff);
     let (refs, psi_cmd): ([R; 5], R) = match derivative {
         DerivativeMode::Filter => {
@@ -987,6 +1000,9 @@ pub struct PackFixed<R: Real> {
     /// -l_f kappa per channel (negated once here, not in every derivative: the same bits).
     neg_lk: [R; 4],
     dist: DistTables<R>,
+    /// The path tangent's angle of the pack's last evaluation ([`AngleCache`]: keyed by
+    /// its inputs, so it holds for whichever loops are in the lanes).
+    pub angles: AngleCache<R>,
 }
 
 impl<R: Real> Default for PackFixed<R> {
@@ -1000,6 +1016,7 @@ impl<R: Real> Default for PackFixed<R> {
             l: [zero; 4],
             neg_lk: [zero; 4],
             dist: DistTables::default(),
+            angles: AngleCache::default(),
         }
     }
 }
@@ -1295,6 +1312,7 @@ pub trait Pack<const L: usize>: Real {
         loops: &[Option<&ClosedLoop>; L],
         out: &mut [Option<&mut Evaluation>; L],
         only_finite: bool,
+        angles: &mut AngleCache<Self>,
     ) -> [bool; L];
 }
 
@@ -1313,8 +1331,9 @@ impl Pack<1> for f64 {
         loops: &[Option<&ClosedLoop>; 1],
         out: &mut [Option<&mut Evaluation>; 1],
         only_finite: bool,
+        angles: &mut AngleCache<f64>,
     ) -> [bool; 1] {
-        evaluate_pack::<f64, 1>(loops, out, only_finite)
+        evaluate_pack::<f64, 1>(loops, out, only_finite, angles)
     }
 }
 
@@ -1338,8 +1357,9 @@ macro_rules! simd_pack {
             loops: &[Option<&ClosedLoop>; $n],
             out: &mut [Option<&mut Evaluation>; $n],
             only_finite: bool,
+            angles: &mut AngleCache<Lanes<$n>>,
         ) -> [bool; $n] {
-            evaluate_pack::<Lanes<$n>, $n>(loops, out, only_finite)
+            evaluate_pack::<Lanes<$n>, $n>(loops, out, only_finite, angles)
         }
 
         impl Pack<$n> for Lanes<$n> {
@@ -1362,13 +1382,14 @@ macro_rules! simd_pack {
                 loops: &[Option<&ClosedLoop>; $n],
                 out: &mut [Option<&mut Evaluation>; $n],
                 only_finite: bool,
+                angles: &mut AngleCache<Self>,
             ) -> [bool; $n] {
                 #[cfg(target_arch = "x86_64")]
                 if std::arch::is_x86_feature_detected!($feature) {
                     // SAFETY: as above.
-                    return unsafe { $eval(loops, out, only_finite) };
+                    return unsafe { $eval(loops, out, only_finite, angles) };
                 }
-                evaluate_pack::<Lanes<$n>, $n>(loops, out, only_finite)
+                evaluate_pack::<Lanes<$n>, $n>(loops, out, only_finite, angles)
             }
         }
     };

@@ -255,3 +255,32 @@ fn ppg_and_atan2_agree_at_equilibrium() {
     assert!(ssa(p.psi_d - q.psi_d).abs() > 1e-3);
     assert!((p.u_d - q.u_d).abs() > 1e-3);
 }
+
+/// The path-angle cache of one loop gives, evaluation by evaluation, the bits of
+/// computing the angle afresh: over inputs that repeat, change, flip the sign of a zero
+/// (atan2(+0, -1) = pi but atan2(-0, -1) = -pi, equal keys under `==`) and meet NaN.
+#[test]
+fn angle_cache_gives_the_bits_of_computing_afresh() {
+    use uuv_gym::guidance::AngleCache;
+    let seq: [([f64; 3], [f64; 3]); 9] = [
+        ([5.0, 0.0, 0.0], [0.0; 3]),
+        ([5.0, 0.0, 0.0], [0.0; 3]),
+        ([4.0, 1.0, 0.0], [0.0; 3]),
+        ([-1.0, 0.0, 0.0], [0.0; 3]),
+        ([-1.0, -0.0, 0.0], [0.0; 3]),
+        ([-1.0, -0.0, 0.0], [0.0; 3]),
+        ([-1.0, -0.0, 0.0], [0.1, 0.0, 0.0]),
+        ([f64::NAN, 1.0, 0.0], [0.0; 3]),
+        ([f64::NAN, 1.0, 0.0], [0.0; 3]),
+    ];
+    let mut cache = AngleCache::<f64>::default();
+    for (k, (dp, ddp)) in seq.iter().enumerate() {
+        let got = cache.get(dp, ddp).map(f64::to_bits);
+        let want = AngleCache::<f64>::default().get(dp, ddp).map(f64::to_bits);
+        assert_eq!(got, want, "evaluation {k}: dp {dp:?}, ddp {ddp:?}");
+    }
+    // The signed zero mattered: theta is +pi, then -pi.
+    let mut c = AngleCache::<f64>::default();
+    assert_eq!(c.get(&[-1.0, 0.0, 0.0], &[0.0; 3])[0], PI);
+    assert_eq!(c.get(&[-1.0, -0.0, 0.0], &[0.0; 3])[0], -PI);
+}

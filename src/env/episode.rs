@@ -4,6 +4,7 @@
 //! the error bounds. Nothing non-finite is ever written to an observation, a reward or an
 //! info: such a value ends the episode as diverged first.
 
+use crate::guidance::AngleCache;
 use crate::kernels;
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -540,7 +541,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
         if !go.iter().any(|g| *g) {
             break;
         }
-        let fresh = evaluate_some::<R, L>(envs, &want);
+        let fresh = evaluate_some::<R, L>(envs, &want, &mut fixed.angles);
         let mut active = [false; L];
         let mut m = 0;
         for (k, (e, d)) in envs.iter_mut().flatten().zip(dec.iter_mut()).enumerate() {
@@ -579,7 +580,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
     for (k, e) in envs.iter().flatten().enumerate() {
         want[k] = !e.diverged && e.cl.state_valid();
     }
-    let fresh = evaluate_some::<R, L>(envs, &want);
+    let fresh = evaluate_some::<R, L>(envs, &want, &mut fixed.angles);
     for ((((k, e), d), o), r) in envs
         .iter_mut()
         .flatten()
@@ -603,6 +604,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
 fn evaluate_some<R: Pack<L>, const L: usize>(
     envs: &mut [Option<&mut Env>; L],
     want: &[bool; L],
+    angles: &mut AngleCache<R>,
 ) -> [Option<bool>; L] {
     let mut loops: [Option<&ClosedLoop>; L] = [None; L];
     let mut outs: [Option<&mut Evaluation>; L] = std::array::from_fn(|_| None);
@@ -619,7 +621,7 @@ fn evaluate_some<R: Pack<L>, const L: usize>(
     }
     let mut fresh = [None; L];
     if w > 0 {
-        let finite = R::evaluate(&loops, &mut outs, true);
+        let finite = R::evaluate(&loops, &mut outs, true, angles);
         for (&k, f) in at.iter().zip(finite).take(w) {
             fresh[k] = Some(f);
         }
