@@ -454,7 +454,10 @@ pub struct DistTables<R: Real> {
     ch_end: [u8; 4],
     /// Column of each slot.
     col: [u8; MAX_TERMS],
-    /// Coefficients of each slot per lane (+0 where a lane has no term there).
+    /// Coefficients of each slot per lane (+0 where a lane has no term there). One lane
+    /// (`R::SCALAR`) holds its dense table here instead: every (frequency j, channel ch)
+    /// coefficient at 4 j + ch, +0 where it has no term, as [`Disturbance::eval`] sums
+    /// them (no slots).
     a: [R; MAX_TERMS],
     b: [R; MAX_TERMS],
     /// The lanes that sum each slot.
@@ -462,10 +465,6 @@ pub struct DistTables<R: Real> {
     /// The lanes and channels whose bias was -0.0 when the tables were built (bit
     /// 4 i + ch).
     neg_zero: u32,
-    /// One lane (`R::SCALAR`): every (frequency, channel) coefficient, +0 where the lane
-    /// has no term, column by column as [`Disturbance::eval`] holds them.
-    dense_a: [[f64; 4]; MAX_FREQS],
-    dense_b: [[f64; 4]; MAX_FREQS],
 }
 
 impl<R: Real> Default for DistTables<R> {
@@ -485,8 +484,6 @@ impl<R: Real> Default for DistTables<R> {
             b: std::array::from_fn(|_| zero),
             has: std::array::from_fn(|_| off),
             neg_zero: 0,
-            dense_a: [[0.0; 4]; MAX_FREQS],
-            dense_b: [[0.0; 4]; MAX_FREQS],
         }
     }
 }
@@ -518,19 +515,19 @@ impl<R: Real> DistTables<R> {
         let zero = R::splat(0.0);
         self.neg_zero = Self::neg_zero_of(&d);
         if R::SCALAR {
-            // The dense table of the one lane (the slots are not used).
+            // The dense table of the one lane in `a`, `b` (no slots).
             let d0 = d(0);
             let nf = d0.freqs.len().min(MAX_FREQS);
-            for j in 0..nf {
-                self.omega[j] = R::splat(d0.freqs[j].omega);
-                self.rot[j] = [R::splat(d0.freqs[j].rot[0]), R::splat(d0.freqs[j].rot[1])];
-                self.dense_a[j] = [0.0; 4];
-                self.dense_b[j] = [0.0; 4];
+            for (j, f) in d0.freqs.iter().take(nf).enumerate() {
+                self.omega[j] = R::splat(f.omega);
+                self.rot[j] = [R::splat(f.rot[0]), R::splat(f.rot[1])];
             }
+            self.a[..4 * nf].fill(zero);
+            self.b[..4 * nf].fill(zero);
             for t in d0.terms.iter() {
-                let (j, ch) = (t.j as usize % MAX_FREQS, t.ch as usize & 3);
-                self.dense_a[j][ch] = t.a;
-                self.dense_b[j][ch] = t.b;
+                let e = 4 * (t.j as usize % MAX_FREQS) + (t.ch as usize & 3);
+                self.a[e] = R::splat(t.a);
+                self.b[e] = R::splat(t.b);
             }
             self.nc = nf;
             return;
@@ -657,10 +654,11 @@ impl<'t, R: Real> LaneCursor<'t, R> {
             // Disturbance::eval's dense sum, the channels side by side.
             let mut g = [f[0].lane(0), f[1].lane(0), f[2].lane(0), f[3].lane(0)];
             let nc = tb.nc.min(MAX_FREQS);
-            for ((sc, a), b) in tb.sc.iter().zip(&tb.dense_a).zip(&tb.dense_b).take(nc) {
+            let (a, b) = (tb.a.chunks_exact(4), tb.b.chunks_exact(4));
+            for ((sc, a), b) in tb.sc.iter().zip(a).zip(b).take(nc) {
                 let (sn, c) = (sc[0].lane(0), sc[1].lane(0));
                 for ch in 0..4 {
-                    g[ch] += a[ch] * sn + b[ch] * c;
+                    g[ch] += a[ch].lane(0) * sn + b[ch].lane(0) * c;
                 }
             }
             return g.map(R::splat);

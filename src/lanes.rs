@@ -19,7 +19,7 @@
 //!
 //! The same holds for the one-vehicle code: at the avx2 and avx512 levels, [`simulate`],
 //! the single env's step and the batch's per-env bookkeeping run compiled for AVX2 too
-//! ([`Level::avx2_scalar`]). Their scalar operations stay the same IEEE operations in the
+//! ([`Level::one_vehicle`], [`compiled_for`]). Their scalar operations stay the same IEEE operations in the
 //! same order; the VEX encoding only needs fewer instructions (three-operand forms, no
 //! register copies, `roundsd` for `floor`): about 18 % fewer in a 3000-s run.
 //!
@@ -539,7 +539,7 @@ impl<const N: usize> Real for Lanes<N> {
 }
 
 /// A dispatch level of the batch's lane kernels (and of how the one-vehicle code is
-/// compiled, [`Level::avx2_scalar`]).
+/// compiled, [`Level::one_vehicle`]).
 #[derive(
     serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord,
 )]
@@ -604,11 +604,15 @@ impl Level {
         }
     }
 
-    /// Whether one-vehicle code runs compiled for AVX2 at this level (see the module
-    /// documentation): at avx2 and avx512, on a CPU with AVX2. The same bits either way.
+    /// The level one-vehicle code ([`crate::simulate`], the single env) is compiled for
+    /// at this level, by [`compiled_for`]: avx2 at avx2 and avx512 (the code tested on
+    /// AVX2 machines), scalar at scalar. The same bits either way.
     #[inline]
-    pub fn avx2_scalar(self) -> bool {
-        self != Level::Scalar && Level::Avx2.supported()
+    pub fn one_vehicle(self) -> Level {
+        match self {
+            Level::Scalar => Level::Scalar,
+            Level::Avx2 | Level::Avx512 => Level::Avx2,
+        }
     }
 
     /// The highest level this CPU supports.
@@ -624,6 +628,35 @@ impl Level {
     pub fn available() -> Vec<Level> {
         Level::ALL.into_iter().filter(|l| l.supported()).collect()
     }
+}
+
+/// `f()`, compiled for `level`'s vector unit: AVX2 at avx2, AVX-512F at avx512 (each when
+/// the CPU has it, checked here), portable code otherwise. `f` should be an
+/// `#[inline(always)]` closure: it and everything it inlines are then compiled into a
+/// function with the level's `#[target_feature]`. The same bits at every level (the
+/// module documentation says why).
+#[inline(always)]
+pub fn compiled_for<T>(level: Level, f: impl FnOnce() -> T) -> T {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2<T>(f: impl FnOnce() -> T) -> T {
+            f()
+        }
+        #[target_feature(enable = "avx512f")]
+        unsafe fn avx512<T>(f: impl FnOnce() -> T) -> T {
+            f()
+        }
+        if level.supported() {
+            match level {
+                // SAFETY (both): the CPU has the level's feature (`supported` checks).
+                Level::Avx2 => return unsafe { avx2(f) },
+                Level::Avx512 => return unsafe { avx512(f) },
+                Level::Scalar => {}
+            }
+        }
+    }
+    f()
 }
 
 /// The error for `name` = `value`, a level this CPU lacks.
@@ -658,7 +691,7 @@ pub fn level_from_env() -> crate::Result<Level> {
 }
 
 /// The level the batch steps with (and [`crate::simulate`] and the single env run at,
-/// [`Level::avx2_scalar`]): the one set by [`set_level`], else the one of
+/// [`Level::one_vehicle`]): the one set by [`set_level`], else the one of
 /// [`level_from_env`] (the detected level when the variable is invalid; the Python
 /// module refuses to import with an invalid one).
 pub fn level() -> Level {

@@ -554,7 +554,7 @@ impl ClosedLoop {
     /// [`ClosedLoop::step`] reusing `fixed` from the previous period of this loop (its
     /// plant, gains and disturbance terms unchanged since), as [`simulate`] does. Always
     /// inlined, with the evaluation and integration it calls, so that a caller compiled
-    /// for AVX2 ([`crate::lanes::Level::avx2_scalar`]) compiles the whole period so.
+    /// for AVX2 ([`crate::lanes::compiled_for`]) compiles the whole period so.
     #[inline(always)]
     fn step_with(&mut self, input: Input, fixed: &mut PackFixed<f64>) -> Option<Sample> {
         if self.check_envelope() {
@@ -1002,7 +1002,7 @@ pub struct PackFixed<R: Real> {
     dist: DistTables<R>,
     /// The path tangent's angle of the pack's last evaluation ([`AngleCache`]: keyed by
     /// its inputs, so it holds for whichever loops are in the lanes).
-    pub angles: AngleCache<R>,
+    pub(crate) angles: AngleCache<R>,
 }
 
 impl<R: Real> Default for PackFixed<R> {
@@ -1264,34 +1264,31 @@ pub fn simulate_into(
 
 /// Steps `cl` with zero residual up to sample `n` (or until it leaves the envelope, meets
 /// a non-finite input or an interrupt is requested), handing each completed sample to
-/// `each`: the loop of [`simulate`], compiled for AVX2 where `level` says so
-/// ([`crate::lanes::Level::avx2_scalar`]; the same bits).
+/// `each`: the loop of [`simulate`], compiled for `level`'s one-vehicle code
+/// ([`crate::lanes::Level::one_vehicle`]; the same bits).
 #[inline]
-fn run_samples(level: crate::lanes::Level, cl: &mut ClosedLoop, n: u64, each: impl FnMut(&Sample)) {
-    #[inline(always)]
-    fn body(cl: &mut ClosedLoop, n: u64, mut each: impl FnMut(&Sample)) {
-        let mut fixed = PackFixed::default();
-        while cl.k() < n {
-            if interrupt_requested() {
-                break;
+fn run_samples(
+    level: crate::lanes::Level,
+    cl: &mut ClosedLoop,
+    n: u64,
+    mut each: impl FnMut(&Sample),
+) {
+    crate::lanes::compiled_for(
+        level.one_vehicle(),
+        #[inline(always)]
+        || {
+            let mut fixed = PackFixed::default();
+            while cl.k() < n {
+                if interrupt_requested() {
+                    break;
+                }
+                match cl.step_with(Input::Residual(Tau::ZERO), &mut fixed) {
+                    Some(s) => each(&s),
+                    None => break,
+                }
             }
-            match cl.step_with(Input::Residual(Tau::ZERO), &mut fixed) {
-                Some(s) => each(&s),
-                None => break,
-            }
-        }
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn avx2(cl: &mut ClosedLoop, n: u64, each: impl FnMut(&Sample)) {
-        body(cl, n, each)
-    }
-    #[cfg(target_arch = "x86_64")]
-    if level.avx2_scalar() {
-        // SAFETY: the CPU has AVX2 (`avx2_scalar` checks).
-        return unsafe { avx2(cl, n, each) };
-    }
-    body(cl, n, each)
+        },
+    )
 }
 
 /// The closed loop's two per-period computations over packs of `L` loops, each compiled

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::episode::step_pack;
 use crate::env::{Env, EnvParams, ResetPlan, StepInfo};
 use crate::error::{CoreError, Result};
-use crate::lanes::{Lanes, Level};
+use crate::lanes::{compiled_for, Lanes, Level};
 use crate::sim::Pack;
 
 /// When a finished episode is reset.
@@ -563,7 +563,7 @@ fn fnv1a(bytes: &[u8], stoppable: bool) -> Result<u64> {
 /// for a next-step autoreset, steps the others in packs of the level's lane count
 /// ([`step_pack`]) and resets, in same-step mode, those whose episode ended. At avx2 and
 /// avx512 the whole share is compiled for the level's feature, the per-env bookkeeping
-/// around the packs included ([`Level::avx2_scalar`]; the same bits).
+/// around the packs included ([`compiled_for`]; the same bits).
 fn step_chunk(
     level: Level,
     params: &EnvParams,
@@ -573,43 +573,18 @@ fn step_chunk(
     obs: (&mut [f32], &mut [f32]),
     out: &mut [EnvOut],
 ) -> Result<()> {
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn avx2(
-        params: &EnvParams,
-        autoreset: Autoreset,
-        envs: (&mut [Env], &mut [bool]),
-        actions: &[f32],
-        obs: (&mut [f32], &mut [f32]),
-        out: &mut [EnvOut],
-    ) -> Result<()> {
-        step_lanes::<Lanes<4>, 4>(params, autoreset, envs, actions, obs, out)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn avx512(
-        params: &EnvParams,
-        autoreset: Autoreset,
-        envs: (&mut [Env], &mut [bool]),
-        actions: &[f32],
-        obs: (&mut [f32], &mut [f32]),
-        out: &mut [EnvOut],
-    ) -> Result<()> {
-        step_lanes::<Lanes<8>, 8>(params, autoreset, envs, actions, obs, out)
-    }
     match level {
         Level::Scalar => step_lanes::<f64, 1>(params, autoreset, envs, actions, obs, out),
-        // SAFETY (both): the CPU has the level's feature (`supported` checks).
-        #[cfg(target_arch = "x86_64")]
-        Level::Avx2 if level.supported() => unsafe {
-            avx2(params, autoreset, envs, actions, obs, out)
-        },
-        #[cfg(target_arch = "x86_64")]
-        Level::Avx512 if level.supported() => unsafe {
-            avx512(params, autoreset, envs, actions, obs, out)
-        },
-        Level::Avx2 => step_lanes::<Lanes<4>, 4>(params, autoreset, envs, actions, obs, out),
-        Level::Avx512 => step_lanes::<Lanes<8>, 8>(params, autoreset, envs, actions, obs, out),
+        Level::Avx2 => compiled_for(
+            level,
+            #[inline(always)]
+            || step_lanes::<Lanes<4>, 4>(params, autoreset, envs, actions, obs, out),
+        ),
+        Level::Avx512 => compiled_for(
+            level,
+            #[inline(always)]
+            || step_lanes::<Lanes<8>, 8>(params, autoreset, envs, actions, obs, out),
+        ),
     }
 }
 

@@ -274,26 +274,18 @@ impl Env {
     }
 
     /// Takes one decision with `action` (clipped to [-1, 1]; the caller checks it is
-    /// finite and of length `act_dim`) and writes the next observation. Compiled for AVX2
-    /// at the avx2 and avx512 levels ([`crate::lanes::Level::avx2_scalar`]; the same bits).
+    /// finite and of length `act_dim`) and writes the next observation. Compiled for the
+    /// level's one-vehicle code ([`crate::lanes::Level::one_vehicle`]; the same bits).
     pub fn step(&mut self, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
-        #[inline(always)]
-        fn body(env: &mut Env, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
-            let mut out = [StepInfo::default()];
-            step_pack::<f64, 1>(&mut [Some(env)], p, &[action], &mut [obs], &mut out);
-            out[0]
-        }
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
-        unsafe fn avx2(env: &mut Env, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
-            body(env, p, action, obs)
-        }
-        #[cfg(target_arch = "x86_64")]
-        if crate::lanes::level().avx2_scalar() {
-            // SAFETY: the CPU has AVX2 (`avx2_scalar` checks).
-            return unsafe { avx2(self, p, action, obs) };
-        }
-        body(self, p, action, obs)
+        crate::lanes::compiled_for(
+            crate::lanes::level().one_vehicle(),
+            #[inline(always)]
+            || {
+                let mut out = [StepInfo::default()];
+                step_pack::<f64, 1>(&mut [Some(self)], p, &[action], &mut [obs], &mut out);
+                out[0]
+            },
+        )
     }
 
     /// The start of a decision: the clipped action and the input it sets (gain
