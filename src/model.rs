@@ -326,13 +326,19 @@ pub const ENVELOPE_R_MAX: f64 = 5.0;
 /// Whether the plant state `s = (x, y, z, psi, u, v, w, r)` is inside the validity
 /// envelope (SPEC Section 2, revision 2): every entry finite, `0 <= u <= 25`,
 /// `|v| <= 10`, `|w| <= 10` [m/s] and `|r| <= 5` [rad/s].
-#[inline]
+#[inline(always)]
 pub fn in_envelope(s: &[f64; 8]) -> bool {
-    s.iter().all(|q| q.is_finite())
-        && (ENVELOPE_U_MIN..=ENVELOPE_U_MAX).contains(&s[U])
-        && s[V].abs() <= ENVELOPE_V_MAX
-        && s[W].abs() <= ENVELOPE_W_MAX
-        && s[R].abs() <= ENVELOPE_R_MAX
+    // `&`, not `&&`: the same answer without branches (checked every control period).
+    let mut finite = true;
+    for q in s {
+        finite &= q.is_finite();
+    }
+    finite
+        & (ENVELOPE_U_MIN <= s[U])
+        & (s[U] <= ENVELOPE_U_MAX)
+        & (s[V].abs() <= ENVELOPE_V_MAX)
+        & (s[W].abs() <= ENVELOPE_W_MAX)
+        & (s[R].abs() <= ENVELOPE_R_MAX)
 }
 
 /// Smallest signed angle: wraps `a` to (-pi, pi] (Fossen's `ssa`, SPEC's `wrap`).

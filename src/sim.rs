@@ -528,7 +528,17 @@ impl ClosedLoop {
     /// validity envelope of [`in_envelope`].
     #[inline(always)]
     pub fn state_valid(&self) -> bool {
-        self.x.iter().skip(OBS).all(|v| v.is_finite()) && in_envelope(&self.state())
+        // Without short circuits (the same answer): a pack's loops check it every period.
+        let x = self.x.as_slice();
+        let mut finite = true;
+        for v in &x[OBS..] {
+            finite &= v.is_finite();
+        }
+        let s: &[f64; 8] = match x[..8].try_into() {
+            Ok(s) => s,
+            Err(_) => unreachable!("the augmented state holds the plant's 8 entries"),
+        };
+        finite & in_envelope(s)
     }
 
     /// Checks the state at the current time against the validity envelope and marks the
