@@ -91,7 +91,7 @@ impl Path {
     pub fn eval(&self, t: f64) -> RefPoint {
         match *self {
             Path::PaperLine => paper_line(t),
-            Path::PaperCurve => paper_curve(t),
+            Path::PaperCurve => paper_curve(t, sc_of(paper_curve_angles(t))[0]),
             Path::Polyline { n, t0, p0, vel } => polyline(t, n, |i| (t0[i], p0[i], vel[i])),
             Path::Sinusoid {
                 p0,
@@ -102,7 +102,16 @@ impl Path {
                 phase,
                 amp_z,
                 omega_z,
-            } => sinusoid(t, p0, chi, speed, amp, omega, phase, amp_z, omega_z),
+            } => sinusoid(
+                t,
+                p0,
+                speed,
+                amp,
+                omega,
+                amp_z,
+                omega_z,
+                sc_of(sinusoid_angles(t, chi, omega, phase, omega_z)),
+            ),
             Path::Helix {
                 cx,
                 cy,
@@ -111,7 +120,16 @@ impl Path {
                 phase,
                 z0,
                 climb,
-            } => helix(t, cx, cy, radius, omega, phase, z0, climb),
+            } => helix(
+                t,
+                cx,
+                cy,
+                radius,
+                omega,
+                z0,
+                climb,
+                sc_of(helix_angles(t, omega, phase))[0],
+            ),
         }
     }
 
@@ -222,10 +240,27 @@ fn paper_line(t: f64) -> RefPoint {
     }
 }
 
-/// Case 2 of the paper at `t`.
+/// The number of angles whose sine and cosine a path's evaluation takes (the most of any
+/// variant: a sinusoid's three); see [`Track::angles`].
+pub const PATH_ANGLES: usize = 3;
+
+/// `(sin, cos)` of each angle of `a` (a path's [`PATH_ANGLES`] angles, the used ones
+/// first), for one path: only the first `N` used.
 #[inline(always)]
-fn paper_curve(t: f64) -> RefPoint {
-    let (s, c) = kernels::sin_cos(0.0025 * t);
+fn sc_of<const N: usize>(a: [f64; N]) -> [(f64, f64); N] {
+    a.map(kernels::sin_cos)
+}
+
+/// The angle of Case 2 ([`paper_curve`]) at `t`.
+#[inline(always)]
+fn paper_curve_angles(t: f64) -> [f64; 1] {
+    [0.0025 * t]
+}
+
+/// Case 2 of the paper at `t`, with `(s, c)` the sine and cosine of its angle
+/// ([`paper_curve_angles`]).
+#[inline(always)]
+fn paper_curve(t: f64, (s, c): (f64, f64)) -> RefPoint {
     RefPoint {
         p: [4.5 * t, 250.0 * s, 0.1 * t],
         dp: [4.5, 250.0 * 0.0025 * c, 0.1],
@@ -253,23 +288,27 @@ fn polyline(t: f64, n: usize, seg: impl Fn(usize) -> (f64, [f64; 3], [f64; 3])) 
     }
 }
 
-/// A sinusoid path ([`Path::Sinusoid`]) at `t`.
+/// The angles of a sinusoid path ([`sinusoid`]) at `t`: the lateral phase, the depth
+/// phase and the heading chi.
+#[inline(always)]
+fn sinusoid_angles(t: f64, chi: f64, omega: f64, phase: f64, omega_z: f64) -> [f64; 3] {
+    [omega * t + phase, omega_z * t, chi]
+}
+
+/// A sinusoid path ([`Path::Sinusoid`]) at `t`, with the sines and cosines of its angles
+/// ([`sinusoid_angles`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn sinusoid(
     t: f64,
     p0: [f64; 3],
-    chi: f64,
     speed: f64,
     amp: f64,
     omega: f64,
-    phase: f64,
     amp_z: f64,
     omega_z: f64,
+    [(s, c), (sz, cz), (sc, cc)]: [(f64, f64); 3],
 ) -> RefPoint {
-    let (sc, cc) = kernels::sin_cos(chi);
-    let (s, c) = kernels::sin_cos(omega * t + phase);
-    let (sz, cz) = kernels::sin_cos(omega_z * t);
     let lat = amp * s;
     let dlat = amp * omega * c;
     let ddlat = -amp * omega * omega * s;
@@ -288,7 +327,14 @@ fn sinusoid(
     }
 }
 
-/// A helix ([`Path::Helix`]) at `t`.
+/// The angle of a helix ([`helix`]) at `t`.
+#[inline(always)]
+fn helix_angles(t: f64, omega: f64, phase: f64) -> [f64; 1] {
+    [phase + omega * t]
+}
+
+/// A helix ([`Path::Helix`]) at `t`, with `(s, c)` the sine and cosine of its angle
+/// ([`helix_angles`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn helix(
@@ -297,11 +343,10 @@ fn helix(
     cy: f64,
     radius: f64,
     omega: f64,
-    phase: f64,
     z0: f64,
     climb: f64,
+    (s, c): (f64, f64),
 ) -> RefPoint {
-    let (s, c) = kernels::sin_cos(phase + omega * t);
     RefPoint {
         p: [cx + radius * c, cy + radius * s, z0 + climb * t],
         dp: [-radius * omega * s, radius * omega * c, climb],
@@ -363,35 +408,73 @@ pub enum Track {
 
 impl Track {
     /// Evaluates the path and its derivatives at time `t` [s] (the bits of
-    /// [`Path::eval`]).
+    /// [`Path::eval`]): [`Track::eval_sc`] with the sines and cosines of
+    /// [`Track::angles`].
     #[inline(always)]
     pub fn eval(&self, t: f64) -> RefPoint {
+        let (a, used) = self.angles(t);
+        let mut sc = [(0.0, 1.0); PATH_ANGLES];
+        for j in 0..used {
+            sc[j] = kernels::sin_cos(a[j]);
+        }
+        self.eval_sc(t, &sc)
+    }
+
+    /// The angles whose sines and cosines the evaluation at `t` takes, and how many of
+    /// them (the first `used`; the others are 0): none for lines and polylines, one for
+    /// the paper's curve and a helix, three for a sinusoid. A pack of loops takes the
+    /// sines and cosines of its lanes' angles side by side (the same kernel, so the same
+    /// bits) and hands each lane's to [`Track::eval_sc`].
+    #[inline(always)]
+    pub fn angles(&self, t: f64) -> ([f64; PATH_ANGLES], usize) {
+        fn pad<const N: usize>(a: [f64; N]) -> ([f64; PATH_ANGLES], usize) {
+            let mut out = [0.0; PATH_ANGLES];
+            out[..N].copy_from_slice(&a);
+            (out, N)
+        }
+        match *self {
+            Track::PaperLine | Track::Polyline(_) => pad([]),
+            Track::PaperCurve => pad(paper_curve_angles(t)),
+            Track::Sinusoid {
+                chi,
+                omega,
+                phase,
+                omega_z,
+                ..
+            } => pad(sinusoid_angles(t, chi, omega, phase, omega_z)),
+            Track::Helix { omega, phase, .. } => pad(helix_angles(t, omega, phase)),
+        }
+    }
+
+    /// [`Track::eval`] at `t` with `sc[j]` the (sine, cosine) of angle j of
+    /// [`Track::angles`] at `t` (the unused entries are ignored).
+    #[inline(always)]
+    pub fn eval_sc(&self, t: f64, sc: &[(f64, f64); PATH_ANGLES]) -> RefPoint {
         match *self {
             Track::PaperLine => paper_line(t),
-            Track::PaperCurve => paper_curve(t),
+            Track::PaperCurve => paper_curve(t, sc[0]),
             Track::Polyline(ref segs) => polyline(t, segs.len(), |i| {
                 let s = &segs[i];
                 (s.t0, s.p0, s.vel)
             }),
             Track::Sinusoid {
                 p0,
-                chi,
                 speed,
                 amp,
                 omega,
-                phase,
                 amp_z,
                 omega_z,
-            } => sinusoid(t, p0, chi, speed, amp, omega, phase, amp_z, omega_z),
+                ..
+            } => sinusoid(t, p0, speed, amp, omega, amp_z, omega_z, *sc),
             Track::Helix {
                 cx,
                 cy,
                 radius,
                 omega,
-                phase,
                 z0,
                 climb,
-            } => helix(t, cx, cy, radius, omega, phase, z0, climb),
+                ..
+            } => helix(t, cx, cy, radius, omega, z0, climb, sc[0]),
         }
     }
 
@@ -548,5 +631,50 @@ mod tests {
             2 * std::mem::size_of::<Segment>() + crate::bounded::ALLOC_OVERHEAD
         );
         assert!(!Track::Polyline(Box::new([])).is_valid());
+    }
+
+    #[test]
+    fn a_track_takes_the_sin_cos_of_its_used_angles_only() {
+        let poly = Path::polyline_through(&[[0.0, 0.0, 20.0], [900.0, 100.0, 25.0]], &[4.0]);
+        let sin = Path::Sinusoid {
+            p0: [1.0, 2.0, 3.0],
+            chi: 0.5,
+            speed: 4.0,
+            amp: 100.0,
+            omega: 0.01,
+            phase: 0.2,
+            amp_z: 5.0,
+            omega_z: 0.005,
+        };
+        let helix = Path::Helix {
+            cx: 1.0,
+            cy: -2.0,
+            radius: 500.0,
+            omega: -0.01,
+            phase: 0.3,
+            z0: 25.0,
+            climb: 0.02,
+        };
+        let cases = [
+            (Path::PaperLine, 0),
+            (Path::PaperCurve, 1),
+            (poly.unwrap(), 0),
+            (sin, 3),
+            (helix, 1),
+        ];
+        for (p, n) in cases {
+            let tr = p.track();
+            for t in [0.0, 0.1, 1500.0, 1e4] {
+                let (a, used) = tr.angles(t);
+                assert_eq!(used, n, "{p:?}");
+                assert!(a[used..].iter().all(|x| *x == 0.0));
+                // Unused entries are ignored: garbage there leaves the bits of eval.
+                let mut sc = [(f64::NAN, f64::NAN); PATH_ANGLES];
+                for j in 0..used {
+                    sc[j] = kernels::sin_cos(a[j]);
+                }
+                assert_eq!(tr.eval_sc(t, &sc), tr.eval(t), "{p:?} at {t}");
+            }
+        }
     }
 }

@@ -37,7 +37,7 @@ use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
 };
-use crate::reference::{Path, RefPoint, Track, PAPER_INITIAL_STATE};
+use crate::reference::{Path, RefPoint, Track, PAPER_INITIAL_STATE, PATH_ANGLES};
 use nalgebra::SVector;
 
 /// Cooperative interruption of long calls (Ctrl-C in Python): the binding raises this
@@ -709,11 +709,38 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     let c0 = get(0);
     let (law, derivative, controller, dt) = (c0.guidance, c0.derivative, c0.controller, c0.dt);
     let ts: [f64; L] = std::array::from_fn(|i| get(i).t());
-    // A loop, not `from_fn`: the paths' evaluations are then compiled into this function
-    // (for its vector unit) instead of into a closure of portable code.
+    // The paths' angles, their sines and cosines side by side over the lanes (the kernel
+    // of Track::eval, so the same bits), then each lane's path (a loop, not `from_fn`:
+    // the paths' evaluations are then compiled into this function for its vector unit,
+    // not into a closure of portable code).
+    let mut angles_at = [[0.0; L]; PATH_ANGLES];
+    let mut used = 0;
+    for (i, &t) in ts.iter().enumerate() {
+        let (a, u) = get(i).path.angles(t);
+        for (col, x) in angles_at.iter_mut().zip(a) {
+            col[i] = x;
+        }
+        used = used.max(u);
+    }
+    // Written out, not a loop over the angles: each sin_cos is then compiled for the
+    // vector unit (a loop of them was split into lanes).
+    let mut sc = [(R::splat(0.0), R::splat(1.0)); PATH_ANGLES];
+    if used > 0 {
+        sc[0] = kernels::sin_cos(R::from_fn(|i| angles_at[0][i]));
+    }
+    if used > 1 {
+        sc[1] = kernels::sin_cos(R::from_fn(|i| angles_at[1][i]));
+    }
+    if used > 2 {
+        sc[2] = kernels::sin_cos(R::from_fn(|i| angles_at[2][i]));
+    }
+    let mut path_sc = [[(0.0, 1.0); PATH_ANGLES]; L];
+    for (i, p) in path_sc.iter_mut().enumerate() {
+        *p = std::array::from_fn(|j| (sc[j].0.lane(i), sc[j].1.lane(i)));
+    }
     let mut rps = [RefPoint::default(); L];
     for (i, r) in rps.iter_mut().enumerate() {
-        *r = get(i).path.eval(ts[i]);
+        *r = get(i).path.eval_sc(ts[i], &path_sc[i]);
     }
     let v3 = |f: &dyn Fn(&RefPoint) -> [f64; 3]| -> [R; 3] {
         std::array::from_fn(|c| R::from_fn(|i| f(&rps[i])[c]))
