@@ -681,7 +681,8 @@ impl ClosedLoop {
 
 /// Everything the controller computes at the current samples of the loops of `loops`
 /// (the `Some` entries, 1 to `L`, first), side by side in the `L = R::LANES` lanes of
-/// `R`: the reference (per loop), guidance (Eqs. 3-7), references (SPEC Section 5), SMC
+/// `R`: the reference (per loop, the sines and cosines of the paths' angles side by side,
+/// see [`Track::angles`]), guidance (Eqs. 3-7), references (SPEC Section 5), SMC
 /// (Eqs. 10-20) with the observer estimate, OPSMC (Eq. 23) and saturation; writes loop
 /// i's [`Evaluation`] into `out[i]` (when `Some`; with `only_finite`, only when it is
 /// finite). Returns per loop whether its evaluation is finite: the guidance errors
