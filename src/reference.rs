@@ -592,8 +592,9 @@ pub const PAPER_INITIAL_STATE: [f64; 8] = [50.0, 200.0, 0.0, 0.0, 7.0, 0.0, 0.0,
 mod tests {
     use super::*;
 
-    #[test]
-    fn track_evaluates_as_its_path_and_rebuilds_it() {
+    /// One path of each variant (the polyline with two segments), with the number of
+    /// angles its evaluation takes the sin/cos of.
+    fn paths() -> [(Path, usize); 5] {
         let poly = Path::polyline_through(
             &[[0.0, 0.0, 20.0], [900.0, 100.0, 25.0], [900.0, 800.0, 10.0]],
             &[4.0, 5.0],
@@ -618,7 +619,18 @@ mod tests {
             z0: 25.0,
             climb: 0.02,
         };
-        for p in [Path::PaperLine, Path::PaperCurve, poly, sin, helix] {
+        [
+            (Path::PaperLine, 0),
+            (Path::PaperCurve, 1),
+            (poly, 0),
+            (sin, 3),
+            (helix, 1),
+        ]
+    }
+
+    #[test]
+    fn track_evaluates_as_its_path_and_rebuilds_it() {
+        for (p, _) in paths() {
             let tr = p.track();
             assert!(tr.is_valid());
             assert_eq!(tr.to_path(), p);
@@ -626,6 +638,7 @@ mod tests {
                 assert_eq!(tr.eval(t), p.eval(t), "{p:?} at {t}");
             }
         }
+        let (poly, _) = paths()[2];
         assert_eq!(
             poly.track().heap_bytes(),
             2 * std::mem::size_of::<Segment>() + crate::bounded::ALLOC_OVERHEAD
@@ -635,34 +648,7 @@ mod tests {
 
     #[test]
     fn a_track_takes_the_sin_cos_of_its_used_angles_only() {
-        let poly = Path::polyline_through(&[[0.0, 0.0, 20.0], [900.0, 100.0, 25.0]], &[4.0]);
-        let sin = Path::Sinusoid {
-            p0: [1.0, 2.0, 3.0],
-            chi: 0.5,
-            speed: 4.0,
-            amp: 100.0,
-            omega: 0.01,
-            phase: 0.2,
-            amp_z: 5.0,
-            omega_z: 0.005,
-        };
-        let helix = Path::Helix {
-            cx: 1.0,
-            cy: -2.0,
-            radius: 500.0,
-            omega: -0.01,
-            phase: 0.3,
-            z0: 25.0,
-            climb: 0.02,
-        };
-        let cases = [
-            (Path::PaperLine, 0),
-            (Path::PaperCurve, 1),
-            (poly.unwrap(), 0),
-            (sin, 3),
-            (helix, 1),
-        ];
-        for (p, n) in cases {
+        for (p, n) in paths() {
             let tr = p.track();
             for t in [0.0, 0.1, 1500.0, 1e4] {
                 let (a, used) = tr.angles(t);

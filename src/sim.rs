@@ -529,16 +529,11 @@ impl ClosedLoop {
     #[inline(always)]
     pub fn state_valid(&self) -> bool {
         // Without short circuits (the same answer): a pack's loops check it every period.
-        let x = self.x.as_slice();
         let mut finite = true;
-        for v in &x[OBS..] {
+        for v in &self.x.as_slice()[OBS..] {
             finite &= v.is_finite();
         }
-        let s: &[f64; 8] = match x[..8].try_into() {
-            Ok(s) => s,
-            Err(_) => unreachable!("the augmented state holds the plant's 8 entries"),
-        };
-        finite & in_envelope(s)
+        finite & in_envelope(&self.state())
     }
 
     /// Checks the state at the current time against the validity envelope and marks the
