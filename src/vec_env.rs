@@ -32,16 +32,6 @@ pub enum Autoreset {
 /// Batches smaller than this step on the calling thread whatever `num_threads` is.
 pub const PARALLEL_MIN_ENVS: usize = 64;
 
-/// One thread's contiguous share of a batched step: envs, their reset flags, actions,
-/// observations, final observations and outcomes.
-type Part<'a> = (
-    (
-        (((&'a mut [Env], &'a mut [bool]), &'a [f32]), &'a mut [f32]),
-        &'a mut [f32],
-    ),
-    &'a mut [EnvOut],
-);
-
 /// Per-env outcome of one batched step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EnvOut {
@@ -282,29 +272,31 @@ impl Batch {
                 out,
             );
         }
-        // The calling thread steps the first of `num_threads` contiguous chunks itself
-        // and the pool's `num_threads - 1` workers the others: no hand-off of the whole
-        // call to the pool and back (each costs a thread wake-up).
+        // The calling thread and the pool's `num_threads - 1` workers claim blocks of
+        // envs as they go ([`Claims`]): no hand-off of the whole call to the pool and
+        // back (each costs a thread wake-up), and a worker that wakes late, or a thread
+        // that runs slower, steps fewer envs instead of holding the step up.
         self.ensure_pool();
         let Some(pool) = self.pool.clone() else {
             unreachable!("ensure_pool builds a pool for num_threads > 1")
         };
-        let split = Split::of(self.autoreset, &self.needs_reset, self.num_threads);
         let threads = self.num_threads;
-        let mut rest: Part<'_> = (
-            (
-                (
-                    ((&mut self.envs[..], &mut self.needs_reset[..]), actions),
-                    obs,
-                ),
-                final_obs,
-            ),
+        let claims = Claims::new(
+            (&mut self.envs, &mut self.needs_reset),
+            actions,
+            (obs, final_obs),
             out,
+            (a, d),
         );
-        let run = move |(((((envs, needs), act), o), fo), res): Part<'_>| -> Result<()> {
-            step_chunk(level, &params, autoreset, (envs, needs), act, (o, fo), res)
+        let run = || -> Result<()> {
+            step_rows(
+                level,
+                &params,
+                autoreset,
+                std::iter::from_fn(|| claims.claim()).flatten(),
+            )
         };
-        // The first error of any chunk (an autoreset that failed) is returned.
+        // The first error of any thread (an autoreset that failed) is returned.
         let error = std::sync::Mutex::new(None);
         let keep = |r: Result<()>| {
             if let Err(e) = r {
@@ -314,33 +306,11 @@ impl Batch {
             }
         };
         pool.in_place_scope(|scope| {
-            // The shares are cut off the front one by one (no per-step allocation); the
-            // first non-empty one is stepped here after the others are handed out.
-            let mut first = None;
-            for t in 0..threads {
-                let (((((envs, needs), act), o), fo), res) = rest;
-                let len = split.share_len(needs, t + 1 == threads);
-                let (e0, e1) = envs.split_at_mut(len);
-                let (n0, n1) = needs.split_at_mut(len);
-                let (a0, a1) = act.split_at(len * a);
-                let (o0, o1) = o.split_at_mut(len * d);
-                let (f0, f1) = fo.split_at_mut(len * d);
-                let (r0, r1) = res.split_at_mut(len);
-                rest = (((((e1, n1), a1), o1), f1), r1);
-                if len == 0 {
-                    continue;
-                }
-                let part = (((((e0, n0), a0), o0), f0), r0);
-                if first.is_none() {
-                    first = Some(part);
-                } else {
-                    let keep = &keep;
-                    scope.spawn(move |_| keep(run(part)));
-                }
+            for _ in 1..threads {
+                let (keep, run) = (&keep, &run);
+                scope.spawn(move |_| keep(run()));
             }
-            if let Some(part) = first {
-                keep(run(part));
-            }
+            keep(run());
         });
         match error.into_inner() {
             Ok(Some(e)) => Err(e),
@@ -494,50 +464,120 @@ pub const STATE_VERSION: u32 = 4;
 /// code.
 pub const STATE_CHUNK: usize = 1024;
 
-/// How a batch's step shares its envs among its threads: contiguous shares, equal in
-/// size, except in [`Autoreset::Park`] mode with some envs parked, where each share holds
-/// an equal number of envs still running (a parked env costs next to nothing), so that a
-/// thread whose envs ended early does not wait for the other. Which thread steps an env
-/// does not change its results.
-#[derive(Debug, Clone, Copy)]
-struct Split {
-    /// Envs per share (equal shares).
-    chunk: usize,
-    /// Running envs per share (balanced shares), when balancing.
-    running: Option<usize>,
+/// Envs a thread of a parallel step claims at a time (one pack at the widest level).
+const CLAIM: usize = crate::disturbance::MAX_LANES;
+
+/// The rows of a parallel step, shared by the threads that step it: each thread claims
+/// the next block of [`CLAIM`] consecutive envs with one atomic add and steps them
+/// ([`step_rows`] keeps its packs filling over the blocks it claims), until none is left.
+/// A thread that starts late (its wake-up) or runs slower steps fewer envs, and a parked
+/// env costs its claimer next to nothing, so the threads finish together. Which thread
+/// steps an env, and in which pack, does not change its results.
+struct Claims<'s> {
+    envs: *mut Env,
+    needs: *mut bool,
+    actions: *const f32,
+    obs: *mut f32,
+    final_obs: *mut f32,
+    out: *mut EnvOut,
+    n: usize,
+    dims: (usize, usize),
+    next: std::sync::atomic::AtomicUsize,
+    _rows: std::marker::PhantomData<&'s mut [Env]>,
 }
 
-impl Split {
-    /// The split of envs with these parked flags among `threads` threads.
-    fn of(autoreset: Autoreset, parked: &[bool], threads: usize) -> Self {
-        let (n, threads) = (parked.len(), threads.max(1));
-        let live = match autoreset {
-            Autoreset::Park => parked.iter().filter(|p| !**p).count(),
-            _ => n,
-        };
-        Split {
-            chunk: n.div_ceil(threads),
-            running: (live != 0 && live != n).then(|| live.div_ceil(threads)),
+// SAFETY: `Claims` hands each env's rows to one thread only ([`Claims::claim`]); the rows
+// are `Send` (plain data), and nothing else reads them while the claims live.
+unsafe impl Sync for Claims<'_> {}
+
+/// One claimed env's rows: the env, its reset flag, action, observation, final
+/// observation and outcome.
+type ClaimedRow<'s> = (
+    &'s mut Env,
+    &'s mut bool,
+    &'s [f32],
+    &'s mut [f32],
+    &'s mut [f32],
+    &'s mut EnvOut,
+);
+
+impl<'s> Claims<'s> {
+    /// Claims on `n` envs' rows: actions `n * a`, observations and final observations
+    /// `n * d` (`dims = (a, d)`, checked by the caller).
+    fn new(
+        (envs, needs): (&'s mut [Env], &'s mut [bool]),
+        actions: &'s [f32],
+        (obs, final_obs): (&'s mut [f32], &'s mut [f32]),
+        out: &'s mut [EnvOut],
+        dims: (usize, usize),
+    ) -> Self {
+        let (n, (a, d)) = (envs.len(), dims);
+        assert!(
+            needs.len() == n
+                && out.len() == n
+                && actions.len() == n * a
+                && obs.len() == n * d
+                && final_obs.len() == n * d,
+            "the rows of {n} envs"
+        );
+        Claims {
+            envs: envs.as_mut_ptr(),
+            needs: needs.as_mut_ptr(),
+            actions: actions.as_ptr(),
+            obs: obs.as_mut_ptr(),
+            final_obs: final_obs.as_mut_ptr(),
+            out: out.as_mut_ptr(),
+            n,
+            dims,
+            next: std::sync::atomic::AtomicUsize::new(0),
+            _rows: std::marker::PhantomData,
         }
     }
 
-    /// The length of the next share, cut off the front of the envs not yet shared out
-    /// (their parked flags `rest`); the `last` share takes them all.
-    fn share_len(self, rest: &[bool], last: bool) -> usize {
-        match (last, self.running) {
-            (true, _) => rest.len(),
-            (false, None) => self.chunk.min(rest.len()),
-            (false, Some(per)) => {
-                let mut seen = 0;
-                rest.iter()
-                    .position(|p| {
-                        seen += usize::from(!*p);
-                        seen == per
-                    })
-                    .map_or(rest.len(), |i| i + 1)
-            }
+    /// The rows of the next block of envs no thread has claimed, or `None` when every env
+    /// is claimed.
+    fn claim(&self) -> Option<impl Iterator<Item = ClaimedRow<'s>>> {
+        let lo = self
+            .next
+            .fetch_add(CLAIM, std::sync::atomic::Ordering::Relaxed);
+        if lo >= self.n {
+            return None;
         }
+        let (len, (a, d)) = (CLAIM.min(self.n - lo), self.dims);
+        // SAFETY: the atomic add gives each block [lo, lo + len) of the n envs to one
+        // caller only, so the slices below (that block's envs, flags, outcomes and its
+        // rows of actions and observations, in bounds by the lengths checked in `new`)
+        // alias nothing another thread holds; they borrow from the `'s` borrows `new`
+        // took, which nothing else uses while `self` lives.
+        let (envs, needs, actions, obs, final_obs, out) = unsafe {
+            (
+                std::slice::from_raw_parts_mut(self.envs.add(lo), len),
+                std::slice::from_raw_parts_mut(self.needs.add(lo), len),
+                std::slice::from_raw_parts(self.actions.add(lo * a), len * a),
+                std::slice::from_raw_parts_mut(self.obs.add(lo * d), len * d),
+                std::slice::from_raw_parts_mut(self.final_obs.add(lo * d), len * d),
+                std::slice::from_raw_parts_mut(self.out.add(lo), len),
+            )
+        };
+        Some(rows((envs, needs), actions, (obs, final_obs), out, (a, d)))
     }
+}
+
+/// Each env's rows of contiguous slices (actions `a`, observations `d` per env).
+fn rows<'s>(
+    (envs, needs): (&'s mut [Env], &'s mut [bool]),
+    actions: &'s [f32],
+    (obs, final_obs): (&'s mut [f32], &'s mut [f32]),
+    out: &'s mut [EnvOut],
+    (a, d): (usize, usize),
+) -> impl Iterator<Item = ClaimedRow<'s>> {
+    envs.iter_mut()
+        .zip(needs.iter_mut())
+        .zip(actions.chunks(a))
+        .zip(obs.chunks_mut(d))
+        .zip(final_obs.chunks_mut(d))
+        .zip(out.iter_mut())
+        .map(|(((((env, nr), act), ob), fo), res)| (env, nr, act, ob, fo, res))
 }
 
 fn interrupted() -> CoreError {
@@ -559,11 +599,8 @@ fn fnv1a(bytes: &[u8], stoppable: bool) -> Result<u64> {
     Ok(h)
 }
 
-/// Steps one contiguous share of a batch at dispatch level `level`: resets the envs due
-/// for a next-step autoreset, steps the others in packs of the level's lane count
-/// ([`step_pack`]) and resets, in same-step mode, those whose episode ended. At avx2 and
-/// avx512 the whole share is compiled for the level's feature, the per-env bookkeeping
-/// around the packs included ([`compiled_for`]; the same bits).
+/// Steps contiguous envs of a batch on the calling thread at dispatch level `level`
+/// ([`step_rows`] over their rows).
 fn step_chunk(
     level: Level,
     params: &EnvParams,
@@ -573,17 +610,37 @@ fn step_chunk(
     obs: (&mut [f32], &mut [f32]),
     out: &mut [EnvOut],
 ) -> Result<()> {
+    let dims = (params.mode.act_dim(), params.mode.obs_dim());
+    step_rows(
+        level,
+        params,
+        autoreset,
+        rows(envs, actions, obs, out, dims),
+    )
+}
+
+/// Steps the envs whose rows `rows` yields at dispatch level `level`: resets those due
+/// for a next-step autoreset, steps the others in packs of the level's lane count
+/// ([`step_pack`]) and resets, in same-step mode, those whose episode ended. At avx2 and
+/// avx512 the whole loop is compiled for the level's feature, the per-env bookkeeping
+/// around the packs included ([`compiled_for`]; the same bits).
+fn step_rows<'r>(
+    level: Level,
+    params: &EnvParams,
+    autoreset: Autoreset,
+    rows: impl Iterator<Item = ClaimedRow<'r>>,
+) -> Result<()> {
     match level {
-        Level::Scalar => step_lanes::<f64, 1>(params, autoreset, envs, actions, obs, out),
+        Level::Scalar => step_lanes::<f64, 1>(params, autoreset, rows),
         Level::Avx2 => compiled_for(
             level,
             #[inline(always)]
-            || step_lanes::<Lanes<4>, 4>(params, autoreset, envs, actions, obs, out),
+            || step_lanes::<Lanes<4>, 4>(params, autoreset, rows),
         ),
         Level::Avx512 => compiled_for(
             level,
             #[inline(always)]
-            || step_lanes::<Lanes<8>, 8>(params, autoreset, envs, actions, obs, out),
+            || step_lanes::<Lanes<8>, 8>(params, autoreset, rows),
         ),
     }
 }
@@ -654,29 +711,18 @@ impl<'r, const L: usize> Pending<'r, L> {
     }
 }
 
-/// The body of [`step_chunk`] for lanes `R` of width `L`: envs go into packs of their
+/// The body of [`step_rows`] for lanes `R` of width `L`: envs go into packs of their
 /// [`pack_group`]; a group's last, partial pack is merged with the other groups' into
 /// as few packs as they fill.
 #[inline(always)]
-fn step_lanes<R: Pack<L>, const L: usize>(
+fn step_lanes<'r, R: Pack<L>, const L: usize>(
     params: &EnvParams,
     autoreset: Autoreset,
-    (envs, needs): (&mut [Env], &mut [bool]),
-    actions: &[f32],
-    (obs, final_obs): (&mut [f32], &mut [f32]),
-    out: &mut [EnvOut],
+    rows: impl Iterator<Item = ClaimedRow<'r>>,
 ) -> Result<()> {
     let defaults = ResetPlan::default();
-    let (a, d) = (params.mode.act_dim(), params.mode.obs_dim());
-    let mut pending: [Pending<'_, L>; PACK_GROUPS] = std::array::from_fn(|_| Pending::new());
-    for (((((env, nr), act), ob), fo), res) in envs
-        .iter_mut()
-        .zip(needs.iter_mut())
-        .zip(actions.chunks(a))
-        .zip(obs.chunks_mut(d))
-        .zip(final_obs.chunks_mut(d))
-        .zip(out.iter_mut())
-    {
+    let mut pending: [Pending<'r, L>; PACK_GROUPS] = std::array::from_fn(|_| Pending::new());
+    for (env, nr, act, ob, fo, res) in rows {
         if autoreset == Autoreset::NextStep && *nr {
             env.reset(params, None, &defaults, Some(ob))?;
             *nr = false;
@@ -721,7 +767,7 @@ fn step_lanes<R: Pack<L>, const L: usize>(
             p.flush::<R>(params, autoreset)?;
         }
     }
-    let mut merged = Pending::<'_, L>::new();
+    let mut merged = Pending::<'r, L>::new();
     for p in pending.iter_mut() {
         for k in 0..std::mem::take(&mut p.m) {
             let (Some(env), Some(row)) = (p.envs[k].take(), p.rows[k].take()) else {
@@ -862,45 +908,58 @@ mod tests {
         }
     }
 
-    /// The `threads + 1` points where a step cuts its envs ([`Split`]).
-    fn split_points(autoreset: Autoreset, parked: &[bool], threads: usize) -> Vec<usize> {
-        let split = Split::of(autoreset, parked, threads);
-        let mut points = vec![0];
-        for t in 0..threads {
-            let at = *points.last().unwrap_or(&0);
-            points.push(at + split.share_len(&parked[at..], t + 1 == threads));
-        }
-        points
-    }
-
+    /// Threads claiming concurrently get every env's rows once, each row with its own
+    /// env's slices of actions and observations, whatever the batch size (blocks of
+    /// [`CLAIM`] and a shorter last one).
     #[test]
-    fn split_points_share_running_envs_in_park_mode() {
-        let p = |s: &str| s.chars().map(|c| c == 'x').collect::<Vec<bool>>();
-        // Equal contiguous shares in the other modes and when nothing (or everything) ended.
-        assert_eq!(
-            split_points(Autoreset::NextStep, &p("xx....xx.."), 2),
-            [0, 5, 10]
-        );
-        assert_eq!(
-            split_points(Autoreset::Park, &p(".........."), 3),
-            [0, 4, 8, 10]
-        );
-        assert_eq!(split_points(Autoreset::Park, &p("xxxxxx"), 2), [0, 3, 6]);
-        // Park: four running envs, two per thread.
-        assert_eq!(
-            split_points(Autoreset::Park, &p("..xxxxxx.."), 2),
-            [0, 2, 10]
-        );
-        assert_eq!(
-            split_points(Autoreset::Park, &p("x.x.x.x.xx"), 2),
-            [0, 4, 10]
-        );
-        // More threads than running envs: the last shares are empty.
-        assert_eq!(
-            split_points(Autoreset::Park, &p("x.xx.x"), 4),
-            [0, 2, 5, 6, 6]
-        );
-        assert_eq!(split_points(Autoreset::Park, &p("."), 1), [0, 1]);
-        assert_eq!(split_points(Autoreset::Park, &[], 2), [0, 0, 0]);
+    fn claims_hand_out_every_row_once() {
+        use crate::config::EnvArgs;
+        use crate::env::ActionMode;
+        let params = EnvArgs::default().params(ActionMode::Residual).unwrap();
+        let (a, d) = (params.mode.act_dim(), params.mode.obs_dim());
+        for n in [1, CLAIM - 1, CLAIM, 3 * CLAIM + 5] {
+            let mut b = Batch::new(params, n, 0, Autoreset::NextStep, 1).unwrap();
+            let act: Vec<f32> = (0..n * a).map(|j| (j / a) as f32).collect();
+            let (mut obs, mut fo) = (vec![0.0f32; n * d], vec![0.0f32; n * d]);
+            let mut out = vec![EnvOut::default(); n];
+            let Batch {
+                envs, needs_reset, ..
+            } = &mut b;
+            needs_reset.fill(false);
+            let claims = Claims::new(
+                (envs, needs_reset),
+                &act,
+                (&mut obs, &mut fo),
+                &mut out,
+                (a, d),
+            );
+            let blocks = std::sync::atomic::AtomicUsize::new(0);
+            std::thread::scope(|s| {
+                for _ in 0..3 {
+                    s.spawn(|| {
+                        while let Some(block) = claims.claim() {
+                            blocks.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            for (_, nr, act, ob, fo, res) in block {
+                                assert!(!*nr, "a row handed out twice");
+                                *nr = true;
+                                let i = act[0];
+                                assert!(act.iter().all(|&x| x == i));
+                                ob.fill(i);
+                                fo.fill(-i);
+                                res.info.t = f64::from(i);
+                            }
+                        }
+                        assert!(claims.claim().is_none());
+                    });
+                }
+            });
+            assert_eq!(blocks.into_inner(), n.div_ceil(CLAIM));
+            assert!(b.needs_reset.iter().all(|&r| r), "every row handed out");
+            for i in 0..n {
+                assert!(obs[i * d..(i + 1) * d].iter().all(|&x| x == i as f32));
+                assert!(fo[i * d..(i + 1) * d].iter().all(|&x| x == -(i as f32)));
+                assert_eq!(out[i].info.t, i as f64);
+            }
+        }
     }
 }
