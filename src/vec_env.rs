@@ -487,8 +487,17 @@ struct Claims<'s> {
 }
 
 // SAFETY: `Claims` hands each env's rows to one thread only ([`Claims::claim`]); the rows
-// are `Send` (plain data), and nothing else reads them while the claims live.
+// are `Send` (checked below), and nothing else reads them while the claims live.
 unsafe impl Sync for Claims<'_> {}
+
+// The rows `Claims` hands to other threads may move between threads (the raw pointers
+// would not tell the compiler).
+const _: () = {
+    const fn send<T: Send + ?Sized>() {}
+    send::<Env>();
+    send::<EnvOut>();
+    send::<[f32]>();
+};
 
 /// One claimed env's rows: the env, its reset flag, action, observation, final
 /// observation and outcome.
