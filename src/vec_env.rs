@@ -259,26 +259,18 @@ impl Batch {
         let autoreset = self.autoreset;
         let params = self.params;
         let level = crate::lanes::level();
-        if self.num_threads == 1 || n < PARALLEL_MIN_ENVS {
-            // One thread, or too little work to repay waking another (an env step costs
-            // about 5 us, a wake-up tens of us): plain iteration on the calling thread.
-            return step_chunk(
-                level,
-                &params,
-                autoreset,
-                (&mut self.envs, &mut self.needs_reset),
-                actions,
-                (obs, final_obs),
-                out,
-            );
-        }
-        // The calling thread and the pool's `num_threads - 1` workers claim blocks of
-        // envs as they go ([`Claims`]): no hand-off of the whole call to the pool and
-        // back (each costs a thread wake-up), and a worker that wakes late, or a thread
-        // that runs slower, steps fewer envs instead of holding the step up.
-        self.ensure_pool();
-        let Some(pool) = self.pool.clone() else {
-            unreachable!("ensure_pool builds a pool for num_threads > 1")
+        // One thread, or too little work to repay waking another (an env step costs about
+        // 5 us, a wake-up tens of us): the calling thread steps every env. Otherwise the
+        // calling thread and the pool's `num_threads - 1` workers claim blocks of envs as
+        // they go ([`Claims`]): no hand-off of the whole call to the pool and back (each
+        // costs a thread wake-up), and a worker that wakes late, or a thread that runs
+        // slower, steps fewer envs instead of holding the step up. Without a pool (its
+        // threads could not be started) the calling thread steps them all.
+        let pool = if self.num_threads > 1 && n >= PARALLEL_MIN_ENVS {
+            self.ensure_pool();
+            self.pool.clone()
+        } else {
+            None
         };
         let threads = self.num_threads;
         let claims = Claims::new(
@@ -295,6 +287,9 @@ impl Batch {
                 autoreset,
                 std::iter::from_fn(|| claims.claim()).flatten(),
             )
+        };
+        let Some(pool) = pool else {
+            return run();
         };
         // The first error of any thread (an autoreset that failed) is returned.
         let error = std::sync::Mutex::new(None);
@@ -464,10 +459,10 @@ pub const STATE_VERSION: u32 = 4;
 /// code.
 pub const STATE_CHUNK: usize = 1024;
 
-/// Envs a thread of a parallel step claims at a time (one pack at the widest level).
+/// Envs a thread of a step claims at a time (one pack at the widest level).
 const CLAIM: usize = crate::disturbance::MAX_LANES;
 
-/// The rows of a parallel step, shared by the threads that step it: each thread claims
+/// The rows of a step, shared by the threads that step it: each thread claims
 /// the next block of [`CLAIM`] consecutive envs with one atomic add and steps them
 /// ([`step_rows`] keeps its packs filling over the blocks it claims), until none is left.
 /// A thread that starts late (its wake-up) or runs slower steps fewer envs, and a parked
@@ -606,26 +601,6 @@ fn fnv1a(bytes: &[u8], stoppable: bool) -> Result<u64> {
         }
     }
     Ok(h)
-}
-
-/// Steps contiguous envs of a batch on the calling thread at dispatch level `level`
-/// ([`step_rows`] over their rows).
-fn step_chunk(
-    level: Level,
-    params: &EnvParams,
-    autoreset: Autoreset,
-    envs: (&mut [Env], &mut [bool]),
-    actions: &[f32],
-    obs: (&mut [f32], &mut [f32]),
-    out: &mut [EnvOut],
-) -> Result<()> {
-    let dims = (params.mode.act_dim(), params.mode.obs_dim());
-    step_rows(
-        level,
-        params,
-        autoreset,
-        rows(envs, actions, obs, out, dims),
-    )
 }
 
 /// Steps the envs whose rows `rows` yields at dispatch level `level`: resets those due
@@ -888,16 +863,15 @@ mod tests {
                     let Batch {
                         envs, needs_reset, ..
                     } = &mut b;
-                    step_chunk(
-                        level,
-                        &params,
-                        autoreset,
+                    let dims = (params.mode.act_dim(), d);
+                    let rows = rows(
                         (envs, needs_reset),
                         &act,
                         (&mut obs, &mut fo),
                         &mut out,
-                    )
-                    .unwrap();
+                        dims,
+                    );
+                    step_rows(level, &params, autoreset, rows).unwrap();
                     trace.push(format!(
                         "{:?} {:?} {:?}",
                         obs.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
