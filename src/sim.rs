@@ -696,12 +696,12 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     if n == 0 {
         return [false; L];
     }
-    let get = |i: usize| -> &ClosedLoop {
-        match loops[if i < n { i } else { 0 }] {
-            Some(c) => c,
-            None => unreachable!("lanes map to the loops present"),
-        }
-    };
+    // Each lane's loop, looked up once (lanes past the loops present repeat loop 0).
+    let lanes: [&ClosedLoop; L] = std::array::from_fn(|i| match loops[if i < n { i } else { 0 }] {
+        Some(c) => c,
+        None => unreachable!("lanes map to the loops present"),
+    });
+    let get = |i: usize| -> &ClosedLoop { lanes[i] };
     let c0 = get(0);
     let (law, derivative, controller, dt) = (c0.guidance, c0.derivative, c0.controller, c0.dt);
     let ts: [f64; L] = std::array::from_fn(|i| get(i).t());
@@ -731,8 +731,10 @@ pub fn evaluate_pack<R: Real, const L: usize>(
         sc[2] = kernels::sin_cos(R::from_fn(|i| angles_at[2][i]));
     }
     let mut path_sc = [[(0.0, 1.0); PATH_ANGLES]; L];
-    for (i, p) in path_sc.iter_mut().enumerate() {
-        *p = std::array::from_fn(|j| (sc[j].0.lane(i), sc[j].1.lane(i)));
+    for (j, &(sn, cs)) in sc.iter().enumerate().take(used) {
+        for (i, p) in path_sc.iter_mut().enumerate() {
+            p[j] = (sn.lane(i), cs.lane(i));
+        }
     }
     let mut rps = [RefPoint::default(); L];
     for (i, r) in rps.iter_mut().enumerate() {
@@ -852,41 +854,59 @@ pub fn evaluate_pack<R: Real, const L: usize>(
         if only_finite && !finite[i] {
             continue;
         }
-        **ev = Evaluation {
-            sample: PendingSample {
-                t: ts[i],
-                state: std::array::from_fn(|j| s[j][i]),
-                guidance: GuidanceOutput {
-                    xe: g[0][i],
-                    ye: g[1][i],
-                    ze: g[2][i],
-                    theta: g[3][i],
-                    theta_dot: g[4][i],
-                    psi_d: g[5][i],
-                    u_d: g[6][i],
+        // Field by field into the env's evaluation (a whole `Evaluation` value was built
+        // on the stack and then copied: twice the stores).
+        let ev = &mut **ev;
+        // This pattern names every field (no `..`): a field added to either struct fails
+        // to compile here until it is assigned below too.
+        let Evaluation {
+            sample:
+                PendingSample {
+                    t: _,
+                    state: _,
+                    guidance: _,
+                    reference: _,
+                    refs: _,
+                    smc: _,
+                    tau_base: _,
+                    fhat: _,
                 },
-                reference: rps[i],
-                refs: References {
-                    psi: rf[0][i],
-                    r: rf[1][i],
-                    r_dot: rf[2][i],
-                    u: rf[3][i],
-                    u_dot: rf[4][i],
-                },
-                smc: SmcOutput {
-                    tau: tau3(&tau_nom, i),
-                    u_e: sm[0][i],
-                    psi_e: sm[1][i],
-                    s_psi: sm[2][i],
-                    s_z: sm[3][i],
-                },
-                tau_base: tau3(&tau_base, i),
-                fhat: std::array::from_fn(|c| fhat[c][i]),
-            },
-            tau_opt: tau3(&tau_opt, i),
-            psi_cmd: sm[4][i],
-            diff_next: diff_next[i],
+            tau_opt: _,
+            psi_cmd: _,
+            diff_next: _,
+        } = ev;
+        let smp = &mut ev.sample;
+        smp.t = ts[i];
+        smp.state = std::array::from_fn(|j| s[j][i]);
+        smp.guidance = GuidanceOutput {
+            xe: g[0][i],
+            ye: g[1][i],
+            ze: g[2][i],
+            theta: g[3][i],
+            theta_dot: g[4][i],
+            psi_d: g[5][i],
+            u_d: g[6][i],
         };
+        smp.reference = rps[i];
+        smp.refs = References {
+            psi: rf[0][i],
+            r: rf[1][i],
+            r_dot: rf[2][i],
+            u: rf[3][i],
+            u_dot: rf[4][i],
+        };
+        smp.smc = SmcOutput {
+            tau: tau3(&tau_nom, i),
+            u_e: sm[0][i],
+            psi_e: sm[1][i],
+            s_psi: sm[2][i],
+            s_z: sm[3][i],
+        };
+        smp.tau_base = tau3(&tau_base, i);
+        smp.fhat = std::array::from_fn(|c| fhat[c][i]);
+        ev.tau_opt = tau3(&tau_opt, i);
+        ev.psi_cmd = sm[4][i];
+        ev.diff_next = diff_next[i];
     }
     finite
 }
