@@ -649,7 +649,7 @@ impl<'t, R: Real> LaneCursor<'t, R> {
     #[inline(always)]
     pub fn value(&self) -> [R; 4] {
         let tb = &*self.tables;
-        let mut f = self.bias;
+        let f = self.bias;
         if R::SCALAR {
             // Disturbance::eval's dense sum, the channels side by side.
             let mut g = [f[0].lane(0), f[1].lane(0), f[2].lane(0), f[3].lane(0)];
@@ -663,22 +663,34 @@ impl<'t, R: Real> LaneCursor<'t, R> {
             }
             return g.map(R::splat);
         }
+        // Slot s adds its term in the lanes that have it (no slot is kept that no lane
+        // sums); the channels' slots follow each other, channel 0's first.
+        let term = |s: usize, fc: R| -> R {
+            let [sn, c] = tb.sc[tb.col[s] as usize & (MAX_COLS - 1)];
+            R::select(tb.has[s], fc + (tb.a[s] * sn + tb.b[s] * c), fc)
+        };
+        let end = |ch: usize| (tb.ch_end[ch] as usize).min(MAX_TERMS);
+        // Four accumulators, not an array indexed in a loop: they stay in registers (the
+        // array was copied to the stack lane by lane at every call).
+        let [mut f0, mut f1, mut f2, mut f3] = f;
         let mut s = 0;
-        for (ch, fc) in f.iter_mut().enumerate() {
-            let end = (tb.ch_end[ch] as usize).min(MAX_TERMS);
-            while s < end {
-                let [sn, c] = tb.sc[tb.col[s] as usize & (MAX_COLS - 1)];
-                let sum = *fc + (tb.a[s] * sn + tb.b[s] * c);
-                // One lane sums every slot it has (no slot is kept that no lane sums).
-                *fc = if R::SCALAR {
-                    sum
-                } else {
-                    R::select(tb.has[s], sum, *fc)
-                };
-                s += 1;
-            }
+        while s < end(0) {
+            f0 = term(s, f0);
+            s += 1;
         }
-        f
+        while s < end(1) {
+            f1 = term(s, f1);
+            s += 1;
+        }
+        while s < end(2) {
+            f2 = term(s, f2);
+            s += 1;
+        }
+        while s < end(3) {
+            f3 = term(s, f3);
+            s += 1;
+        }
+        [f0, f1, f2, f3]
     }
 
     /// Moves the cursor on by h/2.
