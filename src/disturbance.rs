@@ -669,27 +669,22 @@ impl<'t, R: Real> LaneCursor<'t, R> {
             let [sn, c] = tb.sc[tb.col[s] as usize & (MAX_COLS - 1)];
             R::select(tb.has[s], fc + (tb.a[s] * sn + tb.b[s] * c), fc)
         };
-        let end = |ch: usize| (tb.ch_end[ch] as usize).min(MAX_TERMS);
+        // Channel ch's slots, from `s` on, added to `fc`.
+        let sum = |s: &mut usize, ch: usize, mut fc: R| -> R {
+            let end = (tb.ch_end[ch] as usize).min(MAX_TERMS);
+            while *s < end {
+                fc = term(*s, fc);
+                *s += 1;
+            }
+            fc
+        };
         // Four accumulators, not an array indexed in a loop: they stay in registers (the
         // array was copied to the stack lane by lane at every call).
-        let [mut f0, mut f1, mut f2, mut f3] = f;
         let mut s = 0;
-        while s < end(0) {
-            f0 = term(s, f0);
-            s += 1;
-        }
-        while s < end(1) {
-            f1 = term(s, f1);
-            s += 1;
-        }
-        while s < end(2) {
-            f2 = term(s, f2);
-            s += 1;
-        }
-        while s < end(3) {
-            f3 = term(s, f3);
-            s += 1;
-        }
+        let f0 = sum(&mut s, 0, f[0]);
+        let f1 = sum(&mut s, 1, f[1]);
+        let f2 = sum(&mut s, 2, f[2]);
+        let f3 = sum(&mut s, 3, f[3]);
         [f0, f1, f2, f3]
     }
 

@@ -701,10 +701,9 @@ pub fn evaluate_pack<R: Real, const L: usize>(
         Some(c) => c,
         None => unreachable!("lanes map to the loops present"),
     });
-    let get = |i: usize| -> &ClosedLoop { lanes[i] };
-    let c0 = get(0);
+    let c0 = lanes[0];
     let (law, derivative, controller, dt) = (c0.guidance, c0.derivative, c0.controller, c0.dt);
-    let ts: [f64; L] = std::array::from_fn(|i| get(i).t());
+    let ts: [f64; L] = std::array::from_fn(|i| lanes[i].t());
     // The paths' angles, their sines and cosines side by side over the lanes (the kernel
     // of Track::eval, so the same bits), then each lane's path (a loop, not `from_fn`:
     // the paths' evaluations are then compiled into this function for its vector unit,
@@ -712,7 +711,7 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     let mut angles_at = [[0.0; L]; PATH_ANGLES];
     let mut used = 0;
     for (i, &t) in ts.iter().enumerate() {
-        let (a, u) = get(i).path.angles(t);
+        let (a, u) = lanes[i].path.angles(t);
         for (col, x) in angles_at.iter_mut().zip(a) {
             col[i] = x;
         }
@@ -738,15 +737,15 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     }
     let mut rps = [RefPoint::default(); L];
     for (i, r) in rps.iter_mut().enumerate() {
-        *r = get(i).path.eval_sc(ts[i], &path_sc[i]);
+        *r = lanes[i].path.eval_sc(ts[i], &path_sc[i]);
     }
     let v3 = |f: &dyn Fn(&RefPoint) -> [f64; 3]| -> [R; 3] {
         std::array::from_fn(|c| R::from_fn(|i| f(&rps[i])[c]))
     };
     let (p, dp, ddp) = (v3(&|r| r.p), v3(&|r| r.dp), v3(&|r| r.ddp));
-    let xs = |j: usize| R::from_fn(|i| get(i).x[j]);
+    let xs = |j: usize| R::from_fn(|i| lanes[i].x[j]);
     let s: [R; 8] = std::array::from_fn(xs);
-    let gg = |f: &dyn Fn(&Gains) -> f64| R::from_fn(|i| f(&get(i).gains));
+    let gg = |f: &dyn Fn(&Gains) -> f64| R::from_fn(|i| f(&lanes[i].gains));
     let kg = [
         gg(&|g| g.guidance.k_x1),
         gg(&|g| g.guidance.k_x2),
@@ -755,11 +754,11 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     ];
     let [xe, ye, ze, theta, theta_dot, psi_d, u_d] =
         ppg_lanes(law, kg, &s, (&p, &dp, &ddp), angles);
-    let mut diff_next: [DifferenceState; L] = std::array::from_fn(|i| get(i).diff);
+    let mut diff_next: [DifferenceState; L] = std::array::from_fn(|i| lanes[i].diff);
     let (refs, psi_cmd): ([R; 5], R) = match derivative {
         DerivativeMode::Filter => {
             // The filters start at the first sample's raw guidance, with zero rates.
-            let first = R::mask_from_fn(|i| get(i).k == 0);
+            let first = R::mask_from_fn(|i| lanes[i].k == 0);
             let zero = R::splat(0.0);
             let psi_f = R::select(first, psi_d, xs(FIL));
             let psi_f_dot = R::select(first, zero, xs(FIL + 1));
@@ -772,7 +771,7 @@ pub fn evaluate_pack<R: Real, const L: usize>(
         DerivativeMode::Difference => {
             let mut refs = [[0.0; 5]; L];
             for (i, (r, d)) in refs.iter_mut().zip(diff_next.iter_mut()).enumerate() {
-                let (rf, next) = get(i).diff.next(psi_d.lane(i), u_d.lane(i), dt);
+                let (rf, next) = lanes[i].diff.next(psi_d.lane(i), u_d.lane(i), dt);
                 *r = [rf.psi, rf.r, rf.r_dot, rf.u, rf.u_dot];
                 *d = next;
             }
@@ -802,7 +801,7 @@ pub fn evaluate_pack<R: Real, const L: usize>(
         ControllerKind::OpsmcDo => {
             // OPSMC (Eq. 23): the previous output is tau_nom itself at the first sample.
             let parts: [(f64, f64, f64, Option<Tau>); L] =
-                std::array::from_fn(|i| get(i).opsmc.parts());
+                std::array::from_fn(|i| lanes[i].opsmc.parts());
             let w1 = R::from_fn(|i| parts[i].0);
             let w2 = R::from_fn(|i| parts[i].1);
             let sum = R::from_fn(|i| parts[i].2);
@@ -818,9 +817,9 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     let tau_base: [R; 3] = match c0.limits {
         None => tau_opt,
         Some(_) => {
-            let has = R::mask_from_fn(|i| get(i).limits.is_some());
+            let has = R::mask_from_fn(|i| lanes[i].limits.is_some());
             std::array::from_fn(|c| {
-                let l = R::from_fn(|i| get(i).limits.map_or(0.0, |t| t.to_array()[c]));
+                let l = R::from_fn(|i| lanes[i].limits.map_or(0.0, |t| t.to_array()[c]));
                 R::select(has, tau_opt[c].clamp_(-l, l), tau_opt[c])
             })
         }
@@ -855,30 +854,28 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             continue;
         }
         // Field by field into the env's evaluation (a whole `Evaluation` value was built
-        // on the stack and then copied: twice the stores).
-        let ev = &mut **ev;
-        // This pattern names every field (no `..`): a field added to either struct fails
-        // to compile here until it is assigned below too.
+        // on the stack and then copied: twice the stores). The pattern names every field
+        // (no `..`): a field added to either struct fails to compile here until it is
+        // assigned too.
         let Evaluation {
             sample:
                 PendingSample {
-                    t: _,
-                    state: _,
-                    guidance: _,
-                    reference: _,
-                    refs: _,
-                    smc: _,
-                    tau_base: _,
-                    fhat: _,
+                    t,
+                    state,
+                    guidance,
+                    reference,
+                    refs,
+                    smc,
+                    tau_base: base,
+                    fhat: fh,
                 },
-            tau_opt: _,
-            psi_cmd: _,
-            diff_next: _,
-        } = ev;
-        let smp = &mut ev.sample;
-        smp.t = ts[i];
-        smp.state = std::array::from_fn(|j| s[j][i]);
-        smp.guidance = GuidanceOutput {
+            tau_opt: opt,
+            psi_cmd: cmd,
+            diff_next: next,
+        } = &mut **ev;
+        *t = ts[i];
+        *state = std::array::from_fn(|j| s[j][i]);
+        *guidance = GuidanceOutput {
             xe: g[0][i],
             ye: g[1][i],
             ze: g[2][i],
@@ -887,26 +884,26 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             psi_d: g[5][i],
             u_d: g[6][i],
         };
-        smp.reference = rps[i];
-        smp.refs = References {
+        *reference = rps[i];
+        *refs = References {
             psi: rf[0][i],
             r: rf[1][i],
             r_dot: rf[2][i],
             u: rf[3][i],
             u_dot: rf[4][i],
         };
-        smp.smc = SmcOutput {
+        *smc = SmcOutput {
             tau: tau3(&tau_nom, i),
             u_e: sm[0][i],
             psi_e: sm[1][i],
             s_psi: sm[2][i],
             s_z: sm[3][i],
         };
-        smp.tau_base = tau3(&tau_base, i);
-        smp.fhat = std::array::from_fn(|c| fhat[c][i]);
-        ev.tau_opt = tau3(&tau_opt, i);
-        ev.psi_cmd = sm[4][i];
-        ev.diff_next = diff_next[i];
+        *base = tau3(&tau_base, i);
+        *fh = std::array::from_fn(|c| fhat[c][i]);
+        *opt = tau3(&tau_opt, i);
+        *cmd = sm[4][i];
+        *next = diff_next[i];
     }
     finite
 }
