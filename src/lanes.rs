@@ -538,6 +538,16 @@ impl<const N: usize> Real for Lanes<N> {
     }
 }
 
+/// `x * 0`: ±0 for a finite `x`, NaN for an infinite or NaN one. A sum of these is ±0
+/// (`== 0`) exactly when every term is finite, the answer of `is_finite` on each: many
+/// values checked with arithmetic and one compare, without branches or lane-mask folds
+/// (which the compiler moves through general registers). Written as a straight sum at
+/// the call site: a loop over an array of the values compiles to more instructions.
+#[inline(always)]
+pub fn finite_probe<R: Real>(x: R) -> R {
+    x * R::splat(0.0)
+}
+
 /// A dispatch level of the batch's lane kernels (and of how the one-vehicle code is
 /// compiled, [`Level::one_vehicle`]).
 #[derive(

@@ -56,12 +56,6 @@ impl Tau {
     pub fn zip_with(self, other: Tau, f: impl Fn(f64, f64) -> f64) -> Self {
         Tau::new(f(self.u, other.u), f(self.r, other.r), f(self.w, other.w))
     }
-
-    /// Whether every channel is finite.
-    #[inline]
-    pub fn is_finite(&self) -> bool {
-        self.u.is_finite() && self.r.is_finite() && self.w.is_finite()
-    }
 }
 
 impl From<[f64; 3]> for Tau {

@@ -31,7 +31,7 @@ use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg_lanes, AngleCache, GuidanceLaw, GuidanceOutput};
 use crate::kernels;
-use crate::lanes::{Lanes, Mask, Real};
+use crate::lanes::{finite_probe, Lanes, Mask, Real};
 use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, NOMINAL, PSI, U};
 use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
@@ -650,9 +650,8 @@ impl ClosedLoop {
         };
         let mut metrics = self.metrics;
         metrics.add(&smp.guidance, &tau, self.dt);
-        // Finite exactly when the sum of x * 0 over the values is 0 (±0 for a finite x,
-        // NaN otherwise): the same answer as `is_finite` on each, without branches.
-        let d = |x: f64| x * 0.0;
+        // All finite exactly when the sum is 0 (see `finite_probe`).
+        let d = finite_probe::<f64>;
         let (t0, [e0, e1, e2], [s0, s1, s2]) = (smp.smc.tau, metrics.iae, metrics.isv);
         let sum = d(t0.u) + d(t0.r) + d(t0.w) + d(tau.u) + d(tau.r) + d(tau.w);
         let sum = sum + d(e0) + d(e1) + d(e2) + d(s0) + d(s1) + d(s2);
@@ -830,16 +829,13 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             })
         }
     };
-    // Finite in every lane: x * 0 is ±0 for a finite x and NaN for an infinite or NaN
-    // one, so the sum of the products is ±0 exactly when all are finite (vector
-    // arithmetic and one compare; a fold of lane masks went through scalar registers).
-    let zero = R::splat(0.0);
-    let d = |x: R| x * zero;
+    // Finite in every lane exactly when the sum is 0 (see `finite_probe`).
+    let d = finite_probe::<R>;
     let acc = d(xe) + d(ye) + d(ze);
     let acc = acc + d(tau_base[0]) + d(tau_base[1]) + d(tau_base[2]);
     let acc = acc + d(tau_opt[0]) + d(tau_opt[1]) + d(tau_opt[2]);
     let acc = acc + d(fhat[0]) + d(fhat[1]) + d(fhat[2]) + d(fhat[3]);
-    let finite = acc.eq(zero);
+    let finite = acc.eq(R::splat(0.0));
     let finite: [bool; L] = std::array::from_fn(|i| i < n && finite.lane(i));
     // Each output's lanes stored once, then read per loop (a lane index that varies at
     // run time would otherwise re-store the whole vector for every loop).
