@@ -811,11 +811,15 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             let w2 = R::from_fn(|i| parts[i].1);
             let sum = R::from_fn(|i| parts[i].2);
             let has = R::mask_from_fn(|i| parts[i].3.is_some());
-            std::array::from_fn(|c| {
+            // A loop, not `from_fn(|c| ..)`: the compiler left that closure out of line,
+            // compiled for the portable level rather than this function's vector unit.
+            let mut opt = [R::splat(0.0); 3];
+            for (c, o) in opt.iter_mut().enumerate() {
                 let prev = R::from_fn(|i| parts[i].3.map_or(0.0, |t| t.to_array()[c]));
                 let prev = R::select(has, prev, tau_nom[c]);
-                (w1 * tau_nom[c] + w2 * prev) / sum
-            })
+                *o = (w1 * tau_nom[c] + w2 * prev) / sum;
+            }
+            opt
         }
         _ => tau_nom,
     };
@@ -823,10 +827,13 @@ pub fn evaluate_pack<R: Real, const L: usize>(
         None => tau_opt,
         Some(_) => {
             let has = R::mask_from_fn(|i| lanes[i].limits.is_some());
-            std::array::from_fn(|c| {
+            // A loop for the reason of OPSMC's above.
+            let mut base = tau_opt;
+            for (c, b) in base.iter_mut().enumerate() {
                 let l = R::from_fn(|i| lanes[i].limits.map_or(0.0, |t| t.to_array()[c]));
-                R::select(has, tau_opt[c].clamp_(-l, l), tau_opt[c])
-            })
+                *b = R::select(has, tau_opt[c].clamp_(-l, l), tau_opt[c]);
+            }
+            base
         }
     };
     // Finite in every lane exactly when the sum is 0 (see `finite_probe`).
@@ -1076,6 +1083,15 @@ impl<R: Real> Default for PackFixed<R> {
 }
 
 impl<R: Real> PackFixed<R> {
+    /// Forgets which loops the tables were laid out for, so that the next
+    /// [`integrate_pack`] lays them out again: a caller that reuses one `PackFixed` for
+    /// several packs (to build it once, not per pack) calls this before each, and then
+    /// gets what a fresh one gives (every table a layout reads is written by it).
+    #[inline(always)]
+    pub(crate) fn forget(&mut self) {
+        self.key = [0; MAX_LANES];
+    }
+
     /// Lays out the loops `cl` (one per lane), unless it already holds them.
     #[inline(always)]
     fn load<const L: usize>(&mut self, cl: &[&ClosedLoop; L]) {

@@ -12,7 +12,7 @@ use crate::env::episode::step_pack;
 use crate::env::{Env, EnvParams, ResetPlan, StepInfo};
 use crate::error::{CoreError, Result};
 use crate::lanes::{compiled_for, Lanes, Level};
-use crate::sim::Pack;
+use crate::sim::{Pack, PackFixed};
 
 /// When a finished episode is reset.
 #[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
@@ -677,9 +677,14 @@ impl<'r, const L: usize> Pending<'r, L> {
         self.m == L
     }
 
-    /// Steps the pack ([`flush`]) and empties it.
+    /// Steps the pack ([`flush`], with the step's `fixed` buffer) and empties it.
     #[inline(always)]
-    fn flush<R: Pack<L>>(&mut self, params: &EnvParams, autoreset: Autoreset) -> Result<()> {
+    fn flush<R: Pack<L>>(
+        &mut self,
+        params: &EnvParams,
+        autoreset: Autoreset,
+        fixed: &mut PackFixed<R>,
+    ) -> Result<()> {
         let m = std::mem::take(&mut self.m);
         if m == 0 {
             return Ok(());
@@ -691,6 +696,7 @@ impl<'r, const L: usize> Pending<'r, L> {
             &self.acts,
             &mut self.rows,
             m,
+            fixed,
         )
     }
 }
@@ -706,6 +712,9 @@ fn step_lanes<'r, R: Pack<L>, const L: usize>(
 ) -> Result<()> {
     let defaults = ResetPlan::default();
     let mut pending: [Pending<'r, L>; PACK_GROUPS] = std::array::from_fn(|_| Pending::new());
+    // The packs' fixed coefficients, one buffer for the whole step (built once: a
+    // kilobytes-large value built per pack cost about 1 % of the batch).
+    let mut fixed = PackFixed::<R>::default();
     for (env, nr, act, ob, fo, res) in rows {
         if autoreset == Autoreset::NextStep && *nr {
             env.reset(params, None, &defaults, Some(ob))?;
@@ -748,7 +757,7 @@ fn step_lanes<'r, R: Pack<L>, const L: usize>(
         let g = if L > 1 { pack_group(env) } else { 0 };
         let p = &mut pending[g % PACK_GROUPS];
         if p.push(env, act, (nr, ob, fo, res)) {
-            p.flush::<R>(params, autoreset)?;
+            p.flush::<R>(params, autoreset, &mut fixed)?;
         }
     }
     let mut merged = Pending::<'r, L>::new();
@@ -758,11 +767,11 @@ fn step_lanes<'r, R: Pack<L>, const L: usize>(
                 continue;
             };
             if merged.push(env, p.acts[k], row) {
-                merged.flush::<R>(params, autoreset)?;
+                merged.flush::<R>(params, autoreset, &mut fixed)?;
             }
         }
     }
-    merged.flush::<R>(params, autoreset)
+    merged.flush::<R>(params, autoreset, &mut fixed)
 }
 
 /// One env's rows in a step: its reset flag, observation, final observation, outcome.
@@ -778,6 +787,7 @@ fn flush<R: Pack<L>, const L: usize>(
     acts: &[&[f32]; L],
     rows: &mut [Option<Row<'_>>; L],
     m: usize,
+    fixed: &mut PackFixed<R>,
 ) -> Result<()> {
     let defaults = ResetPlan::default();
     let mut infos = [StepInfo::default(); L];
@@ -791,13 +801,21 @@ fn flush<R: Pack<L>, const L: usize>(
         if L > 1 && m <= L / 4 {
             // A pack this sparse (the tail of a batch, N = 1) steps faster one env at a
             // time, with the same bits (every lane runs the scalar operations).
+            let one_fixed = &mut PackFixed::default();
             for k in 0..m {
                 let mut one = [pack[k].as_deref_mut()];
                 let (ok, ik) = (&mut o[k..=k], &mut infos[k..=k]);
-                step_pack::<f64, 1>(&mut one, params, &acts[k..=k], ok, ik);
+                step_pack::<f64, 1>(&mut one, params, &acts[k..=k], ok, ik, one_fixed);
             }
         } else {
-            step_pack::<R, L>(pack, params, &acts[..m], &mut o[..m], &mut infos[..m]);
+            step_pack::<R, L>(
+                pack,
+                params,
+                &acts[..m],
+                &mut o[..m],
+                &mut infos[..m],
+                fixed,
+            );
         }
     }
     for ((env, row), info) in pack.iter_mut().zip(rows.iter_mut()).zip(infos).take(m) {

@@ -11,7 +11,9 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 
 use super::args::{ActionMode, EnvParams, ScenarioKind, SCHEDULED_GAINS};
-use super::observation::{has_tau_base, put, quantities, BASE, OBS_BASE, TAU_BASE};
+use super::observation::{
+    has_tau_base, put, quantities, quantities_pack, BASE, OBS_BASE, TAU_BASE,
+};
 use super::reward::Accum;
 use super::scenario::{
     draw_disturbance, draw_path, draw_perturbation, uniform, Choice, PerturbationChoice, ResetPlan,
@@ -282,7 +284,8 @@ impl Env {
             #[inline(always)]
             || {
                 let mut out = [StepInfo::default()];
-                step_pack::<f64, 1>(&mut [Some(self)], p, &[action], &mut [obs], &mut out);
+                let fixed = &mut PackFixed::default();
+                step_pack::<f64, 1>(&mut [Some(self)], p, &[action], &mut [obs], &mut out, fixed);
                 out[0]
             },
         )
@@ -398,13 +401,14 @@ impl Env {
 
     /// The end of a decision, with `fresh` as in [`Env::take_period`] for the next
     /// sample's evaluation: its checks, the reward, termination and truncation; writes
-    /// the observation.
+    /// the observation, from the sample's [`quantities`] `q`.
     #[inline(always)]
     fn finish(
         &mut self,
         p: &EnvParams,
         d: &Decision,
         fresh: Option<bool>,
+        q: &[f64; OBS_BASE],
         obs: &mut [f32],
     ) -> StepInfo {
         self.steps += 1;
@@ -430,7 +434,7 @@ impl Env {
         // Exact: a[i] is an f32 input clipped to [-1, 1].
         self.prev_action = d.a.map(|x| x as f32);
         self.done = terminated || truncated;
-        self.observe(p, obs);
+        self.observe_with(p, q, obs);
         let g = &self.ev.sample.guidance;
         StepInfo {
             reward: terms.iter().sum(),
@@ -450,10 +454,16 @@ impl Env {
     /// bounds of [`EnvParams::obs_bounds`].
     #[inline(always)]
     pub fn observe(&self, p: &EnvParams, obs: &mut [f32]) {
+        self.observe_with(p, &quantities(&self.ev.sample, self.cl.t()), obs);
+    }
+
+    /// [`Env::observe`] with the sample's [`quantities`] `q` given (a pack computes its
+    /// envs' side by side, [`quantities_pack`]).
+    #[inline(always)]
+    fn observe_with(&self, p: &EnvParams, q: &[f64; OBS_BASE], obs: &mut [f32]) {
         let s = &self.ev.sample;
-        let q = quantities(s, self.cl.t());
         for ((o, r), x) in obs.iter_mut().zip(&BASE).zip(q) {
-            *o = put(r, x);
+            *o = put(r, *x);
         }
         let mut i = OBS_BASE;
         if has_tau_base(p.mode) {
@@ -499,7 +509,9 @@ struct Decision {
 /// periods side by side in the `L = R::LANES` lanes of `R` ([`integrate_pack`]); writes
 /// each env's observation and outcome. An env whose decision ended early (divergence,
 /// error bounds) leaves the pack; the others go on. The same function is [`Env::step`]
-/// with `R = f64`, so every dispatch level gives the same bits.
+/// with `R = f64`, so every dispatch level gives the same bits. `fixed` is a buffer for
+/// the pack's fixed coefficients: any [`PackFixed`], one reused from pack to pack included
+/// (its layout is forgotten first, so the results do not depend on it).
 #[inline(always)]
 pub fn step_pack<R: Pack<L>, const L: usize>(
     envs: &mut [Option<&mut Env>; L],
@@ -507,6 +519,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
     actions: &[&[f32]],
     obs: &mut [&mut [f32]],
     out: &mut [StepInfo],
+    fixed: &mut PackFixed<R>,
 ) {
     let n = envs.iter().take_while(|e| e.is_some()).count();
     let mut dec: [Option<Decision>; L] = std::array::from_fn(|_| None);
@@ -516,8 +529,9 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
     let mut holds = [Hold::default(); L];
     let mut f0 = [[0.0; 4]; L];
     // The pack's fixed coefficients, laid out at the first period and reused while the
-    // same loops go on (the decision's gains are set by `begin`).
-    let mut fixed = PackFixed::<R>::default();
+    // same loops go on (the decision's gains are set by `begin`). The caller's buffer
+    // is reused from pack to pack (built once, not per pack), its layout forgotten.
+    fixed.forget();
     for j in 0..p.hold {
         // The envelope checks, then one evaluation of the samples that need one.
         let mut go = [false; L];
@@ -559,7 +573,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
             ) {
                 *slot = Some(&mut e.cl);
             }
-            R::integrate(&mut loops, &holds[..m], &mut f0, &mut fixed);
+            R::integrate(&mut loops, &holds[..m], &mut f0, fixed);
         }
         for ((e, d), a) in envs.iter_mut().flatten().zip(dec.iter_mut()).zip(active) {
             if let (Some(d), true) = (d, a) {
@@ -573,6 +587,23 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
         want[k] = !e.diverged && e.cl.state_valid();
     }
     let fresh = evaluate_some::<R, L>(envs, &want, &mut fixed.angles);
+    // The observations' quantities side by side (lanes past the envs repeat env 0).
+    let q = {
+        let Some(first) = envs[0].as_deref() else {
+            return;
+        };
+        let mut samples = [&first.ev.sample; L];
+        let mut ts = [first.cl.t(); L];
+        for ((s, t), e) in samples
+            .iter_mut()
+            .zip(ts.iter_mut())
+            .zip(envs.iter().flatten())
+        {
+            *s = &e.ev.sample;
+            *t = e.cl.t();
+        }
+        quantities_pack::<R, L>(&samples, &ts)
+    };
     for ((((k, e), d), o), r) in envs
         .iter_mut()
         .flatten()
@@ -583,7 +614,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
         .take(n)
     {
         if let Some(d) = d {
-            *r = e.finish(p, d, fresh[k], o);
+            *r = e.finish(p, d, fresh[k], &q[k], o);
         }
     }
 }

@@ -5,6 +5,7 @@
 //! the exported [`layout`] read the same rows.
 
 use crate::kernels;
+use crate::lanes::Real;
 use serde::Serialize;
 
 use super::args::ActionMode;
@@ -125,39 +126,60 @@ pub const TAU_BASE: [Row; 3] = [
 /// The quantities of [`BASE`] at a sample, at time `t` [s], in their units.
 #[inline]
 pub fn quantities(s: &PendingSample, t: f64) -> [f64; OBS_BASE] {
-    let g = &s.guidance;
-    let st = &s.state;
-    let beta = kernels::atan2(st[5], st[4]);
-    let chi_e = st[3] + beta - g.theta;
-    let psi_e = st[3] - s.refs.psi;
-    let speed_ref = kernels::hypot(s.reference.dp[0], s.reference.dp[1]);
+    let [q] = quantities_pack::<f64, 1>(&[s], &[t]);
+    q
+}
+
+/// [`quantities`] of the samples `s[i]` at times `t[i]` side by side in the
+/// `L = R::LANES` lanes of `R` (the kernels of the angles over the lanes; every lane
+/// runs the scalar operations, so the same bits as one sample at a time).
+#[inline(always)]
+pub fn quantities_pack<R: Real, const L: usize>(
+    s: &[&PendingSample; L],
+    t: &[f64; L],
+) -> [[f64; OBS_BASE]; L] {
+    let lanes = |f: &dyn Fn(&PendingSample) -> f64| R::from_fn(|i| f(s[i]));
+    let (psi, u, v) = (
+        lanes(&|s| s.state[3]),
+        lanes(&|s| s.state[4]),
+        lanes(&|s| s.state[5]),
+    );
+    let beta = kernels::atan2(v, u);
+    let chi_e = psi + beta - lanes(&|s| s.guidance.theta);
+    let psi_e = psi - lanes(&|s| s.refs.psi);
+    let speed_ref = kernels::hypot(lanes(&|s| s.reference.dp[0]), lanes(&|s| s.reference.dp[1]));
     // One argument reduction per angle (the same bits as separate sin and cos).
     let (sin_chi_e, cos_chi_e) = kernels::sin_cos(chi_e);
     let (sin_psi_e, cos_psi_e) = kernels::sin_cos(psi_e);
-    [
-        g.xe,
-        g.ye,
-        g.ze,
-        sin_chi_e,
-        cos_chi_e,
-        sin_psi_e,
-        cos_psi_e,
-        s.smc.u_e,
-        st[4],
-        st[5],
-        st[6],
-        st[7],
-        s.smc.s_psi,
-        s.smc.s_z,
-        s.fhat[0],
-        s.fhat[1],
-        s.fhat[2],
-        s.fhat[3],
-        g.theta_dot,
-        speed_ref,
-        s.reference.dp[2],
-        t,
-    ]
+    let mut out = [[0.0; OBS_BASE]; L];
+    for (i, (q, s)) in out.iter_mut().zip(s).enumerate() {
+        let (g, st) = (&s.guidance, &s.state);
+        *q = [
+            g.xe,
+            g.ye,
+            g.ze,
+            sin_chi_e.lane(i),
+            cos_chi_e.lane(i),
+            sin_psi_e.lane(i),
+            cos_psi_e.lane(i),
+            s.smc.u_e,
+            st[4],
+            st[5],
+            st[6],
+            st[7],
+            s.smc.s_psi,
+            s.smc.s_z,
+            s.fhat[0],
+            s.fhat[1],
+            s.fhat[2],
+            s.fhat[3],
+            g.theta_dot,
+            speed_ref.lane(i),
+            s.reference.dp[2],
+            t[i],
+        ];
+    }
+    out
 }
 
 /// Scales and clips one quantity for its row (0 when not finite).
