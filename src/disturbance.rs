@@ -597,18 +597,25 @@ impl<'t, R: Real> LaneCursor<'t, R> {
     /// those of the lanes' disturbances (with their -0.0 bias pattern).
     #[inline(always)]
     pub fn new(tables: &'t mut DistTables<R>, bias: [R; 4], t: impl Fn(usize) -> f64) -> Self {
-        Self::resume(tables, bias, t, |_| None)
+        Self::resume(tables, bias, t, |_| None, false)
     }
 
     /// [`LaneCursor::new`], where lane i takes the sin/cos its loop carries
     /// (`carried(i)`, [`PreparedDisturbance::carried`]) instead of evaluating them; a
     /// frequency past a lane's own (a column its terms do not use) takes (0, 1).
+    ///
+    /// `held` says that the tables' sines and cosines are already what every lane's loop
+    /// carries: the same loops, in the same lanes, ended their last period in these
+    /// tables and carried them on from there (the cursor's rotation leaves a column past
+    /// a lane's own at exactly (0, 1)). When every lane carries its values, they are then
+    /// not gathered again; the bits are the same.
     #[inline(always)]
     pub fn resume<'c>(
         tables: &'t mut DistTables<R>,
         bias: [R; 4],
         t: impl Fn(usize) -> f64,
         carried: impl Fn(usize) -> Option<&'c [Freq]>,
+        held: bool,
     ) -> Self {
         let tk = R::from_fn(&t);
         let nc = tables.nc.min(MAX_FREQS);
@@ -617,6 +624,9 @@ impl<'t, R: Real> LaneCursor<'t, R> {
             *c = carried(i);
         }
         let has = R::mask_from_fn(|i| car[i].is_some());
+        if held && has.all() {
+            return LaneCursor { tables, bias };
+        }
         // Column j's carried (sin, cos) per lane; (0, 1) where a lane has none there.
         let carried_sc = |j: usize| -> [R; 2] {
             let sc: [[f64; 2]; MAX_LANES] =
@@ -800,7 +810,7 @@ mod tests {
                 }
                 let carried: Option<Vec<Freq>> = p.carried(k).map(|f| f.to_vec());
                 let mut cur =
-                    LaneCursor::resume(&mut tables, p.bias, |_| tk, |_| carried.as_deref());
+                    LaneCursor::resume(&mut tables, p.bias, |_| tk, |_| carried.as_deref(), false);
                 let at = cur.value();
                 if k % ANCHOR_PERIODS == 0 {
                     assert_eq!(

@@ -974,13 +974,14 @@ pub fn integrate_pack<R: Real, const L: usize>(
     let tau: [R; 3] = std::array::from_fn(|c| R::from_fn(|i| hd[i].tau[c]));
     let psi_cmd = R::from_fn(|i| hd[i].psi_cmd);
     let u_cmd = R::from_fn(|i| hd[i].u_cmd);
-    fixed.load(&cl);
+    let held = fixed.load(&cl);
     let bias = std::array::from_fn(|ch| R::from_fn(|i| cl[i].dist.bias[ch]));
     let mut cur = LaneCursor::resume(
         &mut fixed.dist,
         bias,
         |i| hd[i].t,
         |i| cl[i].dist.carried(cl[i].k),
+        held,
     );
     let mut f_start = cur.value();
     let f_lanes: [[f64; L]; 4] =
@@ -1092,22 +1093,28 @@ impl<R: Real> PackFixed<R> {
         self.key = [0; MAX_LANES];
     }
 
-    /// Lays out the loops `cl` (one per lane), unless it already holds them.
+    /// Lays out the loops `cl` (one per lane), unless it already holds them; returns
+    /// whether it did hold them. It then also holds, in its disturbance tables, the
+    /// sinusoids those loops carry: the last [`integrate_pack`] with this `PackFixed` was
+    /// theirs (every call lays out its loops here first), it carried each loop's values
+    /// on from these tables, and nothing else writes them (a `PackFixed` lives over the
+    /// periods of one decision or one [`simulate`] run, see [`PackFixed::forget`]).
     #[inline(always)]
-    fn load<const L: usize>(&mut self, cl: &[&ClosedLoop; L]) {
+    fn load<const L: usize>(&mut self, cl: &[&ClosedLoop; L]) -> bool {
         let mut key = [0; MAX_LANES];
         for (k, c) in key.iter_mut().zip(cl) {
             *k = *c as *const ClosedLoop as usize;
         }
         let neg_zero = DistTables::<R>::neg_zero_of(|i| &cl[i].dist);
         if key == self.key && self.dist.matches(neg_zero) {
-            return;
+            return true;
         }
         self.key = key;
         self.plant = Vehicle::<R>::gather(|i| &cl[i].plant);
         self.l = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.l[c]));
         self.neg_lk = std::array::from_fn(|c| R::from_fn(|i| -cl[i].og.lk[c]));
         self.dist.load(|i| &cl[i].dist);
+        false
     }
 }
 

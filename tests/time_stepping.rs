@@ -189,3 +189,39 @@ fn unrecorded_run_matches_recorded_run() {
     assert_eq!(a.state, c.state);
     assert_eq!(a.tau, c.tau);
 }
+
+/// `simulate` keeps one pack layout over the run and the disturbance's sinusoids in it
+/// from period to period (no gathering of what the loop carried); `ClosedLoop::step`
+/// lays everything out afresh each period. Both give the same bits, over 2.5 anchor
+/// spans of the carried sinusoids (exact evaluations at k = 0, 100, 200), with the
+/// paper disturbance and with a -0.0 bias (its zero terms are summed too).
+#[test]
+fn simulate_equals_stepping_period_by_period_bitwise() {
+    let n = (5 * uuv_gym::disturbance::ANCHOR_PERIODS / 2) as usize;
+    let mut neg = Disturbance::paper(0.5);
+    neg.bias = [-0.0, 0.3, -0.0, -0.2];
+    for dist in [Disturbance::paper(1.0), neg] {
+        for c in CONTROLLERS {
+            let cfg = LoopConfig {
+                disturbance: dist,
+                ..LoopConfig::paper(Scenario::PaperCurve, c)
+            };
+            let tr = simulate(&cfg, n as f64 * cfg.dt, true).unwrap();
+            assert_eq!(tr.len(), n);
+            let mut cl = ClosedLoop::new(&cfg).unwrap();
+            for k in 0..n {
+                let s = cl.step(Input::Residual(Tau::ZERO)).expect("stays valid");
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let what = format!("{} k = {k}", c.name());
+                assert_eq!(bits(&s.state), bits(&tr.state[8 * k..8 * k + 8]), "{what}");
+                assert_eq!(bits(&s.f), bits(&tr.f[4 * k..4 * k + 4]), "{what}");
+                assert_eq!(
+                    bits(&s.tau.to_array()),
+                    bits(&tr.tau[3 * k..3 * k + 3]),
+                    "{what}"
+                );
+            }
+            assert_eq!(cl.metrics(), tr.metrics);
+        }
+    }
+}
