@@ -850,12 +850,10 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     let cols = |v: &[R]| -> [[f64; L]; 8] {
         std::array::from_fn(|c| v.get(c).map_or([0.0; L], |&x| col(x)))
     };
-    let s = cols(&s);
     let g = cols(&[xe, ye, ze, theta, theta_dot, psi_d, u_d]);
     let rf = cols(&refs);
     let sm = cols(&[u_e, psi_e, s_psi, s_z, psi_cmd]);
-    let (tau_nom, tau_base, tau_opt, fhat) =
-        (cols(&tau_nom), cols(&tau_base), cols(&tau_opt), cols(&fhat));
+    let (tau_nom, tau_base, tau_opt) = (cols(&tau_nom), cols(&tau_base), cols(&tau_opt));
     let tau3 = |v: &[[f64; L]; 8], i: usize| Tau::new(v[0][i], v[1][i], v[2][i]);
     for (i, slot) in out.iter_mut().enumerate().take(n) {
         let Some(ev) = slot else {
@@ -885,7 +883,11 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             diff_next: next,
         } = &mut **ev;
         *t = ts[i];
-        *state = std::array::from_fn(|j| s[j][i]);
+        // The plant state and the observer's estimate are the loop's own entries (as
+        // gathered into `s` and `fhat` above): copied from there as blocks.
+        let x = lanes[i].x.as_slice();
+        state.copy_from_slice(&x[..8]);
+        fh.copy_from_slice(&x[OBS + 4..FIL]);
         *guidance = GuidanceOutput {
             xe: g[0][i],
             ye: g[1][i],
@@ -911,7 +913,6 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             s_z: sm[3][i],
         };
         *base = tau3(&tau_base, i);
-        *fh = std::array::from_fn(|c| fhat[c][i]);
         *opt = tau3(&tau_opt, i);
         *cmd = sm[4][i];
         *next = diff_next[i];
@@ -1006,6 +1007,8 @@ pub fn integrate_pack<R: Real, const L: usize>(
     let full = R::splat(h);
     let sixth = R::splat(h / 6.0);
     let two = R::splat(2.0);
+    // The stage state x + k a, rewritten in place by each stage.
+    let mut xs = x;
     for _ in 0..n_sub {
         // The disturbance at the stage times t_j + {0, h/2, h/2, h}.
         cur.advance();
@@ -1022,12 +1025,12 @@ pub fn integrate_pack<R: Real, const L: usize>(
             (R::select(same, s_k, s), R::select(same, c_k, c))
         };
         let k1 = ode.deriv(&x, (s0, c0), &f_start);
-        let x2 = axpy(&x, &k1, half);
-        let k2 = ode.deriv(&x2, sin_cos_near(x2[PSI], psi0, s0, c0), &f_mid);
-        let x3 = axpy(&x, &k2, half);
-        let k3 = ode.deriv(&x3, sin_cos_near(x3[PSI], psi0, s0, c0), &f_mid);
-        let x4 = axpy(&x, &k3, full);
-        let k4 = ode.deriv(&x4, sin_cos_near(x4[PSI], psi0, s0, c0), &f_end);
+        axpy(&mut xs, &x, &k1, half);
+        let k2 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_mid);
+        axpy(&mut xs, &x, &k2, half);
+        let k3 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_mid);
+        axpy(&mut xs, &x, &k3, full);
+        let k4 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_end);
         for j in 0..N_AUG {
             x[j] += (k1[j] + k2[j] * two + k3[j] * two + k4[j]) * sixth;
         }
@@ -1118,10 +1121,12 @@ impl<R: Real> PackFixed<R> {
     }
 }
 
-/// `x + k a`, entry by entry.
+/// `out = x + k a`, entry by entry.
 #[inline(always)]
-fn axpy<R: Real>(x: &[R; N_AUG], k: &[R; N_AUG], a: R) -> [R; N_AUG] {
-    std::array::from_fn(|j| x[j] + k[j] * a)
+fn axpy<R: Real>(out: &mut [R; N_AUG], x: &[R; N_AUG], k: &[R; N_AUG], a: R) {
+    for j in 0..N_AUG {
+        out[j] = x[j] + k[j] * a;
+    }
 }
 
 /// The augmented ODE of a pack over one control period: plant (Eq. 2) and nominal
