@@ -20,7 +20,7 @@
 
 use crate::error::{CoreError, Result};
 use crate::kernels;
-use crate::lanes::{Mask, Real};
+use crate::lanes::{pack_loop_fence, Mask, Real};
 
 /// Maximum number of distinct frequencies.
 pub const MAX_FREQS: usize = 12;
@@ -704,6 +704,7 @@ impl<'t, R: Real> LaneCursor<'t, R> {
         let tb = &mut *self.tables;
         let nc = tb.nc.min(MAX_FREQS);
         for (scj, rot) in tb.sc.iter_mut().zip(&tb.rot).take(nc) {
+            pack_loop_fence::<R>();
             let [s, c] = *scj;
             let [cr, sr] = *rot;
             *scj = [s * cr + c * sr, c * cr - s * sr];

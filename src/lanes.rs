@@ -548,6 +548,27 @@ pub fn finite_probe<R: Real>(x: R) -> R {
     x * R::splat(0.0)
 }
 
+/// In a loop over the entries of an array of packs `R` of 8 lanes (the avx512 level's),
+/// keeps the compiler from vectorizing that loop across its iterations, so that each
+/// iteration's lane operations are vectorized over the lanes instead: an empty `asm!`
+/// statement (no instruction; a loop holding one is not loop-vectorized). With AVX-512
+/// enabled, LLVM takes gathers for cheap and vectorized such loops (`x[j] + k[j] a` for
+/// j in 0..20) along j, with gathers of stride 8: 359 `vgatherqpd` in
+/// `integrate_avx512`, which ran the batch 1.5x slower than the avx2 level on an AMD
+/// Zen 5 (baselines/results/perf-issue9/avx512-2026-12-24.txt). Nothing at fewer lanes:
+/// there the loops were not vectorized along j, and the statement cost 3 % (it keeps
+/// the compiler from merging the iterations).
+#[inline(always)]
+pub fn pack_loop_fence<R: Real>() {
+    #[cfg(any(target_arch = "x86_64", target_arch = "x86"))]
+    if R::LANES >= 8 {
+        // SAFETY: an empty instruction sequence that touches no memory, stack or flags.
+        unsafe {
+            std::arch::asm!("", options(nomem, nostack, preserves_flags));
+        }
+    }
+}
+
 /// A dispatch level of the batch's lane kernels (and of how the one-vehicle code is
 /// compiled, [`Level::one_vehicle`]).
 #[derive(

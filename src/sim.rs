@@ -31,7 +31,7 @@ use crate::error::{check_positive, CoreError, Result};
 use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
 use crate::guidance::{ppg_lanes, AngleCache, GuidanceLaw, GuidanceOutput};
 use crate::kernels;
-use crate::lanes::{finite_probe, Lanes, Mask, Real};
+use crate::lanes::{finite_probe, pack_loop_fence, Lanes, Mask, Real};
 use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, NOMINAL, PSI, U};
 use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
 use crate::params::{
@@ -1032,6 +1032,7 @@ pub fn integrate_pack<R: Real, const L: usize>(
         axpy(&mut xs, &x, &k3, full);
         let k4 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_end);
         for j in 0..N_AUG {
+            pack_loop_fence::<R>();
             x[j] += (k1[j] + k2[j] * two + k3[j] * two + k4[j]) * sixth;
         }
         f_start = f_end;
@@ -1125,6 +1126,7 @@ impl<R: Real> PackFixed<R> {
 #[inline(always)]
 fn axpy<R: Real>(out: &mut [R; N_AUG], x: &[R; N_AUG], k: &[R; N_AUG], a: R) {
     for j in 0..N_AUG {
+        pack_loop_fence::<R>();
         out[j] = x[j] + k[j] * a;
     }
 }
