@@ -673,28 +673,31 @@ impl<'t, R: Real> LaneCursor<'t, R> {
             }
             return g.map(R::splat);
         }
-        // Slot s adds its term in the lanes that have it (no slot is kept that no lane
-        // sums); the channels' slots follow each other, channel 0's first.
-        let term = |s: usize, fc: R| -> R {
-            let [sn, c] = tb.sc[tb.col[s] as usize & (MAX_COLS - 1)];
-            R::select(tb.has[s], fc + (tb.a[s] * sn + tb.b[s] * c), fc)
-        };
-        // Channel ch's slots, from `s` on, added to `fc`.
-        let sum = |s: &mut usize, ch: usize, mut fc: R| -> R {
-            let end = (tb.ch_end[ch] as usize).min(MAX_TERMS);
-            while *s < end {
-                fc = term(*s, fc);
-                *s += 1;
-            }
-            fc
-        };
+        // Channel ch's slots, from `s` on, added to `fc` (`s` moves past them): slot s
+        // adds its term in the lanes that have it (no slot is kept that no lane sums); the
+        // channels' slots follow each other, channel 0's first. A macro, not a closure:
+        // at 8 lanes the compiler left the closure out of line, compiled for the portable
+        // level rather than the caller's vector unit (12 % of the avx512 batch's time),
+        // and a method instead cost 7 % more instructions at 4 lanes.
+        macro_rules! channel_sum {
+            ($s:ident, $ch:expr, $fc:expr) => {{
+                let mut fc = $fc;
+                let end = (tb.ch_end[$ch] as usize).min(MAX_TERMS);
+                while $s < end {
+                    let [sn, c] = tb.sc[tb.col[$s] as usize & (MAX_COLS - 1)];
+                    fc = R::select(tb.has[$s], fc + (tb.a[$s] * sn + tb.b[$s] * c), fc);
+                    $s += 1;
+                }
+                fc
+            }};
+        }
         // Four accumulators, not an array indexed in a loop: they stay in registers (the
         // array was copied to the stack lane by lane at every call).
         let mut s = 0;
-        let f0 = sum(&mut s, 0, f[0]);
-        let f1 = sum(&mut s, 1, f[1]);
-        let f2 = sum(&mut s, 2, f[2]);
-        let f3 = sum(&mut s, 3, f[3]);
+        let f0 = channel_sum!(s, 0, f[0]);
+        let f1 = channel_sum!(s, 1, f[1]);
+        let f2 = channel_sum!(s, 2, f[2]);
+        let f3 = channel_sum!(s, 3, f[3]);
         [f0, f1, f2, f3]
     }
 

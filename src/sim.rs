@@ -744,10 +744,14 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     for (i, r) in rps.iter_mut().enumerate() {
         *r = lanes[i].path.eval_sc(ts[i], &path_sc[i]);
     }
-    let v3 = |f: &dyn Fn(&RefPoint) -> [f64; 3]| -> [R; 3] {
-        std::array::from_fn(|c| R::from_fn(|i| f(&rps[i])[c]))
-    };
-    let (p, dp, ddp) = (v3(&|r| r.p), v3(&|r| r.dp), v3(&|r| r.ddp));
+    // A loop for the reason of OPSMC's below (at 8 lanes, `from_fn` over a closure was
+    // left out of line).
+    let (mut p, mut dp, mut ddp) = ([R::splat(0.0); 3], [R::splat(0.0); 3], [R::splat(0.0); 3]);
+    for c in 0..3 {
+        p[c] = R::from_fn(|i| rps[i].p[c]);
+        dp[c] = R::from_fn(|i| rps[i].dp[c]);
+        ddp[c] = R::from_fn(|i| rps[i].ddp[c]);
+    }
     let xs = |j: usize| R::from_fn(|i| lanes[i].x[j]);
     let s: [R; 8] = std::array::from_fn(xs);
     let gg = |f: &dyn Fn(&Gains) -> f64| R::from_fn(|i| f(&lanes[i].gains));
