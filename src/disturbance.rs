@@ -676,9 +676,10 @@ impl<'t, R: Real> LaneCursor<'t, R> {
         // Channel ch's slots, from `s` on, added to `fc` (`s` moves past them): slot s
         // adds its term in the lanes that have it (no slot is kept that no lane sums); the
         // channels' slots follow each other, channel 0's first. A macro, not a closure:
-        // at 8 lanes the compiler left the closure out of line, compiled for the portable
-        // level rather than the caller's vector unit (12 % of the avx512 batch's time),
-        // and a method instead cost 7 % more instructions at 4 lanes.
+        // the compiler left the closure out of line, compiled for the portable level
+        // rather than the caller's vector unit (12 % of the avx512 batch's time); a
+        // method ran the same instructions at avx2 and measured 6 % slower at avx512
+        // (baselines/results/perf-issue9/avx512-2026-12-24.txt, section 10).
         macro_rules! channel_sum {
             ($s:ident, $ch:expr, $fc:expr) => {{
                 let mut fc = $fc;

@@ -510,9 +510,14 @@ impl<const N: usize> Real for Lanes<N> {
     }
     #[inline(always)]
     fn select(m: LaneMask<N>, a: Self, b: Self) -> Self {
-        Lanes(std::array::from_fn(
-            |i| if m.get(i) { a.0[i] } else { b.0[i] },
-        ))
+        // A loop like the other lane operations', not `std::array::from_fn`: the compiler
+        // left that out of line at 8 lanes, compiled for the portable level rather than
+        // the caller's vector unit (the observation's atan2 in the avx512 per-env code).
+        let mut r = [0.0; N];
+        for (i, x) in r.iter_mut().enumerate() {
+            *x = if m.get(i) { a.0[i] } else { b.0[i] };
+        }
+        Lanes(r)
     }
     #[inline(always)]
     fn scale_pow2(self, k: Self) -> Self {
