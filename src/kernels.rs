@@ -45,7 +45,7 @@
 //! | `asin` | [-1, 1] (NaN outside) | rational (6/4 in x²) on [0, 0.5]; above, pi/2 - 2 asin(sqrt((1-abs(x))/2)) with a split square root | 1 | 0.78 | 2 |
 //! | `exp` | every f64 (inf above 709.78, 0 below -745.13, subnormal results rounded once more) | k = round(x/ln2), ln2 in two parts, fdlibm's rational form (degree 10 in r), 2^k in two exact steps | 1 | 0.74 | 2 |
 //! | `expm1` | every f64 | fdlibm's `s_expm1.c` with its cases as selects | 1 | 0.73 | 2 |
-//! | `tanh` | every f64 | x below 2^-28; -t/(t+2) with t = expm1(-2 abs(x)) below 1; 1 - 2/(expm1(2 abs(x))+2) below 22, quotients corrected in double-double; ±1 above | 3 | 1.57 | 3 |
+//! | `tanh` | every f64 | x + x^3 p(x^2)/q(x^2) below 0.625 (rational 2/3, this crate's fit: `scripts/fit_tanh.py`); 1 - 2/(exp(2 abs(x)) + 1) above (1 from 19.1 on) | 2 | 1.22 | 3 |
 //! | `ln` | x >= 0 (subnormals exact), ln 0 = -inf, x < 0 -> NaN | x = 2^k m, m in [sqrt(2)/2, sqrt(2)), s = (m-1)/(m+1), fdlibm's degree-14 polynomial in s | 1 | 0.65 | 2 |
 //! | `pow` | every pair, std's special cases (x < 0 for integer y) | exp(y ln(abs(x))) with the logarithm (about 2^-60 absolute error) and the product in double-double | 1 for x in [1e-3, 1e3], y in [-4, 4] (and x < 0, integer y); 20 at y = -2047 | 0.74 (x in [1, 100], y in [-1, 1]); 0.79 (x in [1, 1.01], y in [-300, 300]) | 2 + abs(y)/32 |
 //! | `hypot` | every pair (inf beats NaN) | exact squares (Veltkamp split) after scaling by 2^±700 outside [2^-450, 2^510] | 1 | 0.84 | 2 |
@@ -729,36 +729,60 @@ pub fn expm1<R: Real>(x: R) -> R {
     canon(R::select(x.eq(s(0.0)), x, res))
 }
 
+/// Below this |x| [`tanh`] takes its rational form.
+const TANH_SMALL: f64 = 0.625;
+/// tanh x = x + x^3 p(z) / q(z), z = x^2, for |x| < [`TANH_SMALL`]: p's coefficients
+/// (z^0, z^1, z^2) and q's (z^0, z^1, z^2; q is monic of degree 3), this crate's weighted
+/// minimax fit (`scripts/fit_tanh.py`, mpmath: 6.0e-19 relative to tanh x before the
+/// coefficients are rounded). They agree with Cephes' `tanh.c` to within 1e-8 relative,
+/// the same rational form fitted again.
+const TH_P: [f64; 3] = [
+    f64::from_bits(0xC099_3AC0_3366_87EE), // -1.6146876960773911e+03
+    f64::from_bits(0xC058_D26A_1084_A4BF), // -9.928772366479369e+01
+    f64::from_bits(0xBFEE_DC5B_AB1B_C9E3), // -9.643991796459058e-01
+];
+const TH_Q: [f64; 3] = [
+    f64::from_bits(0x40B2_EC10_268C_E5F4), // 4.844063088232175e+03
+    f64::from_bits(0x40A1_76FA_1063_8D2E), // 2.235488406287178e+03
+    f64::from_bits(0x405C_33F2_8CE8_C255), // 1.1281167910318739e+02
+];
+
 /// tanh x.
 ///
-/// Domain: every `f64`; `tanh(x) = x` for |x| < 2^-28 (so ±0 -> ±0), ±1 for |x| >= 22
-/// and ±inf, NaN -> NaN. Error ≤ 3 ulp against `f64::tanh`, which is itself up to 2 ulp
-/// off (measured 3 ulp against std; the worst point found is 1.25 ulp from the exact
-/// value); odd bit for bit.
+/// Domain: every `f64`; `tanh(±0) = ±0` (and `tanh(x) = x` for |x| < 2^-28), ±1 from
+/// |x| = 19.1 on and for ±inf, NaN -> NaN. Below |x| = 0.625 the rational form
+/// x + x^3 p(x^2)/q(x^2) ([`TH_P`], [`TH_Q`]), above 1 - 2/(e^{2|x|} + 1) with the
+/// [`exp`] kernel: one division and no double-double correction. The earlier kernel
+/// (expm1, with its quotients corrected in double-double) took three divisions in a row:
+/// 54 ns of latency per call against 13 ns now on an AMD Zen 5, the longest dependency
+/// chain of a control period. Error ≤ 3 ulp against `f64::tanh`, which is itself up to 2
+/// ulp off; odd bit for bit.
 #[inline(always)]
 pub fn tanh<R: Real>(x: R) -> R {
-    let two = s::<R>(2.0);
+    let one = s::<R>(1.0);
     let ax = x.abs();
-    let (big, tiny) = (ax.ge(s(22.0)), ax.lt(s(pow2(-28))));
-    let z = when(
-        big.or(tiny).not(),
+    let small = ax.lt(s(TANH_SMALL));
+    let r_small = when(
+        small,
         #[inline(always)]
         || {
-            let ge1 = ax.ge(s(1.0));
-            let arg = R::select(ge1, two * ax, -(two * ax));
-            let t = expm1(arg.min_(s(44.0)));
-            // u = n / (t + 2) with n = 2 (|x| >= 1) or -t, the denominator and the quotient
-            // corrected to double-double (one rounding left besides expm1's).
-            let n = R::select(ge1, two, -t);
-            let (d, dl) = two_sum(t, two);
-            let q = n / d;
-            let (p, pe) = two_prod(q, d);
-            let u = q + (((n - p) - pe) - q * dl) / d;
-            R::select(ge1, s::<R>(1.0) - u, u)
+            let z = ax * ax;
+            let p = (s::<R>(TH_P[2]) * z + s(TH_P[1])) * z + s(TH_P[0]);
+            let q = ((z + s(TH_Q[2])) * z + s(TH_Q[1])) * z + s(TH_Q[0]);
+            ax + ax * z * (p / q)
         },
     );
-    let z = R::select(big, s(1.0), z);
-    let z = R::select(tiny, ax, z);
+    let r_big = when(
+        small.not(),
+        #[inline(always)]
+        || {
+            // 2/(e^44 + 1) < 2^-63: 1 from |x| = 22 on (and for inf), as it already is
+            // from 19.1.
+            let e = exp(s::<R>(2.0) * ax.min_(s(22.0)));
+            one - s::<R>(2.0) / (e + one)
+        },
+    );
+    let z = R::select(small, r_small, r_big);
     R::select(x.is_nan(), s(f64::NAN), z.copysign(x))
 }
 

@@ -347,7 +347,7 @@ fn exp_expm1_tanh_vs_std() {
     ts.extend(logs(&mut rng, N, -320.0, 3.0));
     ts.extend(specials());
     // std's tanh is itself up to 2 ulp off (e.g. at -0.485569314603025, where this
-    // kernel is 1.25 ulp from the exact value and glibc 2 ulp): bound 3 against std.
+    // kernel is 0.25 ulp from the exact value and glibc 1.75 ulp): bound 3 against std.
     check1("tanh", kernels::tanh, f64::tanh, &ts, 3);
     assert_eq!(kernels::exp(0.0f64), 1.0);
     assert_eq!(kernels::exp(f64::NEG_INFINITY), 0.0);
@@ -924,7 +924,7 @@ fn fingerprint_bit_identity() {
         0x83a31bd0242547cf,
         0xaefd62920160104d,
         0x9a0e2f5db32e59d3,
-        0xc89214263f4ab5cf,
+        0x45b2948e52433fe9,
         0x89c60d7df6aa6444,
         0x9f55382dbbda3943,
         0x6e764e958758516b,
