@@ -1114,7 +1114,10 @@ impl<R: Real> PackFixed<R> {
             *k = *c as *const ClosedLoop as usize;
         }
         let neg_zero = DistTables::<R>::neg_zero_of(|i| &cl[i].dist);
-        if key == self.key && self.dist.matches(neg_zero) {
+        // The first L entries only (from L on both keys are 0): the whole array, loaded
+        // as vectors just after `key`'s entries were stored one by one, waited on the
+        // stores (3.5 % of the 3000-s run's time in perf record, for one loop).
+        if key[..L] == self.key[..L] && self.dist.matches(neg_zero) {
             return true;
         }
         self.key = key;
