@@ -441,7 +441,10 @@ fn atan_parts<R: Real>(a: R, da: R) -> (R, R) {
     };
     let hi = pick(ATAN_HI);
     let lo = pick(ATAN_LO);
-    let x = num / den;
+    // In the first interval num/den is a/1 = a exactly: the division (on the chain of a
+    // heading's atan2, as the guidance's beta = atan2(v, u)) is skipped when every lane
+    // is there.
+    let x = if i0.all() { a } else { num / den };
     let z = x * x;
     let w = z * z;
     let s1 = z
