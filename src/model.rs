@@ -195,6 +195,17 @@ impl Vehicle {
         }
     }
 
+    /// Whether every coefficient has the bits of `other`'s.
+    pub fn same_bits(&self, other: &Vehicle) -> bool {
+        macro_rules! same {
+            ($($f:ident),*) => { true $(&& self.$f.to_bits() == other.$f.to_bits())* };
+        }
+        same!(
+            m, m11, m22, m33, i11, inv_m11, inv_m22, inv_m33, inv_i11, xrr, xvr, xvv, xww, cd, yr,
+            ywr, yv, yvw, zrr, zvr, zw_wn, zvv, nr, nwr, nv, nvw, nprop
+        )
+    }
+
     /// Effective inertias (m11, m22, m33, I11) in the order u, v, w, r.
     #[inline]
     pub fn inertias(&self) -> [f64; 4] {

@@ -988,7 +988,7 @@ pub fn integrate_pack<R: Real, const L: usize>(
         |i| cl[i].dist.carried(cl[i].k),
         held,
     );
-    let mut f_start = cur.value();
+    let f_start = cur.value();
     let f_lanes: [[f64; L]; 4] =
         std::array::from_fn(|c| std::array::from_fn(|i| f_start[c].lane(i)));
     for (i, out) in f0.iter_mut().enumerate().take(n) {
@@ -1007,39 +1007,20 @@ pub fn integrate_pack<R: Real, const L: usize>(
         u_cmd,
         filter,
     };
-    let half = R::splat(0.5 * h);
-    let full = R::splat(h);
-    let sixth = R::splat(h / 6.0);
-    let two = R::splat(2.0);
-    // The stage state x + k a, rewritten in place by each stage.
-    let mut xs = x;
-    for _ in 0..n_sub {
-        // The disturbance at the stage times t_j + {0, h/2, h/2, h}.
-        cur.advance();
-        let f_mid = cur.value();
-        cur.advance();
-        let f_end = cur.value();
-        let psi0 = x[PSI];
-        // One sin/cos per control period; the later steps rotate from it.
-        let same = psi0.eq(psi_k);
-        let (s0, c0) = if same.all() {
-            (s_k, c_k)
-        } else {
-            let (s, c) = sin_cos_near(psi0, psi_k, s_k, c_k);
-            (R::select(same, s_k, s), R::select(same, c_k, c))
+    let start = (psi_k, s_k, c_k);
+    if R::SCALAR && fixed.plant_nominal {
+        // The plant is the nominal vehicle, bit for bit: the observer's model is then
+        // given the plant's coefficients, the same values at the same address, so that
+        // the compiler forms the hydrodynamic products and the leading partial sums the
+        // two derivatives share once (the same operations on the same operands: the
+        // same bits).
+        let ode = PackOde {
+            nominal: &fixed.plant,
+            ..ode
         };
-        let k1 = ode.deriv(&x, (s0, c0), &f_start);
-        axpy(&mut xs, &x, &k1, half);
-        let k2 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_mid);
-        axpy(&mut xs, &x, &k2, half);
-        let k3 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_mid);
-        axpy(&mut xs, &x, &k3, full);
-        let k4 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_end);
-        for j in 0..N_AUG {
-            pack_loop_fence::<R>();
-            x[j] += (k1[j] + k2[j] * two + k3[j] * two + k4[j]) * sixth;
-        }
-        f_start = f_end;
+        rk4_steps(&ode, &mut x, &mut cur, f_start, n_sub, h, start);
+    } else {
+        rk4_steps(&ode, &mut x, &mut cur, f_start, n_sub, h, start);
     }
     let x_lanes: [[f64; L]; N_AUG] = std::array::from_fn(|j| std::array::from_fn(|i| x[j].lane(i)));
     for (i, cl) in loops.iter_mut().take(n).flatten().enumerate() {
@@ -1055,6 +1036,55 @@ pub fn integrate_pack<R: Real, const L: usize>(
     }
 }
 
+/// The n_sub classical RK4 steps of [`integrate_pack`] from `x` (in place), the
+/// disturbance from `cur` (at `f_start` now), with sin/cos `(s_k, c_k)` of the period's
+/// first heading `psi_k`.
+#[inline(always)]
+fn rk4_steps<R: Real>(
+    ode: &PackOde<'_, R>,
+    x: &mut [R; N_AUG],
+    cur: &mut LaneCursor<'_, R>,
+    mut f_start: [R; 4],
+    n_sub: u32,
+    h: f64,
+    (psi_k, s_k, c_k): (R, R, R),
+) {
+    let half = R::splat(0.5 * h);
+    let full = R::splat(h);
+    let sixth = R::splat(h / 6.0);
+    let two = R::splat(2.0);
+    // The stage state x + k a, rewritten in place by each stage.
+    let mut xs = *x;
+    for _ in 0..n_sub {
+        // The disturbance at the stage times t_j + {0, h/2, h/2, h}.
+        cur.advance();
+        let f_mid = cur.value();
+        cur.advance();
+        let f_end = cur.value();
+        let psi0 = x[PSI];
+        // One sin/cos per control period; the later steps rotate from it.
+        let same = psi0.eq(psi_k);
+        let (s0, c0) = if same.all() {
+            (s_k, c_k)
+        } else {
+            let (s, c) = sin_cos_near(psi0, psi_k, s_k, c_k);
+            (R::select(same, s_k, s), R::select(same, c_k, c))
+        };
+        let k1 = ode.deriv(x, (s0, c0), &f_start);
+        axpy(&mut xs, x, &k1, half);
+        let k2 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_mid);
+        axpy(&mut xs, x, &k2, half);
+        let k3 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_mid);
+        axpy(&mut xs, x, &k3, full);
+        let k4 = ode.deriv(&xs, sin_cos_near(xs[PSI], psi0, s0, c0), &f_end);
+        for j in 0..N_AUG {
+            pack_loop_fence::<R>();
+            x[j] += (k1[j] + k2[j] * two + k3[j] * two + k4[j]) * sixth;
+        }
+        f_start = f_end;
+    }
+}
+
 /// What the loops of a pack hold fixed from one control period to the next, laid out over
 /// the lanes once and reused: plant coefficients, observer gains and the disturbance
 /// tables. [`integrate_pack`] rebuilds it when the pack's loops are not the ones it was
@@ -1065,6 +1095,8 @@ pub struct PackFixed<R: Real> {
     /// Addresses of the loops in the lanes when built (none yet: all zero).
     key: [usize; MAX_LANES],
     plant: Vehicle<R>,
+    /// Whether every lane's plant is [`NOMINAL`] bit for bit (used for one loop only).
+    plant_nominal: bool,
     nominal: Vehicle<R>,
     l: [R; 4],
     /// -l_f kappa per channel (negated once here, not in every derivative: the same bits).
@@ -1082,6 +1114,7 @@ impl<R: Real> Default for PackFixed<R> {
         PackFixed {
             key: [0; MAX_LANES],
             plant: Vehicle::<R>::splat(&NOMINAL),
+            plant_nominal: false,
             nominal: Vehicle::<R>::splat(&NOMINAL),
             l: [zero; 4],
             neg_lk: [zero; 4],
@@ -1122,6 +1155,7 @@ impl<R: Real> PackFixed<R> {
         }
         self.key = key;
         self.plant = Vehicle::<R>::gather(|i| &cl[i].plant);
+        self.plant_nominal = cl.iter().all(|c| c.plant.same_bits(&NOMINAL));
         self.l = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.l[c]));
         self.neg_lk = std::array::from_fn(|c| R::from_fn(|i| -cl[i].og.lk[c]));
         self.dist.load(|i| &cl[i].dist);

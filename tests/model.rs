@@ -329,3 +329,25 @@ fn coefficients_are_named_by_their_spec_spelling() {
     let names: Vec<&str> = Perturbation::none().iter().map(|(n, _)| n).collect();
     assert_eq!(names, COEFFICIENT_NAMES);
 }
+
+/// `Vehicle::same_bits` (which lets one loop's integration share the plant's and the
+/// observer's hydrodynamic terms): true for the nominal coefficients, false when any one
+/// nonzero coefficient is perturbed by 1e-9 relative (a change of one ulp can round away
+/// in the folded products: X_ww (1 + 2^-52) gives r2 X_ww's bits).
+#[test]
+fn same_bits_tells_every_perturbed_coefficient() {
+    let nominal = Vehicle::new(&Coefficients::nps_auv_ii());
+    assert!(nominal.same_bits(&uuv_gym::model::NOMINAL));
+    for name in COEFFICIENT_NAMES {
+        let mut p = Perturbation::none();
+        p.set(name, 1e-9).unwrap();
+        let v = Vehicle::new(&Coefficients::nps_auv_ii().perturbed(&p));
+        if Coefficients::nps_auv_ii().get(name) == Some(0.0) {
+            // N_prop = 0: a relative delta cannot change it.
+            assert!(v.same_bits(&nominal), "{name}");
+            continue;
+        }
+        assert!(!v.same_bits(&nominal), "{name}");
+        assert!(!nominal.same_bits(&v), "{name}");
+    }
+}
