@@ -87,6 +87,18 @@ pub const W: usize = 6;
 /// Index of r.
 pub const R: usize = 7;
 
+/// Calls the macro `$cb` with every field of [`Vehicle`]: the one list from which
+/// [`Vehicle::splat`], [`Vehicle::gather`] and [`Vehicle::same_bits`] are written (the
+/// first two build the struct, so the compiler checks that the list is complete).
+macro_rules! vehicle_fields {
+    ($cb:ident) => {
+        $cb!(
+            m, m11, m22, m33, i11, inv_m11, inv_m22, inv_m33, inv_i11, xrr, xvr, xvv, xww, cd, yr,
+            ywr, yv, yvw, zrr, zvr, zw_wn, zvv, nr, nwr, nv, nvw, nprop
+        )
+    };
+}
+
 /// A vehicle: the coefficient set with its scale factors and effective inertias
 /// precomputed (SPEC Section 1). The products `r_n * coefficient` are folded once here so
 /// that each `F_*` costs a handful of multiply-adds.
@@ -200,10 +212,7 @@ impl Vehicle {
         macro_rules! same {
             ($($f:ident),*) => { true $(&& self.$f.to_bits() == other.$f.to_bits())* };
         }
-        same!(
-            m, m11, m22, m33, i11, inv_m11, inv_m22, inv_m33, inv_i11, xrr, xvr, xvv, xww, cd, yr,
-            ywr, yv, yvw, zrr, zvr, zw_wn, zvv, nr, nwr, nv, nvw, nprop
-        )
+        vehicle_fields!(same)
     }
 
     /// Effective inertias (m11, m22, m33, I11) in the order u, v, w, r.
@@ -221,20 +230,14 @@ impl Vehicle {
     }
 }
 
-macro_rules! gather_fields {
-    ($v:ident, $($f:ident),*) => {
-        Vehicle { $($f: R::from_fn(|i| $v(i).$f),)* }
-    };
-}
-
 impl<R: Real> Vehicle<R> {
     /// Vehicles' coefficients side by side, lane i from `v(i)`.
     #[inline(always)]
     pub fn gather<'a>(v: impl Fn(usize) -> &'a Vehicle) -> Self {
-        gather_fields!(
-            v, m, m11, m22, m33, i11, inv_m11, inv_m22, inv_m33, inv_i11, xrr, xvr, xvv, xww, cd,
-            yr, ywr, yv, yvw, zrr, zvr, zw_wn, zvv, nr, nwr, nv, nvw, nprop
-        )
+        macro_rules! gather_fields {
+            ($($f:ident),*) => { Vehicle { $($f: R::from_fn(|i| v(i).$f),)* } };
+        }
+        vehicle_fields!(gather_fields)
     }
 }
 
@@ -245,10 +248,7 @@ impl<R: Real> Vehicle<R> {
         macro_rules! splat_fields {
             ($($f:ident),*) => { Vehicle { $($f: R::splat(v.$f),)* } };
         }
-        splat_fields!(
-            m, m11, m22, m33, i11, inv_m11, inv_m22, inv_m33, inv_i11, xrr, xvr, xvv, xww, cd, yr,
-            ywr, yv, yvw, zrr, zvr, zw_wn, zvv, nr, nwr, nv, nvw, nprop
-        )
+        vehicle_fields!(splat_fields)
     }
 
     /// Surge hydrodynamics F_u (SPEC Section 2), with hull drag -r2 C_d0 u|u|.

@@ -1008,6 +1008,7 @@ pub fn integrate_pack<R: Real, const L: usize>(
         filter,
     };
     let start = (psi_k, s_k, c_k);
+    // `R::SCALAR` first, so that a pack compiles one path only.
     if R::SCALAR && fixed.plant_nominal {
         // The plant is the nominal vehicle, bit for bit: the observer's model is then
         // given the plant's coefficients, the same values at the same address, so that
@@ -1095,7 +1096,8 @@ pub struct PackFixed<R: Real> {
     /// Addresses of the loops in the lanes when built (none yet: all zero).
     key: [usize; MAX_LANES],
     plant: Vehicle<R>,
-    /// Whether every lane's plant is [`NOMINAL`] bit for bit (used for one loop only).
+    /// Whether the one loop's plant is [`NOMINAL`] bit for bit (always false for packs,
+    /// whose RK4 steps take one path: see [`integrate_pack`]).
     plant_nominal: bool,
     nominal: Vehicle<R>,
     l: [R; 4],
@@ -1149,13 +1151,14 @@ impl<R: Real> PackFixed<R> {
         let neg_zero = DistTables::<R>::neg_zero_of(|i| &cl[i].dist);
         // The first L entries only (from L on both keys are 0): the whole array, loaded
         // as vectors just after `key`'s entries were stored one by one, waited on the
-        // stores (3.5 % of the 3000-s run's time in perf record, for one loop).
+        // stores (for one loop, this check took 3.1-3.5 % of the 3000-s run's time in
+        // perf record, for 0.5 % of its instructions).
         if key[..L] == self.key[..L] && self.dist.matches(neg_zero) {
             return true;
         }
         self.key = key;
         self.plant = Vehicle::<R>::gather(|i| &cl[i].plant);
-        self.plant_nominal = cl.iter().all(|c| c.plant.same_bits(&NOMINAL));
+        self.plant_nominal = R::SCALAR && cl[0].plant.same_bits(&NOMINAL);
         self.l = std::array::from_fn(|c| R::from_fn(|i| cl[i].og.l[c]));
         self.neg_lk = std::array::from_fn(|c| R::from_fn(|i| -cl[i].og.lk[c]));
         self.dist.load(|i| &cl[i].dist);
