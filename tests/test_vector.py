@@ -262,11 +262,50 @@ def test_reset_options_apply() -> None:
     assert not np.array_equal(obs[0], o) and np.array_equal(obs[1], o)
 
 
-@pytest.mark.parametrize("seed", [-1, 2**64, 2**64 - 1, 1.5, "x", [1, 2, 3]])
-def test_bad_seed(seed: Any) -> None:
+@pytest.mark.parametrize(
+    "seed,pattern",
+    [
+        # One seed: converted here into seed + i, so seed + 1 must stay below 2**64.
+        (-1, r"^invalid seed: got -1; allowed: .*an integer s with 0 <= s and s \+ "
+             r"num_envs - 1 < 2\*\*64"),
+        (2**64, r"^invalid seed: got 18446744073709551616; allowed: "),
+        (2**64 - 1, r"^invalid seed: got 18446744073709551615; allowed: .*num_envs = 2"),
+        (1.5, r"^invalid seed: got 1\.5; allowed: None, a sequence of 2 seeds"),
+        ("x", r"^invalid seed: got 'x'; allowed: "),
+        (True, r"^invalid seed: got True; allowed: "),
+        # Sequences go to the core as they are; it names the entry.
+        ([1, 2, 3], r"^invalid seed: got \[1, 2, 3\]; allowed: a sequence of 2 seeds"),
+        ([None] * 3, r"^invalid seed: got \[None, None, None\]; allowed: a sequence of 2"),
+        ([1, -1], r"^invalid seed\[1\]: got -1; allowed: an integer from 0 to "
+                  r"18446744073709551615$"),
+        ((0, 2**64), r"^invalid seed\[1\]: got 18446744073709551616; allowed: "),
+        ([False, 1], r"^invalid seed\[0\]: got False; allowed: an integer"),
+        (np.array([1.0, 2.0]), r"^invalid seed\[0\]: got .*1\.0.*; allowed: an integer"),
+    ],
+)
+def test_bad_seed(seed: Any, pattern: str) -> None:
     env = vector.TrackResidualVectorEnv(2)
-    with pytest.raises(ValueError, match="seed"):
+    obs, _ = env.reset(seed=3)
+    with pytest.raises(ValueError, match=pattern):
         env.reset(seed=seed)
+    # Nothing changed: the next step is the one of an env that was not reset again.
+    twin = vector.TrackResidualVectorEnv(2)
+    twin.reset(seed=3)
+    zeros = np.zeros((2, 3), np.float32)
+    assert_step_equal(env.step(zeros), twin.step(zeros))
+
+
+def test_seed_forms() -> None:
+    """An int s seeds env i with s + i, a sequence gives each env its seed (None: the
+    env's next episode), NumPy integers count as ints."""
+    env = vector.TrackResidualVectorEnv(3)
+    a, _ = env.reset(seed=2**64 - 3)  # the largest seed of 3 envs
+    b, _ = env.reset(seed=[2**64 - 3, np.uint64(2**64 - 2), 2**64 - 1])
+    assert np.array_equal(a, b)
+    c, _ = env.reset(seed=np.int64(7))
+    d, _ = env.reset(seed=(7, None, 9))
+    assert np.array_equal(c[0], d[0]) and np.array_equal(c[2], d[2])
+    assert not np.array_equal(c[1], d[1])  # env 1 drew its next episode
 
 
 # -- bad input -----------------------------------------------------------------------

@@ -40,7 +40,7 @@ from uuv_gym.vector import (
     check_actions,
     reset_batch,
     reset_info_rows,
-    seed_list,
+    seed_range,
 )
 
 __all__ = ["TrackVecEnv", "make_vec_env"]
@@ -169,7 +169,7 @@ class TrackVecEnv(CorePickle, VecEnv):
         core = self._core
         n = core.num_envs
         if seed is not None:
-            seed = seed_list(seed, n)[0]
+            seed = seed_range(seed, n)[0]
         self.num_envs = n
         self.render_mode = render_mode
         self.mode = mode
@@ -208,7 +208,7 @@ class TrackVecEnv(CorePickle, VecEnv):
         core = self._live_core()
         n = self.num_envs
         try:
-            seeds = seed_list(list(self._seeds), n)
+            seeds = list(self._seeds)  # one per env; the core validates them
             groups = _option_groups(self._options, n)
             if len(groups) == 1:
                 opts, mask = groups[0]

@@ -61,6 +61,7 @@ __all__ = [
     "reset_batch",
     "reset_info_rows",
     "seed_list",
+    "seed_range",
 ]
 
 _KEYS: dict[str, list[str]] = _core.keys()
@@ -86,63 +87,85 @@ BoolArray = NDArray[np.bool_]
 # -- helpers shared with uuv_gym.sb3 -------------------------------------------------
 
 
-def _seed(value: Any, name: str) -> int:
-    try:
-        s = operator.index(value)
-    except TypeError:
-        raise ValueError(
-            f"invalid {name}: got {value!r}; allowed: None or an integer in [0, 2**64)"
-        ) from None
-    if not 0 <= s < _SEED_LIMIT:
-        raise ValueError(f"invalid {name}: got {s}; allowed: an integer in [0, 2**64)")
-    return s
+def seed_list(seed: Any, num_envs: int) -> Optional[list[Any]]:
+    """Per-env seeds of ``reset(seed=...)``, for the core to validate.
 
-
-def seed_list(seed: Any, num_envs: int) -> list[Optional[int]]:
-    """Per-env seeds of ``reset(seed=...)``.
+    The core checks every seed of the list (an int in [0, 2**64) or None, not a bool),
+    and the list's length, raising ``ValueError`` that names ``seed`` or ``seed[i]``, the
+    value and what is allowed; on an error nothing changes. What is left here is the
+    conversion of a single int ``s`` into the list ``s, s + 1, ...``.
 
     Parameters
     ----------
     seed : None, int or sequence of (int or None)
-        ``None``: no reseeding; an int ``s``: env i gets ``s + i``; a sequence: one seed
-        (or ``None``) per env.
+        ``None``: no reseeding; an int ``s``: env i gets ``s + i``; a list, tuple or
+        array: one seed (or ``None``) per env.
     num_envs : int
         Number of envs.
 
     Returns
     -------
-    list of (int or None)
-        One entry per env.
+    list or None
+        None for ``seed=None``, else one entry per env (a sequence as given).
 
     Raises
     ------
     ValueError
-        For negative seeds, seeds from ``2**64`` on, or a sequence of the wrong length.
+        For a single seed that is no integer, or one whose ``s + num_envs - 1`` leaves
+        [0, 2**64) (a sequence is checked by the core).
     """
     if seed is None:
-        return [None] * num_envs
+        return None
     if isinstance(seed, (list, tuple, np.ndarray)):
-        seeds = list(seed)
-        if len(seeds) != num_envs:
-            raise ValueError(
-                f"invalid seed: got a sequence of length {len(seeds)}; allowed: None, "
-                f"an int, or a sequence of {num_envs} seeds (int or None)"
-            )
-        return [
-            None if s is None else _seed(s, f"seed[{i}]") for i, s in enumerate(seeds)
-        ]
-    s = _seed(seed, "seed")
-    if s + num_envs - 1 >= _SEED_LIMIT:
-        raise ValueError(
-            f"invalid seed: got {s}; allowed: seed + num_envs - 1 < 2**64 (env i is "
-            "seeded seed + i)"
-        )
+        return list(seed)
+    return seed_range(
+        seed, num_envs, f"None, a sequence of {num_envs} seeds (int or None), or "
+    )
+
+
+def seed_range(seed: Any, num_envs: int, alternatives: str = "") -> list[int]:
+    """The seeds ``s, s + 1, ..., s + num_envs - 1`` of one seed ``s``.
+
+    Parameters
+    ----------
+    seed : int
+        The first env's seed (a Python or NumPy integer, not a bool).
+    num_envs : int
+        Number of envs.
+    alternatives : str
+        The caller's other accepted forms, prefixed to the error's "allowed".
+
+    Returns
+    -------
+    list of int
+        One seed per env.
+
+    Raises
+    ------
+    ValueError
+        Naming ``seed``, the value and what is allowed, for a seed that is no integer or
+        whose ``s + num_envs - 1`` leaves [0, 2**64) (the core's seed range).
+    """
+    allowed = (
+        f"{alternatives}an integer s with 0 <= s and s + num_envs - 1 < 2**64 (env i is "
+        f"seeded s + i; num_envs = {num_envs})"
+    )
+    try:
+        if isinstance(seed, (bool, np.bool_)):
+            raise TypeError  # as the core rejects bools in a sequence of seeds
+        s = operator.index(seed)
+    except TypeError:
+        raise ValueError(f"invalid seed: got {seed!r}; allowed: {allowed}") from None
+    # The core would reject the expanded list too, but as seed[i] with the value s + i,
+    # which the caller never gave.
+    if not 0 <= s <= _SEED_LIMIT - num_envs:
+        raise ValueError(f"invalid seed: got {s}; allowed: {allowed}")
     return [s + i for i in range(num_envs)]
 
 
 def reset_batch(
     core: _core.BatchCore,
-    seeds: Sequence[Optional[int]],
+    seeds: Optional[Sequence[Any]],
     mask: Optional[NDArray[np.bool_]],
     options: Optional[dict[str, Any]],
 ) -> ObsArray:
@@ -156,8 +179,8 @@ def reset_batch(
     ----------
     core : BatchCore
         The batch.
-    seeds : sequence of (int or None)
-        One entry per env.
+    seeds : sequence of (int or None), or None
+        One entry per env (validated by the core), or None for no reseeding.
     mask : ndarray of bool, optional
         Envs to reset (also accepted as ``options["reset_mask"]``).
     options : dict, optional
@@ -168,9 +191,8 @@ def reset_batch(
     ndarray of float32, shape (N, obs_dim)
         Every env's current observation.
     """
-    any_seed = any(s is not None for s in seeds)
     return core.reset(
-        seeds=list(seeds) if any_seed else None, mask=mask, options=options
+        seeds=None if seeds is None else list(seeds), mask=mask, options=options
     )
 
 
@@ -351,7 +373,7 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
                 f"of shape ({self.num_envs},) with at least one True"
             )
         obs = reset_batch(core, seeds, None, options)
-        if seed is not None and not isinstance(seed, (list, tuple, np.ndarray)):
+        if seeds is not None and not isinstance(seed, (list, tuple, np.ndarray)):
             super().reset(seed=seeds[0])
         rows = (
             np.arange(self.num_envs)
