@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -281,6 +282,48 @@ def test_suites_are_validated_by_the_core_alone(
     assert native.with_overrides(episodes=400_000).groups[0].episodes == 400_000
     with pytest.raises(ValueError, match=r"--episodes 400000: .*group\[0\]\.episodes: .*GiB"):
         native.with_overrides(episodes=400_000, rows=20)
+
+
+def test_bench_parses_its_suite_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``uuv-gym bench --episodes N --seed S`` validates the suite with its overrides and
+    the result rows in one call of the core's suite parser; a group without a seed gets
+    the core's default seed plus S."""
+    from uuv_gym import _core
+
+    real = _core.parse_suite
+    seen: list[tuple[dict[str, Any], int]] = []
+
+    def parse_suite(d: dict[str, Any], rows: int = 1) -> dict[str, Any]:
+        seen.append((d, rows))
+        out: dict[str, Any] = real(d, rows=rows)
+        return out
+
+    p = tmp_path / "s.toml"
+    two = TINY.replace("seed = 5\n", "", 1) + TINY[TINY.index("[[group]]"):].replace(
+        '"g0"', '"g1"')
+    p.write_text(two)
+    default_seed = real({"name": "x", "group": [{"name": "g", "episodes": 1,
+                                                 "duration": 10.0}]})["group"][0]["seed"]
+    monkeypatch.setattr(_core, "parse_suite", parse_suite)
+    out = tmp_path / "out"
+    assert _bench("--suite", str(p), "--episodes", "1", "--seed", "3",
+                  "--controllers", "smc,opsmc_do", "--out", str(out)) == 0
+    assert len(seen) == 1
+    d, rows = seen[0]
+    assert rows == 2
+    assert [(g["episodes"], g.get("seed")) for g in d["group"]] == [
+        (1, default_seed + 3), (1, 5 + 3)]
+    data = json.loads((out / "results.json").read_text())
+    assert [(g["episodes"], g["seed"]) for g in data["groups"]] == [
+        (1, default_seed + 3), (1, 8)]
+    # An error names the file, the overrides and the field.
+    p.write_text(TINY.replace("seed = 5", "seed = true", 1))
+    assert _bench("--suite", str(p), "--seed", "3", "--out", str(out / "x")) == 2
+    line = _one_line_error(capsys.readouterr().err, "bench")
+    assert line.startswith(f"uuv-gym bench: error: {p}: --seed 3: invalid group[0].seed: "
+                           "got True"), line
 
 
 def test_perf_soak_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -546,11 +546,13 @@ def run(args: argparse.Namespace) -> int:
     if use_ray:
         import_ray()  # says how to install Ray before anything is loaded
     try:
-        suite = load_suite(args.suite).with_overrides(args.episodes, args.seed)
         controllers = _parse_controllers(args.controllers)
+        # One result row per controller and policy (build_specs makes one each, and
+        # raises when there are none) for the core's result-memory cap; the suite is
+        # checked before any policy is loaded.
+        suite = load_suite(args.suite, args.episodes, args.seed,
+                           rows=max(1, len(controllers) + len(policies)))
         specs = build_specs(controllers, policies)
-        # The core's result-memory cap for one row per controller.
-        suite = suite.with_overrides(rows=len(specs))
     except (ValueError, OSError) as exc:
         raise UserError(one_line(exc)) from None
     out_dir = Path(args.out) if args.out else Path("out") / "bench" / safe_name(suite.name)

@@ -65,17 +65,21 @@ def plain(v: Any) -> Any:
     return v
 
 
-def _resolved_env() -> dict[str, Any]:
-    """The ``[group.env]`` the core's suite parser resolves for an empty env."""
+def _resolved_group() -> dict[str, Any]:
+    """The group the core's suite parser resolves from one without ``seed`` and
+    ``env``: its defaults."""
     suite = {"name": "keys", "group": [{"name": "g", "episodes": 1, "duration": 10.0}]}
-    env: dict[str, Any] = _core.parse_suite(suite)["group"][0]["env"]
-    return env
+    group: dict[str, Any] = _core.parse_suite(suite)["group"][0]
+    return group
 
 
+_RESOLVED_GROUP = _resolved_group()
 #: Env arguments a group's ``env`` may set (the core's ``SuiteEnv``): the scenario
 #: distribution, the actuator limits and the termination bounds (the conditions of the
 #: test, not of a controller).
-SCENARIO_KEYS: tuple[str, ...] = tuple(_resolved_env())
+SCENARIO_KEYS: tuple[str, ...] = tuple(_RESOLVED_GROUP["env"])
+#: The seed of a group that gives none (the core's default).
+_DEFAULT_SEED: int = int(_RESOLVED_GROUP["seed"])
 #: Keys that matter for the paper scenarios (the rest is fixed by the paper's case).
 PAPER_KEYS: tuple[str, ...] = ("scenario", "tau_limits", "max_cross_track", "max_depth_error")
 #: The env defaults of :data:`SCENARIO_KEYS` (``_core.defaults()["env"]``), used to
@@ -275,16 +279,7 @@ class Suite:
         """
         d = self.to_dict()
         del d["source"]
-        for g in d["group"]:
-            if episodes is not None:
-                g["episodes"] = episodes
-            g["seed"] = g["seed"] + seed_offset
-        try:
-            out = suite_from_dict(d, rows=rows)
-        except ValueError as exc:
-            given = ([f"--episodes {episodes}"] if episodes is not None else []) + (
-                [f"--seed {seed_offset}"] if seed_offset else [])
-            raise ValueError(f"{', '.join(given) or 'suite'}: {exc}") from None
+        out = _parse(d, "built-in", episodes, seed_offset, rows)
         return replace(out, source=self.source)
 
     def to_dict(self) -> dict[str, Any]:
@@ -348,7 +343,43 @@ def suite_from_dict(d: Mapping[str, Any], source: str = "built-in", rows: int = 
         Naming the field, e.g. ``invalid group[1].episodes: got ...; allowed: ...``
         (groups counted from 0).
     """
-    pre = "" if source == "built-in" else f"{source}: "
+    return _parse(d, source, None, 0, rows)
+
+
+def _overridden(d: Any, episodes: Optional[int], seed_offset: int) -> Any:
+    """The suite ``d`` (TOML layout, not yet validated) with every group's episode count
+    replaced by ``episodes`` (when given) and ``seed_offset`` added to its seed (the
+    core's default seed when it gives none). Whatever is not a list of tables, and seeds
+    that are no int, stay as they are for the core to reject."""
+    if (episodes is None and not seed_offset) or not isinstance(d, Mapping):
+        return d
+    groups = d.get("group")
+    if not isinstance(groups, list):
+        return d
+    out = []
+    for g in groups:
+        if isinstance(g, Mapping):
+            g = dict(g)
+            if episodes is not None:
+                g["episodes"] = episodes
+            seed = g.get("seed", _DEFAULT_SEED)
+            if seed_offset and type(seed) is int:
+                g["seed"] = seed + seed_offset
+        out.append(g)
+    return {**d, "group": out}
+
+
+def _parse(
+    d: Any, source: str, episodes: Optional[int], seed_offset: int, rows: int
+) -> Suite:
+    """The suite ``d`` with the overrides applied, validated in one call of the core's
+    suite parser; errors are prefixed with the file (unless built-in) and the
+    overrides."""
+    given = ([f"--episodes {episodes}"] if episodes is not None else []) + (
+        [f"--seed {seed_offset}"] if seed_offset else [])
+    pre = ("" if source == "built-in" else f"{source}: ") + (
+        f"{', '.join(given)}: " if given else "")
+    d = _overridden(d, episodes, seed_offset)
     try:
         resolved = _core.parse_suite(plain(dict(d)) if isinstance(d, Mapping) else d,
                                      rows=rows)
@@ -363,25 +394,34 @@ def suite_from_dict(d: Mapping[str, Any], source: str = "built-in", rows: int = 
     return Suite(str(resolved["name"]), str(resolved["description"]), groups, source)
 
 
-def load_suite(spec: str) -> Suite:
-    """A built-in suite by name, or a suite from a TOML file.
+def load_suite(
+    spec: str, episodes: Optional[int] = None, seed_offset: int = 0, rows: int = 1
+) -> Suite:
+    """A built-in suite by name, or a suite from a TOML file, with the command's
+    overrides, validated by one call of the core's suite parser.
 
     Parameters
     ----------
     spec : str
         A name of :data:`BUILTIN_SUITES` or a path (ending in ``.toml``, or an existing
         file).
+    episodes : int, optional
+        Replaces every group's episode count (``--episodes``).
+    seed_offset : int
+        Added to every group's seed (``--seed``).
+    rows : int
+        Result rows (controllers) kept per episode, for the core's memory cap.
 
     Raises
     ------
     ValueError
         For an unknown name, a TOML syntax error (naming the file) or an invalid suite
-        (naming the field).
+        (naming the file, the overrides given and the field).
     FileNotFoundError
         For a missing ``.toml`` file.
     """
     if spec in BUILTIN_SUITES:
-        return suite_from_dict(BUILTIN_SUITES[spec])
+        return _parse(BUILTIN_SUITES[spec], "built-in", episodes, seed_offset, rows)
     p = Path(spec)
     if spec.endswith(".toml") or p.is_file():
         if not p.is_file():
@@ -399,7 +439,7 @@ def load_suite(spec: str) -> Suite:
             raise ValueError(
                 f"{spec}: cannot read the suite file: {exc.strerror or exc}"
             ) from None
-        return suite_from_dict(data, source=spec)
+        return _parse(data, spec, episodes, seed_offset, rows)
     raise ValueError(
         f"unknown suite {spec!r}; allowed: {', '.join(BUILTIN_SUITES)} or a .toml file"
     )
