@@ -30,13 +30,10 @@ import statistics
 import sys
 import time
 
-from uuv_gym.commands.bench import (
-    build_report,
-    build_specs,
-    load_suite,
-    run_suite,
-)
-from uuv_gym.commands.bench.running import ray_warm_up
+from uuv_gym.commands.bench import build_specs
+from uuv_gym.commands.bench.report import build_report
+from uuv_gym.commands.bench.running import ray_warm_up, run_suite
+from uuv_gym.commands.bench.suites import load_suite
 from uuv_gym.commands.ray_engine import ray_session
 from uuv_gym.commands.report import json_text
 from uuv_gym.simulate import CONTROLLERS

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from uuv_gym import METRIC_KEYS, _core, simulate
-from uuv_gym.commands import bench
+from uuv_gym.commands.bench import report as bench_report
+from uuv_gym.commands.bench import statistics, suites
 from uuv_gym.commands.cli import main
 
 TINY = """\
@@ -75,28 +76,28 @@ def run_by_label(group: dict[str, Any], label: str) -> dict[str, Any]:
 # -- suites ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", list(bench.BUILTIN_SUITES))
+@pytest.mark.parametrize("name", list(suites.BUILTIN_SUITES))
 def test_builtin_suites_validate(name: str) -> None:
-    s = bench.load_suite(name)
+    s = suites.load_suite(name)
     assert s.name == name and s.description and s.groups
     assert s.source == "built-in"
     for g in s.groups:
         assert g.episodes >= 1 and g.duration == 3000.0
-        assert set(g.env) <= set(bench.SCENARIO_KEYS)
-    assert s.to_dict()["group"] == bench.BUILTIN_SUITES[name]["group"]
+        assert set(g.env) <= set(suites.SCENARIO_KEYS)
+    assert s.to_dict()["group"] == suites.BUILTIN_SUITES[name]["group"]
 
 
 def test_builtin_suite_definitions() -> None:
-    paper = bench.load_suite("paper")
+    paper = suites.load_suite("paper")
     assert [g.env["scenario"] for g in paper.groups] == ["paper-line", "paper-curve"]
     assert all(g.paper and g.episodes == 1 for g in paper.groups)
-    (d,) = bench.load_suite("disturbance").groups
+    (d,) = suites.load_suite("disturbance").groups
     assert d.episodes >= 100 and d.env["disturbance_scale"] == [0.5, 1.5]
     assert d.env["disturbance"] == ["fourier", "gauss-markov", "steps"]
-    pert = bench.load_suite("perturbation").groups
+    pert = suites.load_suite("perturbation").groups
     assert [g.env["perturbation"] for g in pert] == [0.2, 0.4]
     assert all(g.env["disturbance"] == "paper" for g in pert)
-    (st,) = bench.load_suite("stress").groups
+    (st,) = suites.load_suite("stress").groups
     assert st.env["disturbance_scale"] == [2.0, 2.0] and st.env["perturbation"] == 0.3
     assert st.env["tau_limits"] is not None
 
@@ -104,7 +105,7 @@ def test_builtin_suite_definitions() -> None:
 def test_list(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bench", "--list"]) == 0
     out = capsys.readouterr().out
-    for name in bench.BUILTIN_SUITES:
+    for name in suites.BUILTIN_SUITES:
         assert f"{name}:" in out
     assert "|y_e| <= 10 m" in out
 
@@ -113,7 +114,7 @@ def test_scenario_defaults_match_the_core() -> None:
     """An empty env and SCENARIO_DEFAULTS draw the same episodes."""
     cfg = {"decision_period": 10.0, "max_episode_steps": 3}
     a = _core.BatchCore("residual", 4, dict(cfg), 11)
-    b = _core.BatchCore("residual", 4, {**cfg, **bench.SCENARIO_DEFAULTS}, 11)
+    b = _core.BatchCore("residual", 4, {**cfg, **suites.SCENARIO_DEFAULTS}, 11)
     mask = np.zeros(4, dtype=np.bool_)
     assert np.array_equal(a.reset(mask=mask), b.reset(mask=mask))
     zeros = np.zeros((4, 3), dtype=np.float32)
@@ -124,7 +125,7 @@ def test_scenario_defaults_match_the_core() -> None:
 
 
 def test_toml_suite_loads(tiny: Path) -> None:
-    s = bench.load_suite(str(tiny))
+    s = suites.load_suite(str(tiny))
     assert s.name == "tiny" and s.source == str(tiny)
     assert [g.name for g in s.groups] == ["g0", "limited"]
     g0 = s.groups[0]
@@ -132,14 +133,14 @@ def test_toml_suite_loads(tiny: Path) -> None:
     assert g0.seeds == [5, 6]
     assert g0.env["path"] == ["helix", "sinusoid"]
     resolved = g0.resolved_env()
-    assert set(resolved) == set(bench.SCENARIO_KEYS)
+    assert set(resolved) == set(suites.SCENARIO_KEYS)
     assert resolved["max_cross_offset"] == 50.0 and resolved["perturbation"] == 0.1
     o = s.with_overrides(episodes=3, seed_offset=10)
     assert [g.seeds for g in o.groups] == [[15, 16, 17]] * 2
 
 
 def test_example_toml_loads() -> None:
-    s = bench.load_suite(str(EXAMPLE))
+    s = suites.load_suite(str(EXAMPLE))
     assert s.name == "example" and len(s.groups) == 2
 
 
@@ -196,17 +197,17 @@ def test_bad_toml_names_the_field(tmp_path: Path, old: str, new: str, pattern: s
     p = tmp_path / "bad.toml"
     p.write_text(TINY.replace(old, new, -1 if old == "[group" else 1))
     with pytest.raises(ValueError, match=pattern) as exc:
-        bench.load_suite(str(p))
+        suites.load_suite(str(p))
     assert str(exc.value).startswith(str(p)), str(exc.value)
 
 
 def test_bad_suite_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(ValueError, match="unknown suite 'nope'"):
-        bench.load_suite("nope")
+        suites.load_suite("nope")
     with pytest.raises(FileNotFoundError):
-        bench.load_suite(str(tmp_path / "missing.toml"))
+        suites.load_suite(str(tmp_path / "missing.toml"))
     with pytest.raises(ValueError, match=r"group\[0\]"):
-        bench.load_suite("paper").with_overrides(seed_offset=-1)
+        suites.load_suite("paper").with_overrides(seed_offset=-1)
     assert run_cli("--suite", "nope") == 2
     assert run_cli("--suite", "paper", "--controllers", "smc,pid") == 2
     assert run_cli("--suite", "paper", "--policy", str(tmp_path / "none.zip")) == 2
@@ -218,8 +219,8 @@ def test_bad_suite_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str])
 
 def test_bootstrap_summary() -> None:
     x = np.column_stack([np.arange(1.0, 11.0), np.full(10, 3.0)])
-    a = bench.bootstrap_summary(x)
-    assert a == bench.bootstrap_summary(x)  # fixed seed
+    a = statistics.bootstrap_summary(x)
+    assert a == statistics.bootstrap_summary(x)  # fixed seed
     assert a[0]["mean"] == 5.5 and a[0]["median"] == 5.5
     lo, hi = a[0]["ci95"]
     assert 2.0 < lo < 5.5 < hi < 9.0
@@ -227,7 +228,7 @@ def test_bootstrap_summary() -> None:
     # The core hands back finite metrics only (SPEC revision 2): anything else is a bug.
     x[0, 1] = np.inf
     with pytest.raises(ValueError, match="non-finite"):
-        bench.bootstrap_summary(x)
+        statistics.bootstrap_summary(x)
 
 
 # -- runs --------------------------------------------------------------------------------
@@ -323,14 +324,14 @@ def test_tiny_suite_end_to_end(tiny: Path, tmp_path: Path,
         assert (out / name).stat().st_size > 0, name
     assert (out / "box_g0.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = load(out)
-    assert report["format"] == bench.FORMAT
+    assert report["format"] == bench_report.FORMAT
     assert set(report["versions"]) >= {"uuv_gym", "numpy", "gymnasium", "python"}
     assert "stable_baselines3" not in report["versions"]
     assert report["suite"]["name"] == "tiny" and len(report["suite"]["group"]) == 2
     assert report["command"].startswith("uuv-gym bench --suite ")
     for g in report["groups"]:
         assert [r["controller"] for r in g["runs"]] == ["smc", "smc_do", "opsmc_do"]
-        assert set(g["env"]) == set(bench.SCENARIO_KEYS)
+        assert set(g["env"]) == set(suites.SCENARIO_KEYS)
         for r in g["runs"]:
             ep, sm = r["episodes"], r["summary"]
             assert ep["seed"] == [5, 6]
@@ -346,8 +347,8 @@ def test_tiny_suite_end_to_end(tiny: Path, tmp_path: Path,
             assert sm["divergence_rate"] == np.mean(ep["diverged"])
             for i in range(2):
                 if ep["success"][i]:
-                    assert abs(ep["final_ye"][i]) <= bench.SUCCESS_MAX_CROSS_TRACK
-                    assert abs(ep["final_ze"][i]) <= bench.SUCCESS_MAX_DEPTH_ERROR
+                    assert abs(ep["final_ye"][i]) <= suites.SUCCESS_MAX_CROSS_TRACK
+                    assert abs(ep["final_ze"][i]) <= suites.SUCCESS_MAX_DEPTH_ERROR
                     assert ep["t_end"][i] == pytest.approx(100.0)
     # Saturation is reported only with actuator limits; 4e3 N binds in 100 s.
     g0, lim = report["groups"]
@@ -356,7 +357,7 @@ def test_tiny_suite_end_to_end(tiny: Path, tmp_path: Path,
     with open(out / "results.csv", newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 * 3 * len(METRIC_KEYS)
-    assert tuple(rows[0]) == bench.CSV_COLUMNS
+    assert tuple(rows[0]) == bench_report.CSV_COLUMNS
     row = rows[0]
     assert (row["group"], row["controller"], row["metric"]) == ("g0", "smc", "iae_xe")
     assert math.isclose(float(row["mean"]), g0["runs"][0]["summary"]["metrics"]["iae_xe"]
@@ -450,7 +451,7 @@ def test_trained_model_loads_and_evaluates(tiny: Path, tmp_path: Path) -> None:
         assert r["spec"]["algo"] == "ppo" and len(r["spec"]["sha256"]) == 64
         cfg = r["config"]
         assert cfg["residual_scale"] == 500.0 and cfg["max_episode_steps"] == 100
-        assert cfg.get("perturbation", bench.SCENARIO_DEFAULTS["perturbation"]) == (
+        assert cfg.get("perturbation", suites.SCENARIO_DEFAULTS["perturbation"]) == (
             g["env"]["perturbation"]
         )
         assert r["decisions"] >= 1

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from uuv_gym.commands import bench
-from uuv_gym.commands.bench import running
+from uuv_gym.commands.bench import running, suites
 from uuv_gym.commands.cli import main
 from uuv_gym.commands.ray_engine import RAY_MISSING
 
@@ -83,34 +83,34 @@ def assert_same_outputs(a: Path, b: Path) -> None:
 
 
 def test_chunking_does_not_change_results() -> None:
-    suite = bench.load_suite("stress").with_overrides(episodes=5)
+    suite = suites.load_suite("stress").with_overrides(episodes=5)
     g = replace(suite.groups[0], duration=200.0)
-    for spec in (bench.classical_spec("smc"), bench.zero_spec()):
-        whole = bench.run_group(g, spec, num_threads=1)
-        parts = bench.concat_results(
-            [bench.run_chunk(g, spec, a, b, num_threads=1) for a, b in ((0, 2), (2, 3), (3, 5))]
+    for spec in (running.classical_spec("smc"), running.zero_spec()):
+        whole = running.run_group(g, spec, num_threads=1)
+        parts = running.concat_results(
+            [running.run_chunk(g, spec, a, b, num_threads=1) for a, b in ((0, 2), (2, 3), (3, 5))]
         )
         for f in ("metrics", "diverged", "out_of_bounds", "t_end", "final_errors",
                   "saturated", "samples"):
             np.testing.assert_array_equal(getattr(whole, f), getattr(parts, f), err_msg=f)
             assert getattr(whole, f).dtype == getattr(parts, f).dtype
-        assert whole.decisions == parts.decisions == bench.run_group(g, spec, chunk=1).decisions
+        assert whole.decisions == parts.decisions == running.run_group(g, spec, chunk=1).decisions
     with pytest.raises(ValueError, match=r"invalid episode range \[3, 3\)"):
-        bench.run_chunk(g, bench.zero_spec(), 3, 3)
+        running.run_chunk(g, running.zero_spec(), 3, 3)
 
 
 def _net_spec() -> Any:
     """A policy row (its policy is never called here)."""
     fake: Any = SimpleNamespace(path=None, obs_dim=28, act_dim=3)
-    return replace(bench.zero_spec(), label="net", kind="policy", policy=fake)
+    return replace(running.zero_spec(), label="net", kind="policy", policy=fake)
 
 
 def test_ray_chunks_cover_every_episode_once() -> None:
-    suite = bench.load_suite("perturbation").with_overrides(episodes=7)
+    suite = suites.load_suite("perturbation").with_overrides(episodes=7)
     specs = [*bench.build_specs(["smc", "opsmc_do"], ["zero"]), _net_spec()]
     for workers in (1, 2, 3, 8):
-        plan = bench.ray_chunks(suite, specs, workers)
-        assert len(plan) >= bench.RAY_TASKS_PER_WORKER * workers or all(
+        plan = running.ray_chunks(suite, specs, workers)
+        assert len(plan) >= running.RAY_TASKS_PER_WORKER * workers or all(
             b - a == 1 for *_, a, b in plan if specs[_[1]].policy is None
         )
         # The policy rows (one per group) keep the local batches, and go first.
@@ -123,11 +123,11 @@ def test_ray_chunks_cover_every_episode_once() -> None:
                 sizes = [b - a for a, b in spans]
                 assert max(sizes) - min(sizes) <= 1 and sizes == sorted(sizes, reverse=True)
     # The disturbance suite on 2 workers: 3 controllers x 4 chunks of 25 episodes.
-    plan = bench.ray_chunks(bench.load_suite("disturbance"),
+    plan = running.ray_chunks(suites.load_suite("disturbance"),
                             bench.build_specs(["smc", "smc_do", "opsmc_do"], []), 2)
     assert sorted(b - a for *_, a, b in plan) == [25] * 12
     # With a policy row: 1 + 3 x 3 tasks (a whole number per worker), longest first.
-    plan = bench.ray_chunks(bench.load_suite("disturbance"),
+    plan = running.ray_chunks(suites.load_suite("disturbance"),
                             [*bench.build_specs(["smc", "smc_do", "opsmc_do"], []),
                              _net_spec()], 2)
     assert [b - a for *_, a, b in plan] == [100] + [34] * 3 + [33] * 6
@@ -305,4 +305,4 @@ def test_run_checked_before_ray_starts(monkeypatch: pytest.MonkeyPatch,
 
 def test_policy_without_file(session: Any) -> None:
     with pytest.raises(ValueError, match="controller 'net': the Ray bench loads policies"):
-        running.run_suite(bench.load_suite("paper"), [_net_spec()], session=session)
+        running.run_suite(suites.load_suite("paper"), [_net_spec()], session=session)

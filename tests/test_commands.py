@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from uuv_gym.commands import bench, report
+from uuv_gym.commands import report
+from uuv_gym.commands.bench import running, suites
 from uuv_gym.commands.cli import main
 from uuv_gym.commands.report import OutputDir, UserError
 
@@ -191,15 +192,15 @@ def test_oversized_or_bad_suites_are_rejected_before_running(
 
     assert re.search(pattern, line), line
     with pytest.raises(ValueError, match=pattern):
-        bench.load_suite(str(p))
+        suites.load_suite(str(p))
 
 
 def test_chunked_batches_give_the_same_results() -> None:
-    (g,) = bench.load_suite("disturbance").with_overrides(episodes=9).groups
-    spec = bench.classical_spec("smc")
-    a = bench.run_group(g, spec)
-    b = bench.run_group(g, spec, chunk=4)
-    assert bench.chunks_of(9, 4) == 3
+    (g,) = suites.load_suite("disturbance").with_overrides(episodes=9).groups
+    spec = running.classical_spec("smc")
+    a = running.run_group(g, spec)
+    b = running.run_group(g, spec, chunk=4)
+    assert running.chunks_of(9, 4) == 3
     for name in ("metrics", "diverged", "out_of_bounds", "t_end", "final_errors",
                  "saturated", "samples"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
@@ -270,14 +271,14 @@ def test_suites_are_validated_by_the_core_alone(
 
     p = tmp_path / "s.toml"
     p.write_text(TINY)
-    native = bench.load_suite(str(p))
+    native = suites.load_suite(str(p))
     monkeypatch.setattr(_core, "parse_suite", parse_suite)
-    assert bench.load_suite(str(p)) == native and len(seen) == 1
+    assert suites.load_suite(str(p)) == native and len(seen) == 1
     native.with_overrides(rows=5)
     assert seen[-1][1] == 5
     p.write_text(TINY.replace('name = "tiny"', 'name = "rejected"'))
     with pytest.raises(ValueError, match=rf"^{p}: invalid group\[0\]\.episodes: .*the core$"):
-        bench.load_suite(str(p))
+        suites.load_suite(str(p))
     monkeypatch.setattr(_core, "parse_suite", real)
     assert native.with_overrides(episodes=400_000).groups[0].episodes == 400_000
     with pytest.raises(ValueError, match=r"--episodes 400000: .*group\[0\]\.episodes: .*GiB"):

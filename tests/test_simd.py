@@ -23,7 +23,7 @@ import pytest
 
 import uuv_gym
 from uuv_gym import _core
-from uuv_gym.commands import bench
+from uuv_gym.commands.bench import suites
 from uuv_gym.commands.bench.running import _run_chunk, zero_spec
 from uuv_gym.commands.bench.suites import core_config
 
@@ -138,7 +138,7 @@ def test_park_keeps_the_bench_results(tmp_path: Path) -> None:
     a next-step one (whose later episodes it ignores)."""
     path = tmp_path / "simd.toml"
     path.write_text(SUITE)
-    group = bench.load_suite(str(path)).groups[0]
+    group = suites.load_suite(str(path)).groups[0]
     spec = zero_spec()
     cfg = core_config(group, spec.config)
     n = 21

@@ -11,7 +11,8 @@ Suites
 ------
 A suite is a name, a description and a list of *groups*; a group is ``name``,
 ``episodes``, ``seed``, ``duration`` [s] and ``env``, the scenario distribution as env
-constructor arguments (the keys of :data:`SCENARIO_KEYS`; anything else, such as
+constructor arguments (the keys of
+:data:`~uuv_gym.commands.bench.suites.SCENARIO_KEYS`; anything else, such as
 ``baseline`` or ``decision_period``, belongs to the controller under test and is
 rejected). Episode i of a group is env i of one Rust batch, seeded ``seed + i``; what an
 episode draws (path, disturbance, plant perturbation, initial state) depends only on that
@@ -58,7 +59,8 @@ controller runs the paper's full 3000 s as in ``uuv-gym reproduce`` (SMC without
 observer overshoots to |y_e| = 772 m at t = 63 s in Case 1 and leaves the validity
 envelope at t = 190 s, as in the paper reproduction).
 
-A suite can also be a TOML file mirroring the dicts of :data:`BUILTIN_SUITES` (see
+A suite can also be a TOML file mirroring the dicts of
+:data:`~uuv_gym.commands.bench.suites.BUILTIN_SUITES` (see
 ``baselines/suites/example.toml``)::
 
     name = "my-suite"
@@ -105,8 +107,9 @@ exactly. ``--policy`` may be repeated.
 Statistics
 ----------
 Per group and controller, over the episodes: mean, median and a 95 % bootstrap interval
-of the mean (percentile method, :data:`BOOTSTRAP_RESAMPLES` resamples of the episodes
-from ``numpy.random.default_rng(BOOTSTRAP_SEED)``; the same resamples for every
+of the mean (percentile method,
+:data:`~uuv_gym.commands.bench.statistics.BOOTSTRAP_RESAMPLES` resamples of the
+episodes from ``numpy.random.default_rng(BOOTSTRAP_SEED)``; the same resamples for every
 controller of a group) of the six metrics of Eq. (28): IAE of x_e, y_e, z_e [m s] and
 ISV of tau_u [N^2 s], tau_r [N^2 m^2 s], tau_w [N^2 s]; and the change of each mean
 against ``opsmc_do`` in per cent. An episode that leaves the model's validity envelope
@@ -114,10 +117,11 @@ against ``opsmc_do`` in per cent. An episode that leaves the model's validity en
 and are included in the statistics, next to the divergence rate (so that a controller
 that diverges early does not look good by accident, read both). Success: the episode
 neither diverged nor left the termination bounds and ends with |y_e| <=
-:data:`SUCCESS_MAX_CROSS_TRACK` (10 m) and |z_e| <= :data:`SUCCESS_MAX_DEPTH_ERROR`
-(2 m). With actuator limits, ``saturation_rate`` is the fraction of control samples at
-which the applied input is at a limit in some channel (counted by the core, so it does
-not depend on the decision period).
+:data:`~uuv_gym.commands.bench.suites.SUCCESS_MAX_CROSS_TRACK` (10 m) and |z_e| <=
+:data:`~uuv_gym.commands.bench.suites.SUCCESS_MAX_DEPTH_ERROR` (2 m). With actuator
+limits, ``saturation_rate`` is the fraction of control samples at which the applied
+input is at a limit in some channel (counted by the core, so it does not depend on the
+decision period).
 
 The model's validity envelope (SPEC Section 2, revision 2: 0 <= u <= 25 m/s, |v|, |w|
 <= 10 m/s, |r| <= 5 rad/s, every state finite; a non-finite computed input also ends the
@@ -166,22 +170,24 @@ The groups x controllers x chunks of episodes run as Ray tasks
 ``ray start --address=HEAD:6379`` on the others; every node needs the same ``uuv-gym``
 and the policy files at the same path). Ray is the optional extra ``ray``. The output
 files are byte for byte the local run's: the options are not recorded, a task runs the
-local bench's chunk runner (:func:`run_chunk`) on its episodes, and the per-episode
-arrays are put together in episode order. Each task steps its batch on 1 thread and
-reserves 1 CPU (so ``--threads`` does not apply; ``--workers`` is the parallelism).
-Every (group, controller) is cut into chunks so that each worker gets at least
-:data:`RAY_TASKS_PER_WORKER` tasks (:func:`ray_chunks`), except a policy row, which keeps
+local bench's chunk runner (:func:`~uuv_gym.commands.bench.running.run_chunk`) on its
+episodes, and the per-episode arrays are put together in episode order. Each task steps
+its batch on 1 thread and reserves 1 CPU (so ``--threads`` does not apply; ``--workers``
+is the parallelism). Every (group, controller) is cut into chunks so that each worker
+gets at least :data:`~uuv_gym.commands.bench.running.RAY_TASKS_PER_WORKER` tasks
+(:func:`~uuv_gym.commands.bench.running.ray_chunks`), except a policy row, which keeps
 the local batches of up to :data:`~uuv_gym.commands.limits.MAX_BENCH_CHUNK` episodes: a
 network's actions depend, at the level of float rounding, on how many rows it is
 evaluated on at once (torch's MKL matrix product takes another path for up to 10 rows;
 the actions then differ by about 1e-7, which the closed loop can amplify), while the
-other rows' numbers do not depend on the batching. A policy is loaded in each worker from its file (once
-per worker process), which must have the SHA-256 the driver read. Everything that can
-be checked is checked in the driver before Ray starts (:func:`check_runs`: decisions per
-episode, the env configuration, the policy's spaces); a task that fails still ends the
-command with one line naming the task (``group/controller[start:stop]``) and the cause.
-Ray's start-up (``ray.init`` and the start of the worker processes, several seconds) is
-reported on its own ``bench: Ray:`` lines on stderr, apart from the stepping time.
+other rows' numbers do not depend on the batching. A policy is loaded in each worker
+from its file (once per worker process), which must have the SHA-256 the driver read.
+Everything that can be checked is checked in the driver before Ray starts
+(:func:`~uuv_gym.commands.bench.running.check_runs`: decisions per episode, the env
+configuration, the policy's spaces); a task that fails still ends the command with one
+line naming the task (``group/controller[start:stop]``) and the cause. Ray's start-up
+(``ray.init`` and the start of the worker processes, several seconds) is reported on its
+own ``bench: Ray:`` lines on stderr, apart from the stepping time.
 ``scripts/bench_ray_overhead.py`` measures the Ray bench's stepping against the plain
 bench's in one process.
 
@@ -207,57 +213,20 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Optional, Sequence
 
 from uuv_gym.commands.bench.report import (
-    CSV_COLUMNS,
-    FORMAT,
     build_report,
-    format_csv,
     format_markdown,
     safe_name,
     stage_outputs,
-    versions,
-    write_outputs,
 )
 from uuv_gym.commands.bench.running import (
-    RAY_TASKS_PER_WORKER,
     ControllerSpec,
-    EpisodeResults,
     check_runs,
-    chunk_size,
-    chunks_of,
     classical_spec,
-    concat_results,
     policy_spec,
-    ray_chunks,
-    run_chunk,
-    run_group,
     run_suite,
     zero_spec,
 )
-from uuv_gym.commands.bench.statistics import (
-    BOOTSTRAP_RESAMPLES,
-    BOOTSTRAP_SEED,
-    CONFIDENCE,
-    bootstrap_summary,
-    summarize_run,
-)
-from uuv_gym.commands.bench.suites import (
-    BUILTIN_SUITES,
-    CLASSICAL_DECISION_PERIOD,
-    DEFAULT_DURATION,
-    PAPER_DURATION,
-    PAPER_KEYS,
-    SCENARIO_DEFAULTS,
-    SCENARIO_KEYS,
-    SUCCESS_MAX_CROSS_TRACK,
-    SUCCESS_MAX_DEPTH_ERROR,
-    ZERO_DECISION_PERIOD,
-    Group,
-    Suite,
-    describe_suites,
-    load_suite,
-    scenario_defaults,
-    suite_from_dict,
-)
+from uuv_gym.commands.bench.suites import BUILTIN_SUITES, describe_suites, load_suite
 from uuv_gym.commands.limits import LIMITS
 from uuv_gym.commands.ray_engine import import_ray, ray_session
 from uuv_gym.commands.report import OutputDir, UserError, one_line
@@ -270,54 +239,15 @@ if TYPE_CHECKING:  # pragma: no cover
 #: ray_engine` allows).
 MAX_WORKERS = 4096
 
+#: The command (``add_arguments``, ``run``, as :mod:`uuv_gym.commands.cli` calls them)
+#: and the helpers it shares with ``scripts/bench_ray_overhead.py``; the suites, the
+#: runner, the statistics and the report are in the submodules.
 __all__ = [
-    "BOOTSTRAP_RESAMPLES",
-    "BOOTSTRAP_SEED",
-    "BUILTIN_SUITES",
-    "CLASSICAL_DECISION_PERIOD",
-    "CONFIDENCE",
-    "CSV_COLUMNS",
-    "ControllerSpec",
-    "DEFAULT_DURATION",
-    "EpisodeResults",
-    "FORMAT",
-    "Group",
     "MAX_WORKERS",
-    "PAPER_DURATION",
-    "PAPER_KEYS",
-    "RAY_TASKS_PER_WORKER",
-    "SCENARIO_DEFAULTS",
-    "SCENARIO_KEYS",
-    "SUCCESS_MAX_CROSS_TRACK",
-    "SUCCESS_MAX_DEPTH_ERROR",
-    "Suite",
-    "ZERO_DECISION_PERIOD",
     "add_arguments",
-    "bootstrap_summary",
-    "build_report",
     "build_specs",
-    "check_runs",
-    "chunk_size",
-    "chunks_of",
-    "classical_spec",
-    "concat_results",
-    "describe_suites",
-    "format_csv",
-    "format_markdown",
-    "load_suite",
-    "policy_spec",
     "ray_address",
-    "ray_chunks",
     "run",
-    "run_chunk",
-    "run_group",
-    "run_suite",
-    "scenario_defaults",
-    "suite_from_dict",
-    "summarize_run",
-    "versions",
-    "write_outputs",
-    "zero_spec",
 ]
 
 
