@@ -1,5 +1,7 @@
 """Tests of ``uuv_gym.simulate`` (and the native ``uuv_gym._core.simulate``) against the
-numerical contract /work/shared/SPEC.md (Sections 2, 3, 5, 6, 8, 9, 10, 11).
+numerical contract SPEC.md (Sections 2, 3, 5, 6, 8, 9, 10, 11; docs/model.md restates it).
+SPEC.md ships beside the repository: a clone with ``shared/`` next to it, so
+``<repo>/../shared/SPEC.md``. The tests that read it skip when it is absent.
 
 Full 3000-s runs take ~20 ms each, so the paper runs are used freely; the default runs
 are cached (tests must not modify the returned arrays).
@@ -11,6 +13,7 @@ import dataclasses
 import math
 import re
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,6 +25,28 @@ from uuv_gym.simulate import CONTROLLERS, METRIC_KEYS, SCENARIOS, SimResult
 
 DT = 0.1
 K_PAPER = 30000  # round(3000 / 0.1)
+
+#: The numerical contract, found relative to the repository (see the module docstring).
+SPEC = Path(__file__).resolve().parents[1].parent / "shared" / "SPEC.md"
+needs_spec = pytest.mark.skipif(not SPEC.is_file(), reason=f"no SPEC.md at {SPEC}")
+
+
+@needs_spec
+def test_spec_is_revision_3_with_the_paper_table_we_report() -> None:
+    """The SPEC beside the clone is revision 3 (the one docs/model.md restates), and its
+    Section 10 table of the paper's values is the one ``uuv-gym reproduce`` prints."""
+    from uuv_gym.commands.reproduce import PAPER_VALUES
+
+    text = SPEC.read_text(encoding="utf-8")
+    assert "(revision 3)" in text.splitlines()[0]
+    names = {"OPSMC+DO": "opsmc_do", "SMC+DO": "smc_do", "SMC": "smc"}
+    rows = re.findall(r"^\| (line|curve) \| ([A-Z+]+) \|(.*)\|$", text, re.M)
+    table = {
+        (f"paper-{case}", names[ctl]): [float(c) if c.strip() else None
+                                        for c in cells.split("|")]
+        for case, ctl, cells in rows
+    }
+    assert table == {key: list(v.values()) for key, v in PAPER_VALUES.items()}
 
 #: Per-sample arrays of SimResult and their trailing shape.
 ARRAY_SHAPES: dict[str, tuple[int, ...]] = {
