@@ -270,6 +270,44 @@ def test_tiny_experiment_end_to_end(tmp_path: Path, session: Any,
     assert _files(out) == before
     assert {p: p.stat().st_mtime_ns for p in mtimes} == mtimes
 
+    # leaderboard.json is compact: one line.
+    assert (out / "leaderboard.json").read_text().count("\n") == 1
+    _check_shipping(out, tmp_path / "shipped")
+
+
+def _load_ship_models() -> Any:
+    """``baselines/ship_models.py`` as a module (baselines/ is not a package)."""
+    spec = importlib.util.spec_from_file_location("_ship_models",
+                                                  ROOT / "baselines" / "ship_models.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _check_shipping(experiment: Path, dest: Path) -> None:
+    """``baselines/ship_models.py`` on an experiment's folder: the per-episode data goes
+    compressed, and a shipped model is not copied into best-models/ again."""
+    import lzma
+
+    ship = _load_ship_models()
+    results, models = dest / "results", dest / "models"
+    models.mkdir(parents=True)
+    ship.ship(experiment, results, models)
+    name = json.loads((experiment / "leaderboard.json").read_text())["experiment"]["name"]
+    shipped = results / name
+    assert not (shipped / "leaderboard.json").exists()
+    assert json.loads(lzma.decompress((shipped / "leaderboard.json.xz").read_bytes())) == \
+        json.loads((experiment / "leaderboard.json").read_text())
+    # tiny has one (trainer, mode): sb3:ppo residual, shipped as residual_ppo.
+    assert (models / "residual_ppo.zip").read_bytes() == \
+        (experiment / "best-models" / "sb3-ppo-residual.zip").read_bytes()
+    assert sorted(p.name for p in (shipped / "best-models").iterdir()) == ["README.md"]
+    md = (shipped / "leaderboard.md").read_text()
+    assert "best-models/sb3-ppo-residual.zip" not in md
+    assert "../../models/residual_ppo.zip" in md
+    assert (shipped / "../../models/residual_ppo.zip").resolve().is_file()
+
 
 @needs_ray
 def test_worker_crash_is_retried_and_a_rerun_resumes(

@@ -6,6 +6,8 @@ the models (and so the README's tables) fails here.
 
 from __future__ import annotations
 
+import json
+import lzma
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +18,10 @@ pytest.importorskip("stable_baselines3")
 from uuv_gym import _core  # noqa: E402
 from uuv_gym.policy import load_policy  # noqa: E402
 
-MODELS = sorted((Path(__file__).resolve().parents[1] / "baselines" / "models").glob("*.zip"))
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = sorted((ROOT / "baselines" / "models").glob("*.zip"))
+#: The shipped leaderboard of the paper-rl experiment.
+PAPER_RL = ROOT / "baselines" / "results" / "paper-rl"
 
 
 def test_models_are_committed() -> None:
@@ -44,3 +49,23 @@ def test_model_acts_on_the_env(model: Path) -> None:
     assert trunc.all() and not term.any()
     # Deterministic: the same observations give the same actions.
     np.testing.assert_array_equal(policy.act(obs), policy.act(obs.copy()))
+
+
+def test_shipped_results_are_small_and_name_every_best_model() -> None:
+    """The paper-rl results keep their per-episode data compressed (about 1 MB), and
+    every best model of the leaderboard is a file there or a shipped model, never both."""
+    data = PAPER_RL / "leaderboard.json.xz"
+    assert data.stat().st_size <= 1_250_000
+    assert not (PAPER_RL / "leaderboard.json").exists()
+    board = json.loads(lzma.decompress(data.read_bytes()))
+    md = (PAPER_RL / "leaderboard.md").read_text(encoding="utf-8")
+    section = md[md.index("## Best models"):].splitlines()
+    shipped = {m.read_bytes() for m in MODELS}
+    for b in board["best_models"].values():
+        start = f"| {b['trainer']} | {b['mode']} | `{b['run']}` |"
+        (row,) = [ln for ln in section if ln.startswith(start)]
+        model = PAPER_RL / row.rstrip(" |").rsplit("| ", 1)[1]
+        label = f"{b['trainer']}-{b['mode']}"
+        assert model.is_file(), f"{label}: {model} is missing"
+        if model.parent.name == "best-models":
+            assert model.read_bytes() not in shipped, f"{model.name} repeats a shipped model"

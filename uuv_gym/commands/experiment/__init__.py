@@ -81,7 +81,8 @@ per-episode reductions. Files:
 ``leaderboard.json``
     Versions (uuv-gym, SB3, SBX, torch, JAX, Ray, rliable, ...), the resolved experiment,
     every run's per-episode metrics on every suite, its wall times, the baseline's
-    per-episode metrics, the aggregates and the selection.
+    per-episode metrics, the aggregates and the selection; compact JSON on one line
+    (``python -m json.tool`` indents it).
 ``runs.csv``
     One row per run x suite group (episode means and changes).
 ``profile_<suite>_<group>.png``, ``learning_curves.png``

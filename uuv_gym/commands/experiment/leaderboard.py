@@ -19,6 +19,7 @@ order of the seeds in the file. Its model is copied to ``best-models/<trainer>-<
 
 from __future__ import annotations
 
+import json
 from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
@@ -39,7 +40,6 @@ from uuv_gym.commands.report import (
     finite_or_none,
     fmt_g,
     fmt_pct,
-    json_text,
     markdown_table,
     percent_change,
 )
@@ -304,8 +304,13 @@ def build_leaderboard(
 
 
 def format_json(board: Mapping[str, Any]) -> str:
-    """leaderboard.json text."""
-    return json_text(board)
+    """leaderboard.json text: compact JSON on one line, with a final newline.
+
+    The board holds every run's per-episode metrics, so indentation would more than
+    double the file; ``json.load`` reads it the same, and ``python -m json.tool`` shows
+    it indented.
+    """
+    return json.dumps(board, separators=(",", ":"), allow_nan=False) + "\n"
 
 
 def _ci(v: Optional[Sequence[float]]) -> str:
