@@ -7,7 +7,8 @@ Usage::
 
 For each suite this runs ``uuv-gym bench --suite SUITE --controllers smc,smc_do,opsmc_do
 --policy MODEL ...`` (the committed models by default) and leaves results.md, .csv,
-.json and the box plots in ``OUT/SUITE``; the README's tables come from these files.
+.json and the box plots in ``OUT/SUITE``; ``baselines/readme_tables.py`` writes the
+tables of ``docs/bench.md`` from these files.
 """
 
 from __future__ import annotations

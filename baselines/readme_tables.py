@@ -1,12 +1,12 @@
-"""Rewrite the README's bench tables from ``baselines/evaluate.py``'s results.
+"""Rewrite the bench tables of ``docs/bench.md`` from ``baselines/evaluate.py``'s results.
 
 Usage::
 
     python baselines/evaluate.py --out out/bench
-    python baselines/readme_tables.py [--bench out/bench] [--readme README.md]
+    python baselines/readme_tables.py [--bench out/bench] [--file docs/bench.md]
 
 Replaces the text between ``<!-- bench-tables:start -->`` and ``<!-- bench-tables:end
--->`` in the README with one table per suite group (except the paper cases): the mean
+-->`` in the file with one table per suite group (except the paper cases): the mean
 over episodes of every metric with the change of the mean against ``opsmc_do``, the IAE
 y_e mean's 95 % bootstrap interval, the success and divergence rates, all read from each
 suite's ``results.json``.
@@ -68,14 +68,15 @@ def tables(bench: Path) -> str:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--bench", default="out/bench", type=Path)
-    p.add_argument("--readme", default=Path(__file__).resolve().parents[1] / "README.md",
-                   type=Path)
+    p.add_argument("--file", "--readme", dest="file", type=Path,
+                   default=Path(__file__).resolve().parents[1] / "docs" / "bench.md",
+                   help="the Markdown file with the marked block (default: docs/bench.md)")
     args = p.parse_args()
-    text = args.readme.read_text(encoding="utf-8")
+    text = args.file.read_text(encoding="utf-8")
     a, b = text.index(START) + len(START), text.index(END)
-    args.readme.write_text(text[:a] + "\n\n" + tables(args.bench) + "\n" + text[b:],
-                           encoding="utf-8")
-    print(f"rewrote the bench tables of {args.readme}")
+    args.file.write_text(text[:a] + "\n\n" + tables(args.bench) + "\n" + text[b:],
+                         encoding="utf-8")
+    print(f"rewrote the bench tables of {args.file}")
 
 
 if __name__ == "__main__":

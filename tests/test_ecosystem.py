@@ -1,10 +1,10 @@
-"""The README's "Use with ..." recipes: RL Zoo, RLlib, CleanRL-style loops, SBX and
+"""The recipes of docs/integrations.md: RL Zoo, RLlib, CleanRL-style loops, SBX and
 Gymnasium's RecordVideo, each run for real on a tiny budget.
 
-Recipes whose tool is missing are skipped. The README's snippets and RL Zoo commands are
-read from README.md and run as they stand. The slow ones (the rl_zoo3 train/enjoy/
-record-video round trip in fresh interpreters, the SBX snippet, RLlib with the plain
-id) carry the ``heavy`` marker and run with ``pytest -m heavy``.
+Recipes whose tool is missing are skipped. The page's snippets and RL Zoo commands are
+read from it and run as they stand. The slow ones (the rl_zoo3 train/enjoy/record-video
+round trip in fresh interpreters, the SBX snippet, RLlib with the plain id) carry the
+``heavy`` marker and run with ``pytest -m heavy``.
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def test_module_prefixed_id_in_a_fresh_interpreter() -> None:
     assert res.returncode == 0, res.stderr
     assert "plain: NamespaceNotFound" in res.stdout
     assert "prefixed: TrackResidualVectorEnv 3 TrackGainsEnv" in res.stdout
-    # gym.spec does not import the module (the README says so for rl_zoo3).
+    # gym.spec does not import the module (docs/integrations.md says so for rl_zoo3).
     assert "spec: no prefix" in res.stdout
 
 
@@ -136,8 +136,8 @@ def test_rllib_one_iteration(ray_local: Any, tmp_path: Path, capsys: pytest.Capt
 
 @pytest.mark.heavy
 def test_rllib_plain_id_fails_in_the_workers(ray_local: Any) -> None:
-    """The friction the README documents: with the plain id the remote EnvRunners
-    cannot make the env (NamespaceNotFound there), which RLlib reports as an
+    """The friction that docs/integrations.md documents: with the plain id the remote
+    EnvRunners cannot make the env (NamespaceNotFound there), which RLlib reports as an
     IndexError while it collects the spaces."""
     from ray import cloudpickle
 
@@ -173,17 +173,13 @@ def test_rllib_rejects_bad_numbers() -> None:
     assert train_rllib.main(["--iterations", "0"]) == 2
 
 
-# -- the README's snippets -------------------------------------------------------------
+# -- the snippets of docs/integrations.md ----------------------------------------------
 
-README = ROOT / "README.md"
-SECTION = "## Use with RL Zoo, RLlib, CleanRL, SBX and RecordVideo"
+DOC = ROOT / "docs" / "integrations.md"
 
 
 def _section() -> str:
-    text = README.read_text()
-    start = text.index(SECTION)
-    end = text.index("\n## ", start + len(SECTION))
-    return text[start:end]
+    return DOC.read_text(encoding="utf-8")
 
 
 def _blocks(lang: str) -> list[str]:
@@ -213,12 +209,12 @@ def _bash_commands(needle: str) -> list[list[str]]:
 
 
 def test_record_video_snippet(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The README's RecordVideo snippet writes a 300-frame MP4 headless."""
+    """The page's RecordVideo snippet writes a 300-frame MP4 headless."""
     pytest.importorskip("moviepy")
     iio = pytest.importorskip("imageio.v3")
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("DISPLAY", raising=False)
-    exec(compile(_python_block("RecordVideo("), "README:RecordVideo", "exec"), {})
+    exec(compile(_python_block("RecordVideo("), "integrations.md:RecordVideo", "exec"), {})
     frames = iio.imread(tmp_path / "videos" / "paper-curve-episode-0.mp4", index=None)
     assert frames.shape == (300, 300, 600, 3)
     # Not blank: the track is drawn on a white canvas.
@@ -229,7 +225,7 @@ def test_record_video_snippet(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -
 
 
 def test_cleanrl_style_ppo_loop() -> None:
-    """The README's CleanRL env set-up under a CleanRL-style PPO loop (rollout, GAE,
+    """The page's CleanRL env set-up under a CleanRL-style PPO loop (rollout, GAE,
     clipped surrogate), with the next-step reset steps masked out of the loss."""
     torch = pytest.importorskip("torch")
     from torch import nn
@@ -237,7 +233,7 @@ def test_cleanrl_style_ppo_loop() -> None:
 
     ns: dict[str, Any] = {}
     exec(compile(_python_block("gym.wrappers.vector.RecordEpisodeStatistics"),
-                 "README:CleanRL", "exec"), ns)
+                 "integrations.md:CleanRL", "exec"), ns)
     envs, next_obs = ns["envs"], ns["next_obs"]
     n, obs_dim = next_obs.shape
     act_dim = envs.single_action_space.shape[0]
@@ -385,7 +381,7 @@ def test_zoo_hyperparameters_are_the_baselines(algo: str, env_id: str) -> None:
 
 @pytest.mark.heavy
 def test_zoo_train_enjoy_record_video(tmp_path: Path) -> None:
-    """The README's RL Zoo commands, each in a fresh interpreter, into a temporary log
+    """The page's RL Zoo commands, each in a fresh interpreter, into a temporary log
     folder: train writes the model and its VecNormalize statistics, enjoy plays one
     600-decision episode, the record-video wrapper writes a 300-frame MP4."""
     pytest.importorskip("rl_zoo3")
@@ -418,10 +414,10 @@ def test_zoo_train_enjoy_record_video(tmp_path: Path) -> None:
 
 @pytest.mark.heavy
 def test_sbx_snippet() -> None:
-    """The README's SBX snippet learns its 4096 steps; the policy acts on the batch."""
+    """The page's SBX snippet learns its 4096 steps; the policy acts on the batch."""
     pytest.importorskip("sbx")
     ns: dict[str, Any] = {}
-    exec(compile(_python_block("from sbx import PPO"), "README:SBX", "exec"), ns)
+    exec(compile(_python_block("from sbx import PPO"), "integrations.md:SBX", "exec"), ns)
     model, venv = ns["model"], ns["venv"]
     assert model.num_timesteps == 4096
     assert model.policy_kwargs["ortho_init"] is True
