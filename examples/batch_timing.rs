@@ -1,9 +1,9 @@
 //! Env steps per second of a batch of TrackResidual envs with 1 and 2 threads.
 //! `cargo run --release --example batch_timing`
 use std::time::Instant;
+use uuv_gym::batch::{Autoreset, Batch, EnvOut};
 use uuv_gym::config::EnvArgs;
 use uuv_gym::env::ActionMode;
-use uuv_gym::vec_env::{Autoreset, Batch, EnvOut};
 
 fn main() {
     let p = EnvArgs::default().params(ActionMode::Residual).unwrap();

@@ -1,7 +1,7 @@
 //! Runs the paper's two cases with the three controllers and prints the metrics.
 //! `cargo run --release --example paper`
 use std::time::Instant;
-use uuv_gym::control::ControllerKind;
+use uuv_gym::control::smc::ControllerKind;
 use uuv_gym::{simulate, LoopConfig, Scenario};
 
 fn main() {

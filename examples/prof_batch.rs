@@ -1,8 +1,8 @@
 //! A fixed amount of batch stepping for profilers (callgrind, perf): N = 256 envs, one
 //! thread, 1-s decisions, zero residual actions. `cargo run --release --example prof_batch`
+use uuv_gym::batch::{Autoreset, Batch, EnvOut};
 use uuv_gym::config::EnvArgs;
 use uuv_gym::env::ActionMode;
-use uuv_gym::vec_env::{Autoreset, Batch, EnvOut};
 
 fn main() {
     let p = EnvArgs::default().params(ActionMode::Residual).unwrap();

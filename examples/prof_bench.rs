@@ -14,9 +14,9 @@
 //! `opsmc_do` in the default suite); `THREADS` (default 1); `STEPS`: decisions (default
 //! the run's, which ends every episode).
 use std::time::Instant;
-use uuv_gym::config::EnvArgs;
+use uuv_gym::batch::{Batch, EnvOut};
+use uuv_gym::config::{from_str_name, EnvArgs};
 use uuv_gym::env::ActionMode;
-use uuv_gym::vec_env::{Batch, EnvOut};
 
 fn var<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name)
@@ -51,7 +51,8 @@ fn main() {
     cfg["num_threads"] = var("THREADS", 1usize).into();
     cfg["autoreset_mode"] = "park".into();
     let args: EnvArgs = serde_json::from_value(cfg).expect("the run's core configuration");
-    let mode = ActionMode::parse(run["mode"].as_str().expect("the run's mode")).expect("a mode");
+    let mode = from_str_name::<ActionMode>("mode", run["mode"].as_str().expect("the run's mode"))
+        .expect("a mode");
     let p = args.params(mode).expect("valid arguments");
     let (n, threads, autoreset) = args.batch().expect("valid batch arguments");
     let mut b = Batch::new(p, n, seeds[0], autoreset, threads).expect("a batch");

@@ -1,7 +1,7 @@
 //! Median wall time of a 3000-s paper-line opsmc_do run without recording.
 //! `cargo run --release --example timing` (`RUNS=1` for one run under a profiler)
 use std::time::Instant;
-use uuv_gym::control::ControllerKind;
+use uuv_gym::control::smc::ControllerKind;
 use uuv_gym::{simulate, LoopConfig, Scenario};
 
 fn main() {
@@ -14,7 +14,7 @@ fn main() {
     let mut v = Vec::new();
     for _ in 0..runs {
         let t0 = Instant::now();
-        let tr = simulate(&cfg, uuv_gym::config::PAPER_DURATION, false).unwrap();
+        let tr = simulate(&cfg, uuv_gym::mission::paper::PAPER_DURATION, false).unwrap();
         v.push(t0.elapsed().as_secs_f64() * 1e3);
         assert!(!tr.diverged);
     }

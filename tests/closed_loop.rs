@@ -31,8 +31,8 @@
 mod common;
 
 use common::{SpecCoeffs, CONTROLLERS};
-use uuv_gym::control::ControllerKind;
-use uuv_gym::disturbance::Disturbance;
+use uuv_gym::control::smc::ControllerKind;
+use uuv_gym::physics::disturbance::Disturbance;
 use uuv_gym::Tau;
 use uuv_gym::{ClosedLoop, Input, LoopConfig, Sample, Scenario};
 

@@ -3,12 +3,12 @@
 
 mod common;
 
-use uuv_gym::control::{smc, ControllerKind};
-use uuv_gym::disturbance::Disturbance;
-use uuv_gym::model::Vehicle;
-use uuv_gym::observer::ObserverGainMode;
-use uuv_gym::params::{Coefficients, Gains, Perturbation, GAIN_NAMES};
-use uuv_gym::sim::{n_samples, parse_derivative, parse_guidance};
+use uuv_gym::closed_loop::{n_samples, parse_derivative, parse_guidance};
+use uuv_gym::control::observer::ObserverGainMode;
+use uuv_gym::control::smc::{smc, ControllerKind};
+use uuv_gym::physics::disturbance::Disturbance;
+use uuv_gym::physics::model::Vehicle;
+use uuv_gym::physics::params::{Coefficients, Gains, Perturbation, GAIN_NAMES};
 use uuv_gym::Tau;
 use uuv_gym::{simulate, ClosedLoop, CoreError, Input, LoopConfig, Scenario};
 

@@ -1,4 +1,4 @@
-//! The RL layer of the core (`uuv_gym::env`, `uuv_gym::vec_env`): zero-action
+//! The RL layer of the core (`uuv_gym::env`, `uuv_gym::batch`): zero-action
 //! equivalence with `simulate` (bitwise), truncation, determinism across threads and
 //! seeds, randomised scenarios (every path and disturbance family) inside the declared
 //! observation bounds, reset options, error atomicity of `Batch::reset` and
@@ -9,16 +9,18 @@
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde_json::{json, Value};
-use uuv_gym::config::{from_deserializer, EnvArgs, ResetOptions, PAPER_DURATION};
-use uuv_gym::control::ControllerKind;
+use uuv_gym::batch::{Autoreset, Batch, EnvOut};
+use uuv_gym::config::{from_deserializer, EnvArgs, ResetOptions};
+use uuv_gym::control::smc::ControllerKind;
 use uuv_gym::env::observation::layout;
 use uuv_gym::env::{
     ActionMode, Choice, Env, EnvParams, ResetPlan, ScenarioKind, StepInfo, OBS_BASE,
 };
-use uuv_gym::model::Tau;
-use uuv_gym::params::{Gains, COEFFICIENT_NAMES};
-use uuv_gym::reference::{Path, PAPER_INITIAL_STATE};
-use uuv_gym::vec_env::{Autoreset, Batch, EnvOut};
+use uuv_gym::mission::paper::PAPER_DURATION;
+use uuv_gym::mission::paper::PAPER_INITIAL_STATE;
+use uuv_gym::mission::reference::Path;
+use uuv_gym::physics::model::Tau;
+use uuv_gym::physics::params::{Gains, COEFFICIENT_NAMES};
 use uuv_gym::{simulate, CoreError, Input, LoopConfig, Scenario, Trajectory};
 
 const MODES: [ActionMode; 3] = [ActionMode::Residual, ActionMode::Gains, ActionMode::Direct];
@@ -448,7 +450,7 @@ fn short_random(mode: ActionMode) -> EnvParams {
 #[test]
 fn batches_are_independent_of_thread_count() {
     // Above PARALLEL_MIN_ENVS the pool really splits the batch (3 threads: uneven chunks).
-    let big = uuv_gym::vec_env::PARALLEL_MIN_ENVS + 37;
+    let big = uuv_gym::batch::PARALLEL_MIN_ENVS + 37;
     for autoreset in [Autoreset::NextStep, Autoreset::SameStep] {
         let p = short_random(ActionMode::Residual);
         let one = batch_run(p, big, autoreset, 1, 20);
@@ -746,7 +748,7 @@ fn reset_options_fix_paths() {
 
 #[test]
 fn reset_options_fix_disturbances_perturbation_initial_state() {
-    use uuv_gym::disturbance::Disturbance;
+    use uuv_gym::physics::disturbance::Disturbance;
     let p = params(ActionMode::Residual, json!({}));
     let mut env = Env::new(&p, 0).unwrap();
     let mut obs = vec![0.0f32; 28];
@@ -1204,7 +1206,7 @@ fn check_action(p: &EnvParams, env: &mut Env, cl: &mut uuv_gym::ClosedLoop, acti
             for (j, name) in uuv_gym::env::SCHEDULED_GAINS.iter().enumerate() {
                 gs.set(
                     name,
-                    g(&p.base.gains, name) * uuv_gym::kernels::pow(p.gain_range, a[j]),
+                    g(&p.base.gains, name) * uuv_gym::math::kernels::pow(p.gain_range, a[j]),
                 )
                 .unwrap();
             }
@@ -1357,7 +1359,7 @@ fn scheduled_gains_are_the_first_nine_gain_names() {
     // The gains mode scales `Gains::as_array()[..9]` by position.
     assert_eq!(
         uuv_gym::env::args::SCHEDULED_GAINS[..],
-        uuv_gym::params::GAIN_NAMES[..9]
+        uuv_gym::physics::params::GAIN_NAMES[..9]
     );
 }
 
@@ -1372,7 +1374,7 @@ fn heap_parts_stay_within_the_estimate() {
     // Some envs hold a polyline or sinusoids, some nothing on the heap.
     assert!(heap.contains(&0) && heap.iter().any(|h| *h > 0));
     let per = std::mem::size_of::<Env>() + Env::MAX_HEAP_BYTES;
-    assert!(uuv_gym::config::bytes_per_env() as usize > per);
+    assert!(uuv_gym::batch::limits::bytes_per_env() as usize > per);
 }
 
 /// A saved state whose checksum is right but whose payload is corrupted loads as an

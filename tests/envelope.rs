@@ -10,8 +10,8 @@
 
 mod common;
 
-use uuv_gym::control::ControllerKind;
-use uuv_gym::sim::Trajectory;
+use uuv_gym::closed_loop::Trajectory;
+use uuv_gym::control::smc::ControllerKind;
 use uuv_gym::Tau;
 use uuv_gym::{simulate, ClosedLoop, CoreError, Input, LoopConfig, Metrics, Scenario};
 
@@ -222,7 +222,7 @@ fn from_state(state: [f64; 8]) -> LoopConfig {
 
 #[test]
 fn envelope_bounds_are_inclusive_per_velocity() {
-    use uuv_gym::model::{
+    use uuv_gym::physics::model::{
         in_envelope, ENVELOPE_R_MAX, ENVELOPE_U_MAX, ENVELOPE_U_MIN, ENVELOPE_V_MAX, ENVELOPE_W_MAX,
     };
     assert_eq!(
@@ -235,7 +235,7 @@ fn envelope_bounds_are_inclusive_per_velocity() {
         ),
         (0.0, 25.0, 10.0, 10.0, 5.0)
     );
-    let s0 = uuv_gym::reference::PAPER_INITIAL_STATE;
+    let s0 = uuv_gym::mission::paper::PAPER_INITIAL_STATE;
     assert!(in_envelope(&s0));
     // (index, largest value inside, smallest value outside, same for the negative side)
     for (i, bound) in [(5, 10.0), (6, 10.0), (7, 5.0)] {
@@ -424,7 +424,7 @@ fn random_perturbed_runs_report_nothing_non_finite() {
     // leave it stop, with finite metrics.
     use rand::{Rng, SeedableRng};
     use rand_xoshiro::Xoshiro256PlusPlus;
-    use uuv_gym::model::in_envelope;
+    use uuv_gym::physics::model::in_envelope;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(20261215);
     let controllers = [
         ControllerKind::Smc,

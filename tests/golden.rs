@@ -9,8 +9,8 @@
 
 use std::collections::BTreeMap;
 
-use uuv_gym::control::ControllerKind;
-use uuv_gym::lanes::{set_level, Level};
+use uuv_gym::control::smc::ControllerKind;
+use uuv_gym::math::lanes::{set_level, Level};
 use uuv_gym::{simulate, LoopConfig, Scenario};
 
 /// FNV-1a over 64-bit words.

@@ -6,10 +6,10 @@ mod common;
 
 use common::assert_rel;
 use std::f64::consts::{FRAC_PI_2, PI};
-use uuv_gym::guidance::{ppg, GuidanceLaw, C_MIN, U_D_MAX, U_MIN};
-use uuv_gym::model::ssa;
-use uuv_gym::params::{Gains, GuidanceGains};
-use uuv_gym::reference::{Path, RefPoint};
+use uuv_gym::control::guidance::{ppg, GuidanceLaw, C_MIN, U_D_MAX, U_MIN};
+use uuv_gym::mission::reference::{Path, RefPoint};
+use uuv_gym::physics::model::ssa;
+use uuv_gym::physics::params::{Gains, GuidanceGains};
 
 /// A straight reference along +x at speed `speed`, passing the origin at this instant.
 fn straight(speed: f64) -> RefPoint {
@@ -261,7 +261,7 @@ fn ppg_and_atan2_agree_at_equilibrium() {
 /// (atan2(+0, -1) = pi but atan2(-0, -1) = -pi, equal keys under `==`) and meet NaN.
 #[test]
 fn angle_cache_gives_the_bits_of_computing_afresh() {
-    use uuv_gym::guidance::AngleCache;
+    use uuv_gym::control::guidance::AngleCache;
     let seq: [([f64; 3], [f64; 3]); 9] = [
         ([5.0, 0.0, 0.0], [0.0; 3]),
         ([5.0, 0.0, 0.0], [0.0; 3]),

@@ -1,11 +1,11 @@
-//! The transcendental kernels of `uuv_gym::kernels`: accuracy against `std` on dense grids
+//! The transcendental kernels of `uuv_gym::math::kernels`: accuracy against `std` on dense grids
 //! and at special values (the measured maximum ulp error of each kernel is printed, run
 //! with `--nocapture` to see it), and bitwise equality of the `Lanes<4>` / `Lanes<8>`
 //! versions (also compiled under `avx2` / `avx512f`) with the `f64` version.
 
 use proptest::prelude::*;
-use uuv_gym::kernels;
-use uuv_gym::lanes::{Lanes, Real};
+use uuv_gym::math::kernels;
+use uuv_gym::math::lanes::{Lanes, Real};
 
 // ---------------------------------------------------------------------------------------
 // helpers

@@ -5,8 +5,8 @@ mod common;
 
 use common::{assert_rel, SpecCoeffs};
 use std::f64::consts::{PI, TAU};
-use uuv_gym::model::{scale_factors, ssa, Vehicle};
-use uuv_gym::params::{Coefficients, Perturbation, COEFFICIENT_NAMES};
+use uuv_gym::physics::model::{scale_factors, ssa, Vehicle};
+use uuv_gym::physics::params::{Coefficients, Perturbation, COEFFICIENT_NAMES};
 use uuv_gym::Tau;
 
 /// A state away from every symmetry: all velocities nonzero, heading not a multiple of
@@ -337,7 +337,7 @@ fn coefficients_are_named_by_their_spec_spelling() {
 #[test]
 fn same_bits_tells_every_perturbed_coefficient() {
     let nominal = Vehicle::new(&Coefficients::nps_auv_ii());
-    assert!(nominal.same_bits(&uuv_gym::model::NOMINAL));
+    assert!(nominal.same_bits(&uuv_gym::physics::model::NOMINAL));
     for name in COEFFICIENT_NAMES {
         let mut p = Perturbation::none();
         p.set(name, 1e-9).unwrap();

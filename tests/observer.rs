@@ -6,10 +6,10 @@
 mod common;
 
 use common::{SpecCoeffs, CONTROLLERS};
-use uuv_gym::control::ControllerKind;
-use uuv_gym::disturbance::Disturbance;
-use uuv_gym::observer::{ObserverGainMode, ScaledGains};
-use uuv_gym::params::Gains;
+use uuv_gym::control::observer::{ObserverGainMode, ScaledGains};
+use uuv_gym::control::smc::ControllerKind;
+use uuv_gym::physics::disturbance::Disturbance;
+use uuv_gym::physics::params::Gains;
 use uuv_gym::Tau;
 use uuv_gym::{ClosedLoop, Input, LoopConfig, Sample, Scenario};
 
@@ -36,7 +36,7 @@ fn rel_err(s: &Sample, i: usize) -> f64 {
 
 #[test]
 fn observer_gains_fold_kappa() {
-    let veh = uuv_gym::model::Vehicle::default();
+    let veh = uuv_gym::physics::model::Vehicle::default();
     let g = Gains::paper();
     let d = ScaledGains::new(&g.observer, &veh, ObserverGainMode::Default);
     let l = ScaledGains::new(&g.observer, &veh, ObserverGainMode::LiteralGains);
@@ -173,7 +173,7 @@ fn literal_gains_converge_far_more_slowly() {
 
 #[test]
 fn gains_by_group_and_name() {
-    use uuv_gym::params::GAIN_NAMES;
+    use uuv_gym::physics::params::GAIN_NAMES;
     let paper = Gains::paper();
     // get/set by name reach the field of that name in its group.
     for (i, name) in GAIN_NAMES.iter().enumerate() {

@@ -5,10 +5,10 @@
 mod common;
 
 use common::CONTROLLERS;
-use uuv_gym::control::ControllerKind;
-use uuv_gym::disturbance::Disturbance;
-use uuv_gym::filter::DerivativeMode;
-use uuv_gym::sim::{n_samples, N_AUG};
+use uuv_gym::closed_loop::{n_samples, N_AUG};
+use uuv_gym::control::filter::DerivativeMode;
+use uuv_gym::control::smc::ControllerKind;
+use uuv_gym::physics::disturbance::Disturbance;
 use uuv_gym::Tau;
 use uuv_gym::{simulate, ClosedLoop, Input, LoopConfig, Scenario};
 
@@ -197,7 +197,7 @@ fn unrecorded_run_matches_recorded_run() {
 /// paper disturbance and with a -0.0 bias (its zero terms are summed too).
 #[test]
 fn simulate_equals_stepping_period_by_period_bitwise() {
-    let n = (5 * uuv_gym::disturbance::ANCHOR_PERIODS / 2) as usize;
+    let n = (5 * uuv_gym::physics::disturbance::ANCHOR_PERIODS / 2) as usize;
     let mut neg = Disturbance::paper(0.5);
     neg.bias = [-0.0, 0.3, -0.0, -0.2];
     for dist in [Disturbance::paper(1.0), neg] {

@@ -7,11 +7,13 @@
 
 use proptest::prelude::*;
 use serde_json::{json, Value};
+use uuv_gym::batch::limits::{limits, MAX_ENVS};
 use uuv_gym::config::{
-    defaults, field_names, from_deserializer, keys, limits, observation_layout, parse_suite,
-    ranges, EnvArgs, ResetOptions, SimulateArgs, SuiteSpec, MAX_ENVS, PAPER_DURATION, RANGES,
+    defaults, field_names, from_deserializer, from_str_name, keys, observation_layout, parse_suite,
+    ranges, EnvArgs, ResetOptions, SimulateArgs, SuiteSpec, RANGES,
 };
 use uuv_gym::env::{ActionMode, Env, EnvParams, StepInfo};
+use uuv_gym::mission::paper::PAPER_DURATION;
 use uuv_gym::CoreError;
 
 const MODES: [ActionMode; 3] = [ActionMode::Residual, ActionMode::Gains, ActionMode::Direct];
@@ -339,7 +341,7 @@ fn simulate_arguments_and_the_recorded_sample_cap() {
         cfg,
         uuv_gym::LoopConfig::paper(
             uuv_gym::Scenario::PaperCurve,
-            uuv_gym::control::ControllerKind::Smc
+            uuv_gym::control::smc::ControllerKind::Smc
         )
     );
 }
@@ -593,7 +595,7 @@ fn exports_are_declared_once() {
     assert_eq!(ranges().len(), RANGES.len());
     for mode in ["residual", "gains", "direct"] {
         let l = observation_layout(mode).unwrap();
-        let m = uuv_gym::env::ActionMode::parse(mode).unwrap();
+        let m = from_str_name::<ActionMode>("mode", mode).unwrap();
         assert_eq!(l.len(), m.obs_dim());
         assert!(l
             .iter()
@@ -788,7 +790,7 @@ proptest! {
         mark(c.tau_max.1, "tau_max[0]".into());
         a.residual_scale = uuv_gym::config::Numbers(vec![c.residual.0, 1000.0, 1000.0]);
         mark(c.residual.1, "residual_scale[0]".into());
-        let gname = uuv_gym::params::GAIN_NAMES[c.gain.0];
+        let gname = uuv_gym::physics::params::GAIN_NAMES[c.gain.0];
         a.gains = Some([(gname.to_string(), c.gain.1 .0)].into());
         mark(c.gain.1 .1, format!("gains.{gname}"));
         a.opsmc_weights = vec![c.opsmc.0, 0.2, 0.002];

@@ -5,7 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::scenario::{DisturbanceFamily, FamilySet, PathFamily};
-use crate::sim::{LoopConfig, Scenario};
+use crate::closed_loop::LoopConfig;
+use crate::mission::paper::Scenario;
 
 /// Names of the nine scheduled gains (TrackGains action order).
 pub const SCHEDULED_GAINS: [&str; 9] = [
@@ -25,11 +26,6 @@ pub enum ActionMode {
 }
 
 impl ActionMode {
-    /// Parses "residual" | "gains" | "direct".
-    pub fn parse(name: &str) -> crate::Result<Self> {
-        crate::config::from_str_name("mode", name)
-    }
-
     /// Action dimension.
     pub const fn act_dim(&self) -> usize {
         match self {

@@ -4,8 +4,8 @@
 //! the error bounds. Nothing non-finite is ever written to an observation, a reward or an
 //! info: such a value ends the episode as diverged first.
 
-use crate::guidance::AngleCache;
-use crate::kernels;
+use crate::control::guidance::AngleCache;
+use crate::math::kernels;
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
@@ -18,13 +18,13 @@ use super::reward::Accum;
 use super::scenario::{
     draw_disturbance, draw_path, draw_perturbation, uniform, Choice, PerturbationChoice, ResetPlan,
 };
-use crate::config::PAPER_DURATION;
-use crate::disturbance::{Disturbance, PreparedDisturbance, Process};
+use crate::closed_loop::{ClosedLoop, Evaluation, Hold, Input, Metrics, Pack, PackFixed};
 use crate::error::Result;
-use crate::model::{ssa, Tau};
-use crate::params::{Gains, Perturbation};
-use crate::reference::PAPER_INITIAL_STATE;
-use crate::sim::{ClosedLoop, Evaluation, Hold, Input, Metrics, Pack, PackFixed};
+use crate::mission::paper::PAPER_DURATION;
+use crate::mission::paper::PAPER_INITIAL_STATE;
+use crate::physics::disturbance::{Disturbance, PreparedDisturbance, Process};
+use crate::physics::model::{ssa, Tau};
+use crate::physics::params::{Gains, Perturbation};
 
 /// Outcome of one decision.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -256,12 +256,12 @@ impl Env {
 
     /// The most [`Env::heap_bytes`] can be.
     pub const MAX_HEAP_BYTES: usize =
-        crate::reference::Track::MAX_HEAP_BYTES + PreparedDisturbance::MAX_HEAP_BYTES;
+        crate::mission::reference::Track::MAX_HEAP_BYTES + PreparedDisturbance::MAX_HEAP_BYTES;
 
     /// The invariants of a loaded state: finite generator-independent values, the
     /// control period of `p`, a well-formed compact disturbance and path
-    /// ([`PreparedDisturbance::is_valid`](crate::disturbance::PreparedDisturbance::is_valid),
-    /// [`Track::is_valid`](crate::reference::Track::is_valid)), counters in range. A diverged episode may hold a
+    /// ([`PreparedDisturbance::is_valid`](crate::physics::disturbance::PreparedDisturbance::is_valid),
+    /// [`Track::is_valid`](crate::mission::reference::Track::is_valid)), counters in range. A diverged episode may hold a
     /// non-finite plant state; it is reset before it is stepped again.
     pub fn check(&self, p: &EnvParams) -> bool {
         let finite_state = self.cl.augmented_state().iter().all(|x| x.is_finite());
@@ -277,10 +277,10 @@ impl Env {
 
     /// Takes one decision with `action` (clipped to [-1, 1]; the caller checks it is
     /// finite and of length `act_dim`) and writes the next observation. Compiled for the
-    /// level's one-vehicle code ([`crate::lanes::Level::one_vehicle`]; the same bits).
+    /// level's one-vehicle code ([`crate::math::lanes::Level::one_vehicle`]; the same bits).
     pub fn step(&mut self, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
-        crate::lanes::compiled_for(
-            crate::lanes::level().one_vehicle(),
+        crate::math::lanes::compiled_for(
+            crate::math::lanes::level().one_vehicle(),
             #[inline(always)]
             || {
                 let mut out = [StepInfo::default()];
@@ -343,8 +343,8 @@ impl Env {
             return None;
         }
         d.running = false;
-        // Ctrl-C in Python (see crate::sim::set_interrupt): stop at this sample.
-        if crate::sim::interrupt_requested() {
+        // Ctrl-C in Python (see crate::closed_loop::set_interrupt): stop at this sample.
+        if crate::closed_loop::interrupt_requested() {
             return None;
         }
         if self.diverged || !self.cl.state_valid() {

@@ -9,7 +9,7 @@
 //! | [`episode`] | one episode ([`Env`]): reset, step, envelope and error-bound termination |
 //!
 //! A zero action reproduces the baseline exactly: the loop is the same
-//! [`ClosedLoop`](crate::sim::ClosedLoop) that `simulate` runs, evaluated and advanced
+//! [`ClosedLoop`](crate::closed_loop::ClosedLoop) that `simulate` runs, evaluated and advanced
 //! with the same operations.
 
 pub mod args;

@@ -4,14 +4,14 @@
 //! ends as diverged first), [`EnvParams::obs_bounds`](super::EnvParams::obs_bounds) and
 //! the exported [`layout`] read the same rows.
 
-use crate::kernels;
-use crate::lanes::Real;
+use crate::math::kernels;
+use crate::math::lanes::Real;
 use serde::Serialize;
 
 use super::args::ActionMode;
 use super::reward::TAU_SCALE;
 use super::scenario::PAPER_AMPLITUDE;
-use crate::sim::PendingSample;
+use crate::closed_loop::PendingSample;
 
 /// Number of observation entries shared by every mode.
 pub const OBS_BASE: usize = 22;

@@ -10,7 +10,7 @@
 //! ends the episode as diverged, so the reward is always finite.
 
 use super::args::{ActionMode, RewardWeights};
-use crate::guidance::GuidanceOutput;
+use crate::control::guidance::GuidanceOutput;
 
 /// Scale of the effort term and of the tau entries of the observation [N, N m, N].
 pub const TAU_SCALE: [f64; 3] = [5e3, 5e3, 5e3];

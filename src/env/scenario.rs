@@ -5,14 +5,14 @@
 // Channel loops index several per-channel arrays at once.
 #![allow(clippy::needless_range_loop)]
 
-use crate::kernels;
+use crate::math::kernels;
 use rand::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 
-use crate::disturbance::{Disturbance, Process};
-use crate::params::Perturbation;
-use crate::reference::{Path, MAX_SEGMENTS};
+use crate::mission::reference::{Path, MAX_SEGMENTS};
+use crate::physics::disturbance::{Disturbance, Process};
+use crate::physics::params::Perturbation;
 
 /// Paper amplitudes of Eq. (27) per channel (u, v, w, r) [N, N, N, N m]; the scale of
 /// the randomised disturbances.
@@ -303,7 +303,7 @@ pub fn draw_perturbation(p: f64, rng: &mut Xoshiro256PlusPlus) -> Perturbation {
     let mut out = Perturbation::none();
     if p > 0.0 {
         // In the order of COEFFICIENT_NAMES; p < 1 is validated, so every set succeeds.
-        for name in crate::params::COEFFICIENT_NAMES {
+        for name in crate::physics::params::COEFFICIENT_NAMES {
             let _ = out.set(name, rng.random_range(-p..=p));
         }
     }

@@ -1,11 +1,11 @@
 //! Shared helpers for the integration tests: an independent transcription of the SPEC's
 //! constants, coefficients and hydrodynamic terms (SPEC Sections 1-2), written out from
-//! the text rather than through `uuv_gym::model`, plus small comparison and
+//! the text rather than through `uuv_gym::physics::model`, plus small comparison and
 //! configuration helpers.
 #![allow(dead_code)]
 
-use uuv_gym::control::ControllerKind;
-use uuv_gym::disturbance::Disturbance;
+use uuv_gym::control::smc::ControllerKind;
+use uuv_gym::physics::disturbance::Disturbance;
 use uuv_gym::{LoopConfig, Scenario};
 
 /// SPEC Section 1 constants.

@@ -2,11 +2,11 @@
 //! path-frame errors (Eq. 5), their kinematics (Eq. 6) and the virtual speed and heading
 //! laws (Eq. 7), in the paper's form "ppg" (default) and the singularity-free "ppg-atan2".
 
-use crate::kernels;
-use crate::lanes::Real;
-use crate::model::{ssa, PSI, U, V, X, Y, Z};
-use crate::params::GuidanceGains;
-use crate::reference::RefPoint;
+use crate::math::kernels;
+use crate::math::lanes::Real;
+use crate::mission::reference::RefPoint;
+use crate::physics::model::{ssa, PSI, U, V, X, Y, Z};
+use crate::physics::params::GuidanceGains;
 
 /// Minimum speed used to normalise B in the "ppg" heading law [m/s].
 pub const U_MIN: f64 = 0.1;

@@ -4,9 +4,9 @@
 //! process takes `exp`; gain scheduling takes `pow`; distances take `hypot`.
 //!
 //! Every kernel is written once, generically over [`Real`], so one vehicle (`f64`) and a
-//! pack of vehicles ([`crate::lanes::Lanes`], compiled with or without
+//! pack of vehicles ([`crate::math::lanes::Lanes`], compiled with or without
 //! `#[target_feature(enable = "avx2")]` / `"avx512f"`) give the same bits for the same
-//! input, on every machine. The rules (those of [`crate::lanes`]):
+//! input, on every machine. The rules (those of [`crate::math::lanes`]):
 //! - only correctly rounded IEEE-754 operations (`+ - * /`, `sqrt`, comparisons, exact
 //!   bit operations such as [`Real::bits_and`]); no fused multiply-add, no reassociation,
 //!   and no call into the platform's libm (whose results differ between machines);
@@ -50,7 +50,7 @@
 //! | `pow` | every pair, std's special cases (x < 0 for integer y) | exp(y ln(abs(x))) with the logarithm (about 2^-60 absolute error) and the product in double-double | 1 for x in [1e-3, 1e3], y in [-4, 4] (and x < 0, integer y); 20 at y = -2047 | 0.74 (x in [1, 100], y in [-1, 1]); 0.79 (x in [1, 1.01], y in [-300, 300]) | 2 + abs(y)/32 |
 //! | `hypot` | every pair (inf beats NaN) | exact squares (Veltkamp split) after scaling by 2^±700 outside [2^-450, 2^510] | 1 | 0.84 | 2 |
 
-use crate::lanes::{Mask, Real};
+use crate::math::lanes::{Mask, Real};
 
 /// `R::splat(x)`, short.
 #[inline(always)]

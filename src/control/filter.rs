@@ -5,8 +5,8 @@
 //! The paper's Eqs. (12) and (16) need u_d', psi_d' and psi_d''; it does not say how it
 //! obtains them from the guidance outputs of Eq. (7).
 
-use crate::lanes::Real;
-use crate::model::ssa;
+use crate::math::lanes::Real;
+use crate::physics::model::ssa;
 
 /// Natural frequency of the command filter w_f [rad/s].
 pub const W_F: f64 = 2.0;

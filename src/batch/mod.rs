@@ -4,15 +4,17 @@
 //! `seed + i`, as in envpool), so results do not depend on the thread count or on
 //! scheduling.
 //!
-//! The physics is the paper's closed loop of [`crate::sim`] (Eqs. 2-28), unchanged.
+//! The physics is the paper's closed loop of [`crate::closed_loop`] (Eqs. 2-28), unchanged.
+
+pub mod limits;
 
 use serde::{Deserialize, Serialize};
 
+use crate::closed_loop::{Pack, PackFixed};
 use crate::env::episode::step_pack;
 use crate::env::{Env, EnvParams, ResetPlan, StepInfo};
 use crate::error::{CoreError, Result};
-use crate::lanes::{compiled_for, Lanes, Level};
-use crate::sim::{Pack, PackFixed};
+use crate::math::lanes::{compiled_for, Lanes, Level};
 
 /// When a finished episode is reset.
 #[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,19 +78,19 @@ impl Batch {
         num_threads: usize,
     ) -> Result<Self> {
         // Rejected before anything is allocated, with the estimated memory.
-        crate::config::check_num_envs("num_envs", u64::try_from(n).unwrap_or(u64::MAX))?;
-        if num_threads == 0 || num_threads as u64 > crate::config::MAX_THREADS {
+        limits::check_num_envs("num_envs", u64::try_from(n).unwrap_or(u64::MAX))?;
+        if num_threads == 0 || num_threads as u64 > limits::MAX_THREADS {
             return Err(CoreError::invalid(
                 "num_threads",
                 num_threads,
-                format!("an integer from 1 to {}", crate::config::MAX_THREADS),
+                format!("an integer from 1 to {}", limits::MAX_THREADS),
             ));
         }
         // Exactly n slots up front (n is capped above): collecting through `Result` would
         // grow the vector by doubling, and the copies it leaves behind can stay resident.
         let mut envs = Vec::with_capacity(n);
         for i in 0..n {
-            if crate::sim::interrupt_requested() {
+            if crate::closed_loop::interrupt_requested() {
                 return Err(CoreError::invalid("num_envs", n, "(interrupted)"));
             }
             envs.push(Env::new(&params, seed.wrapping_add(i as u64))?);
@@ -205,7 +207,7 @@ impl Batch {
         // Draw into copies first so that an error leaves the batch unchanged.
         let mut fresh: Vec<(usize, Env)> = Vec::new();
         for i in (0..n).filter(|i| selected(*i)) {
-            if crate::sim::interrupt_requested() {
+            if crate::closed_loop::interrupt_requested() {
                 return Err(CoreError::invalid("reset", i, "(interrupted)"));
             }
             let mut e = self.envs[i].clone();
@@ -258,7 +260,7 @@ impl Batch {
         }
         let autoreset = self.autoreset;
         let params = self.params;
-        let level = crate::lanes::level();
+        let level = crate::math::lanes::level();
         // One thread, or too little work to repay waking another (an env step costs about
         // 5 us, a wake-up tens of us): the calling thread steps every env. Otherwise the
         // calling thread and the pool's `num_threads - 1` workers claim blocks of envs as
@@ -323,7 +325,7 @@ impl Batch {
     }
 
     /// [`Batch::to_bytes`] that stops with an error when an interrupt is requested
-    /// ([`crate::sim::set_interrupt`]), checked every [`STATE_CHUNK`] envs, so that saving a
+    /// ([`crate::closed_loop::set_interrupt`]), checked every [`STATE_CHUNK`] envs, so that saving a
     /// large batch can be stopped with Ctrl-C.
     pub fn to_bytes_interruptible(&self) -> Result<Vec<u8>> {
         self.write_bytes(true)
@@ -339,7 +341,7 @@ impl Batch {
         out.extend(postcard::to_stdvec(&self.params).map_err(enc)?);
         out.extend(postcard::to_stdvec(&self.envs.len()).map_err(enc)?);
         for (i, env) in self.envs.iter().enumerate() {
-            if stoppable && i % STATE_CHUNK == 0 && crate::sim::interrupt_requested() {
+            if stoppable && i % STATE_CHUNK == 0 && crate::closed_loop::interrupt_requested() {
                 return Err(interrupted());
             }
             out.extend(postcard::to_stdvec(env).map_err(enc)?);
@@ -386,13 +388,13 @@ impl Batch {
         let (params, rest) =
             postcard::take_from_bytes::<EnvParams>(&body[head..]).map_err(undecodable)?;
         let (n, mut rest) = postcard::take_from_bytes::<usize>(rest).map_err(undecodable)?;
-        if n == 0 || n as u64 > crate::config::MAX_ENVS {
+        if n == 0 || n as u64 > limits::MAX_ENVS {
             return Err(bad(&format!("{n} envs")));
         }
         // Every env takes well over 64 bytes: no allocation beyond what the input holds.
         let mut envs = Vec::with_capacity(n.min(rest.len() / 64 + 1));
         for i in 0..n {
-            if i % STATE_CHUNK == 0 && crate::sim::interrupt_requested() {
+            if i % STATE_CHUNK == 0 && crate::closed_loop::interrupt_requested() {
                 return Err(interrupted());
             }
             let (env, r) = postcard::take_from_bytes::<Env>(rest).map_err(undecodable)?;
@@ -424,21 +426,21 @@ impl Batch {
     /// The invariants of a loaded batch.
     fn check(&self) -> std::result::Result<(), String> {
         let n = self.envs.len();
-        if n == 0 || n as u64 > crate::config::MAX_ENVS || self.needs_reset.len() != n {
+        if n == 0 || n as u64 > limits::MAX_ENVS || self.needs_reset.len() != n {
             return Err(format!(
                 "{n} envs and {} reset flags",
                 self.needs_reset.len()
             ));
         }
-        if self.num_threads == 0 || self.num_threads as u64 > crate::config::MAX_THREADS {
+        if self.num_threads == 0 || self.num_threads as u64 > limits::MAX_THREADS {
             return Err(format!("{} threads", self.num_threads));
         }
         let p = &self.params;
         let dims_ok = p.mode.obs_dim() == crate::env::observation::obs_dim(p.mode);
         let base_ok = p.base.validate().is_ok()
             && p.hold >= 1
-            && (1..=crate::config::MAX_EPISODE_STEPS).contains(&p.max_episode_steps)
-            && (1..=crate::config::MAX_N_SUB).contains(&p.base.n_sub);
+            && (1..=limits::MAX_EPISODE_STEPS).contains(&p.max_episode_steps)
+            && (1..=limits::MAX_N_SUB).contains(&p.base.n_sub);
         if !(dims_ok && base_ok) {
             return Err("invalid parameters".into());
         }
@@ -460,7 +462,7 @@ pub const STATE_VERSION: u32 = 4;
 pub const STATE_CHUNK: usize = 1024;
 
 /// Envs a thread of a step claims at a time (one pack at the widest level).
-const CLAIM: usize = crate::disturbance::MAX_LANES;
+const CLAIM: usize = crate::physics::disturbance::MAX_LANES;
 
 /// The rows of a step, shared by the threads that step it: each thread claims
 /// the next block of [`CLAIM`] consecutive envs with one atomic add and steps them
@@ -592,7 +594,7 @@ fn interrupted() -> CoreError {
 fn fnv1a(bytes: &[u8], stoppable: bool) -> Result<u64> {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for chunk in bytes.chunks(STATE_CHUNK * 4096) {
-        if stoppable && crate::sim::interrupt_requested() {
+        if stoppable && crate::closed_loop::interrupt_requested() {
             return Err(interrupted());
         }
         for b in chunk {

@@ -7,8 +7,8 @@
 //! (Eq. 25), which evaluate them on the nominal [`Vehicle`]. Also the validity envelope of
 //! SPEC Section 2 (revision 2), [`in_envelope`].
 
-use crate::lanes::{Mask, Real};
-use crate::params::{Coefficients, GRAVITY, LENGTH, RHO};
+use crate::math::lanes::{Mask, Real};
+use crate::physics::params::{Coefficients, GRAVITY, LENGTH, RHO};
 
 /// The control input tau of Eq. (2), by channel. The underactuated vehicle has no sway
 /// input. Outputs that store it as three numbers (the `tau`, `tau_nom` columns, the
@@ -225,7 +225,7 @@ impl Vehicle {
     /// `tau` and disturbance `f = (f_u, f_v, f_w, f_r)`.
     #[inline(always)]
     pub fn derivative(&self, s: &[f64; 8], tau: &Tau, f: &[f64; 4], ds: &mut [f64; 8]) {
-        let (sp, cp) = crate::kernels::sin_cos(s[PSI]);
+        let (sp, cp) = crate::math::kernels::sin_cos(s[PSI]);
         self.derivative_sc(s, sp, cp, &tau.to_array(), f, ds);
     }
 }
@@ -390,7 +390,7 @@ pub fn sin_cos_near<R: Real>(psi: R, psi0: R, s0: R, c0: R) -> (R, R) {
     if near.all() {
         rotated
     } else {
-        let (s, c) = crate::kernels::sin_cos(psi);
+        let (s, c) = crate::math::kernels::sin_cos(psi);
         (R::select(near, rotated.0, s), R::select(near, rotated.1, c))
     }
 }

@@ -6,7 +6,7 @@
 //! holds its compact [`Track`] (a polyline's segments on the heap, only as many as used),
 //! which evaluates with the same operations, so to the same bits.
 
-use crate::kernels;
+use crate::math::kernels;
 
 /// Maximum number of segments of a [`Path::Polyline`].
 pub const MAX_SEGMENTS: usize = 8;
@@ -380,7 +380,7 @@ pub enum Track {
     PaperCurve,
     /// [`Path::Polyline`]'s segments in use.
     Polyline(
-        #[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX_SEGMENTS>")]
+        #[serde(deserialize_with = "crate::math::bounded::boxed_slice::<_, _, MAX_SEGMENTS>")]
         Box<[Segment]>,
     ),
     /// [`Path::Sinusoid`] (the same fields).
@@ -537,17 +537,17 @@ impl Track {
     }
 
     /// Heap bytes this value holds: a polyline's segments with
-    /// [`crate::bounded::ALLOC_OVERHEAD`].
+    /// [`crate::math::bounded::ALLOC_OVERHEAD`].
     pub fn heap_bytes(&self) -> usize {
         match self {
-            Track::Polyline(segs) => crate::bounded::heap_bytes(segs),
+            Track::Polyline(segs) => crate::math::bounded::heap_bytes(segs),
             _ => 0,
         }
     }
 
     /// The most [`Track::heap_bytes`] can be: [`MAX_SEGMENTS`] segments.
     pub const MAX_HEAP_BYTES: usize =
-        MAX_SEGMENTS * std::mem::size_of::<Segment>() + crate::bounded::ALLOC_OVERHEAD;
+        MAX_SEGMENTS * std::mem::size_of::<Segment>() + crate::math::bounded::ALLOC_OVERHEAD;
 
     /// The invariants of a loaded value: 1 to [`MAX_SEGMENTS`] polyline segments and
     /// every number finite.
@@ -583,10 +583,6 @@ impl Track {
         }
     }
 }
-
-/// The paper's initial plant state for both cases (SPEC Section 3), in the order
-/// x, y, z, psi, u, v, w, r.
-pub const PAPER_INITIAL_STATE: [f64; 8] = [50.0, 200.0, 0.0, 0.0, 7.0, 0.0, 0.0, 0.0];
 
 #[cfg(test)]
 mod tests {
@@ -641,7 +637,7 @@ mod tests {
         let (poly, _) = paths()[2];
         assert_eq!(
             poly.track().heap_bytes(),
-            2 * std::mem::size_of::<Segment>() + crate::bounded::ALLOC_OVERHEAD
+            2 * std::mem::size_of::<Segment>() + crate::math::bounded::ALLOC_OVERHEAD
         );
         assert!(!Track::Polyline(Box::new([])).is_valid());
     }

@@ -1,5 +1,5 @@
 //! Recording buffers kept between runs (no paper equation of its own): the arrays of a
-//! recorded [`crate::sim::simulate`] run (SPEC Section 11) are written into buffers
+//! recorded [`crate::closed_loop::simulate`] run (SPEC Section 11) are written into buffers
 //! taken from a [`BufferPool`], and a buffer whose last user is done goes back to it
 //! instead of to the allocator.
 //!

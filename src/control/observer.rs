@@ -7,9 +7,9 @@
 //! observer gain group [`ObserverGains`] is folded with kappa into [`ScaledGains`].
 
 use crate::error::{CoreError, Result};
-use crate::lanes::Real;
-use crate::model::Vehicle;
-use crate::params::ObserverGains;
+use crate::math::lanes::Real;
+use crate::physics::model::Vehicle;
+use crate::physics::params::ObserverGains;
 
 /// How the observer's disturbance gains are scaled.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -19,7 +19,7 @@ pub fn heap_bytes<T>(b: &[T]) -> usize {
 
 /// Deserialises a sequence of at most `MAX` elements into a boxed slice (an error, with
 /// nothing beyond `MAX` elements allocated, when it is longer). For
-/// `#[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX>")]`.
+/// `#[serde(deserialize_with = "crate::math::bounded::boxed_slice::<_, _, MAX>")]`.
 pub fn boxed_slice<'de, D, T, const MAX: usize>(d: D) -> Result<Box<[T]>, D::Error>
 where
     D: Deserializer<'de>,

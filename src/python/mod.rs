@@ -22,14 +22,14 @@ use pythonize::Depythonizer;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
+use crate::batch::{Autoreset, Batch, EnvOut};
+use crate::closed_loop::pool;
+use crate::closed_loop::{self, Trajectory};
 use crate::config;
 use crate::env::{ActionMode, StepInfo};
 use crate::error::CoreError;
-use crate::lanes::{self, Level};
-use crate::params::{Gains, COEFFICIENT_NAMES, GAIN_NAMES};
-use crate::pool;
-use crate::sim::{self, Trajectory};
-use crate::vec_env::{Autoreset, Batch, EnvOut};
+use crate::math::lanes::{self, Level};
+use crate::physics::params::{Gains, COEFFICIENT_NAMES, GAIN_NAMES};
 
 create_exception!(
     _core,
@@ -84,7 +84,7 @@ static INTERRUPTS: AtomicU64 = AtomicU64::new(0);
 /// `ValueError` and a panic into an [`InternalError`]. A call whose estimated `cost`
 /// (RK4 steps, see [`LONG_CALL`]) is large runs on a scoped worker thread while the
 /// calling thread re-attaches every [`SIGNAL_POLL`] to run `check_signals`: on Ctrl-C it
-/// asks the core to stop ([`sim::set_interrupt`]), waits for the worker (at most one
+/// asks the core to stop ([`closed_loop::set_interrupt`]), waits for the worker (at most one
 /// control sample) and raises `KeyboardInterrupt`. Calls in other threads that overlap
 /// an interruption raise `KeyboardInterrupt` too (the core stopped them early).
 fn detached<T, F>(py: Python<'_>, cost: f64, f: F) -> PyResult<T>
@@ -136,9 +136,9 @@ where
                 Err(RecvTimeoutError::Timeout) => {
                     if let Err(e) = py.check_signals() {
                         INTERRUPTS.fetch_add(1, Ordering::SeqCst);
-                        sim::set_interrupt(true);
+                        closed_loop::set_interrupt(true);
                         let _ = py.detach(move || rx.recv());
-                        sim::set_interrupt(false);
+                        closed_loop::set_interrupt(false);
                         return Err(e);
                     }
                 }
@@ -459,7 +459,7 @@ fn int_arg(obj: &Bound<'_, PyAny>, name: &str, lo: u64, hi: u64) -> PyResult<u64
     }
 }
 
-fn metrics_dict<'py>(py: Python<'py>, m: &sim::Metrics) -> PyResult<Bound<'py, PyDict>> {
+fn metrics_dict<'py>(py: Python<'py>, m: &closed_loop::Metrics) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (k, v) in config::METRIC_NAMES.iter().zip(m.iae.iter().chain(&m.isv)) {
         d.set_item(k, v)?;
@@ -469,7 +469,7 @@ fn metrics_dict<'py>(py: Python<'py>, m: &sim::Metrics) -> PyResult<Bound<'py, P
 
 /// The memory of recorded arrays handed to NumPy (their `base`): a buffer of
 /// [`pool::RECORDING`], returned to the pool when the last array on it is freed, so the
-/// next recorded run writes into resident pages (see [`crate::pool`]). Never mutated
+/// next recorded run writes into resident pages (see [`crate::closed_loop::pool`]). Never mutated
 /// after construction (frozen), so the arrays' data pointer stays valid while they live.
 #[pyclass(module = "uuv_gym._core", frozen)]
 struct PooledBuffer {
@@ -552,7 +552,7 @@ fn simulate<'py>(
     let (cfg, t_final, record) = args.loop_config().map_err(to_pyerr)?;
     let cost = (t_final / cfg.dt) * cfg.n_sub as f64;
     let tr = detached(py, cost, move || {
-        sim::simulate_into(&cfg, t_final, record, |n| pool::RECORDING.take(n))
+        closed_loop::simulate_into(&cfg, t_final, record, |n| pool::RECORDING.take(n))
     })?;
     trajectory_dict(py, tr)
 }
@@ -1090,7 +1090,7 @@ fn keys(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
 /// The documented resource caps.
 #[pyfunction]
 fn limits(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
-    to_py(py, &config::limits())
+    to_py(py, &crate::batch::limits::limits())
 }
 
 /// The float range table: one dict per field (field, min, max, unit, note).
@@ -1223,7 +1223,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(parse_suite, m)?)?;
     m.add_function(wrap_pyfunction!(simd_info, m)?)?;
     m.add_function(wrap_pyfunction!(set_simd, m)?)?;
-    m.add("PAPER_DURATION", config::PAPER_DURATION)?;
+    m.add("PAPER_DURATION", crate::mission::paper::PAPER_DURATION)?;
     let k = config::keys();
     let front: &[&str] = &crate::env::FRONT_END_ARGS;
     let env_args: Vec<&str> = k
@@ -1246,11 +1246,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GAIN_NAMES", GAIN_NAMES.to_vec())?;
     m.add(
         "PAPER_INITIAL_STATE",
-        crate::reference::PAPER_INITIAL_STATE.to_vec(),
+        crate::mission::paper::PAPER_INITIAL_STATE.to_vec(),
     )?;
     m.add(
         "DEFAULT_OPSMC_WEIGHTS",
-        crate::params::DEFAULT_OPSMC_WEIGHTS.to_vec(),
+        crate::physics::params::DEFAULT_OPSMC_WEIGHTS.to_vec(),
     )?;
     m.add("COEFFICIENT_NAMES", COEFFICIENT_NAMES.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -19,8 +19,8 @@
 //! values bit for bit.
 
 use crate::error::{CoreError, Result};
-use crate::kernels;
-use crate::lanes::{pack_loop_fence, Mask, Real};
+use crate::math::kernels;
+use crate::math::lanes::{pack_loop_fence, Mask, Real};
 
 /// Maximum number of distinct frequencies.
 pub const MAX_FREQS: usize = 12;
@@ -205,10 +205,10 @@ pub struct Term {
 /// put back ([`LaneCursor::value`]).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct PreparedDisturbance {
-    #[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX_FREQS>")]
+    #[serde(deserialize_with = "crate::math::bounded::boxed_slice::<_, _, MAX_FREQS>")]
     freqs: Box<[Freq]>,
     /// Sorted by (channel, frequency index), at most one per pair.
-    #[serde(deserialize_with = "crate::bounded::boxed_slice::<_, _, MAX_TERMS>")]
+    #[serde(deserialize_with = "crate::math::bounded::boxed_slice::<_, _, MAX_TERMS>")]
     terms: Box<[Term]>,
     /// Piecewise-constant part [N, N, N, N m].
     pub bias: [f64; 4],
@@ -256,16 +256,17 @@ impl PreparedDisturbance {
     }
 
     /// Heap bytes this value holds: its allocations (none for an empty part) with
-    /// [`crate::bounded::ALLOC_OVERHEAD`] each.
+    /// [`crate::math::bounded::ALLOC_OVERHEAD`] each.
     pub fn heap_bytes(&self) -> usize {
-        crate::bounded::heap_bytes(&self.freqs) + crate::bounded::heap_bytes(&self.terms)
+        crate::math::bounded::heap_bytes(&self.freqs)
+            + crate::math::bounded::heap_bytes(&self.terms)
     }
 
     /// The most [`PreparedDisturbance::heap_bytes`] can be: [`MAX_FREQS`] frequencies
     /// and [`MAX_TERMS`] terms.
     pub const MAX_HEAP_BYTES: usize = MAX_FREQS * std::mem::size_of::<Freq>()
         + MAX_TERMS * std::mem::size_of::<Term>()
-        + 2 * crate::bounded::ALLOC_OVERHEAD;
+        + 2 * crate::math::bounded::ALLOC_OVERHEAD;
 
     /// f(t), evaluated directly (the same bits as [`Disturbance::eval`]).
     pub fn eval(&self, t: f64) -> [f64; 4] {
@@ -847,7 +848,7 @@ mod tests {
     /// (random Fourier), -0.0 biases and an empty lane.
     #[test]
     fn lanes_sum_as_single_lanes_in_both_layouts() {
-        use crate::lanes::Lanes;
+        use crate::math::lanes::Lanes;
         let h = 0.05;
         let paper = |k: f64| {
             Disturbance::paper_with_phases(k, [[0.3 * k, 1.1], [2.0, k], [4.0, 5.0], [6.0, 0.1]])

@@ -1,5 +1,5 @@
 //! Lanes of `f64` for the structure-of-arrays batch (no paper equation of its own: the
-//! closed loop of Eqs. 2, 25 and SPEC Section 8 and the kernels of [`crate::kernels`] are
+//! closed loop of Eqs. 2, 25 and SPEC Section 8 and the kernels of [`crate::math::kernels`] are
 //! written once over [`Real`], which `f64` (one vehicle) and [`Lanes<N>`] (N vehicles
 //! side by side) implement with the same IEEE operations in the same order).
 //!

@@ -6,7 +6,7 @@
 //! n_sub classical RK4 steps under zero-order hold, the disturbance (Eq. 27) evaluated at
 //! each stage's own time. Metrics follow Eq. (28) as SPEC Section 10 fixes it. A run
 //! ends, flagged diverged, at the first sample outside the validity envelope of SPEC
-//! Section 2 (revision 2, [`crate::model::in_envelope`]) or with a non-finite input, and
+//! Section 2 (revision 2, [`crate::physics::model::in_envelope`]) or with a non-finite input, and
 //! the state at t_final is checked too (SPEC Sections 2, 11).
 //!
 //! The augmented state is stored as a fixed-size nalgebra vector ([`AugmentedState`]).
@@ -19,25 +19,30 @@
 //!
 //! [`ClosedLoop`] steps one control period without allocating, so the RL environments
 //! and the batch step many of them with the same code as [`simulate`]. It is compact: the
-//! nominal vehicle is one shared static ([`crate::model::NOMINAL`]), and the path and the
+//! nominal vehicle is one shared static ([`crate::physics::model::NOMINAL`]), and the path and the
 //! disturbance are held in compact forms ([`Track`], [`PreparedDisturbance`]) whose heap
 //! parts, allocated once when the loop is built, hold only what is in use.
 
-use crate::control::{saturate, smc_lanes, ControllerKind, Opsmc, SmcOutput};
-use crate::disturbance::{
+pub mod pool;
+
+use crate::control::filter::{
+    filter_accel, filter_derivative, DerivativeMode, DifferenceState, References,
+};
+use crate::control::guidance::{ppg_lanes, AngleCache, GuidanceLaw, GuidanceOutput};
+use crate::control::observer::{observer_derivative, ObserverGainMode, ScaledGains};
+use crate::control::smc::{saturate, smc_lanes, ControllerKind, Opsmc, SmcOutput};
+use crate::error::{check_positive, CoreError, Result};
+use crate::math::kernels;
+use crate::math::lanes::{finite_probe, pack_loop_fence, Lanes, Mask, Real};
+use crate::mission::paper::{Scenario, PAPER_INITIAL_STATE};
+use crate::mission::reference::{Path, RefPoint, Track, PATH_ANGLES};
+use crate::physics::disturbance::{
     DistTables, Disturbance, LaneCursor, PreparedDisturbance, Process, MAX_LANES,
 };
-use crate::error::{check_positive, CoreError, Result};
-use crate::filter::{filter_accel, filter_derivative, DerivativeMode, DifferenceState, References};
-use crate::guidance::{ppg_lanes, AngleCache, GuidanceLaw, GuidanceOutput};
-use crate::kernels;
-use crate::lanes::{finite_probe, pack_loop_fence, Lanes, Mask, Real};
-use crate::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, NOMINAL, PSI, U};
-use crate::observer::{observer_derivative, ObserverGainMode, ScaledGains};
-use crate::params::{
+use crate::physics::model::{in_envelope, sin_cos_near, ssa, Tau, Vehicle, NOMINAL, PSI, U};
+use crate::physics::params::{
     check_opsmc_weights, check_tau_limits, Coefficients, Gains, Perturbation, DEFAULT_OPSMC_WEIGHTS,
 };
-use crate::reference::{Path, RefPoint, Track, PAPER_INITIAL_STATE, PATH_ANGLES};
 use nalgebra::SVector;
 
 /// Cooperative interruption of long calls (Ctrl-C in Python): the binding raises this
@@ -68,44 +73,6 @@ pub const FIL: usize = 16;
 /// (x, y, z, psi, u, v, w, r), observer (uhat, vhat, what, rhat, fhat_u, fhat_v, fhat_w,
 /// fhat_r) from [`OBS`], command filters (psi_f, psi_f', u_f, u_f') from [`FIL`].
 pub type AugmentedState = SVector<f64, N_AUG>;
-
-/// A named paper scenario (SPEC Section 3).
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Scenario {
-    /// Case 1.
-    PaperLine,
-    /// Case 2.
-    PaperCurve,
-}
-
-impl Scenario {
-    /// Parses "paper-line" | "paper-curve".
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "paper-line" => Ok(Scenario::PaperLine),
-            "paper-curve" => Ok(Scenario::PaperCurve),
-            _ => Err(CoreError::invalid(
-                "scenario",
-                format!("{name:?}"),
-                "\"paper-line\", \"paper-curve\"",
-            )),
-        }
-    }
-
-    /// The scenario's reference path.
-    pub fn path(&self) -> Path {
-        match self {
-            Scenario::PaperLine => Path::PaperLine,
-            Scenario::PaperCurve => Path::PaperCurve,
-        }
-    }
-
-    /// The scenario's duration [s]: [`crate::config::PAPER_DURATION`] for both (SPEC
-    /// Section 3).
-    pub fn t_final(&self) -> f64 {
-        crate::config::PAPER_DURATION
-    }
-}
 
 /// Parses the `guidance` option: "ppg" | "ppg-atan2".
 pub fn parse_guidance(name: &str) -> Result<GuidanceLaw> {
@@ -559,7 +526,7 @@ impl ClosedLoop {
     /// [`ClosedLoop::step`] reusing `fixed` from the previous period of this loop (its
     /// plant, gains and disturbance terms unchanged since), as [`simulate`] does. Always
     /// inlined, with the evaluation and integration it calls, so that a caller compiled
-    /// for AVX2 ([`crate::lanes::compiled_for`]) compiles the whole period so.
+    /// for AVX2 ([`crate::math::lanes::compiled_for`]) compiles the whole period so.
     #[inline(always)]
     fn step_with(&mut self, input: Input, fixed: &mut PackFixed<f64>) -> Option<Sample> {
         if self.check_envelope() {
@@ -944,7 +911,7 @@ pub struct Hold {
 /// steps (SPEC Section 8), in the `L = R::LANES` lanes of `R`: plant (Eq. 2), observer
 /// (Eq. 25) and command filters (SPEC Section 5) as one ODE; the disturbance (Eq. 27) at
 /// each stage's own time (its sinusoids from what each loop carried, or exact at an
-/// anchor, see [`crate::disturbance::ANCHOR_PERIODS`]); writes f(t_k) of loop i into
+/// anchor, see [`crate::physics::disturbance::ANCHOR_PERIODS`]); writes f(t_k) of loop i into
 /// `f0[i]`, carries each loop's sinusoids on to t_{k+1} and advances its sample index.
 /// Lanes past the last loop repeat loop 0 and are discarded. The loops must
 /// share dt, n_sub and the derivative mode (a batch's do).
@@ -1360,7 +1327,7 @@ pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajecto
 }
 
 /// [`simulate`] recording into buffers from `alloc(len)` (each empty, with room for at
-/// least `len` values), e.g. [`crate::pool::BufferPool::take`]; the same results.
+/// least `len` values), e.g. [`crate::closed_loop::pool::BufferPool::take`]; the same results.
 pub fn simulate_into(
     cfg: &LoopConfig,
     t_final: f64,
@@ -1371,7 +1338,7 @@ pub fn simulate_into(
     let mut cl = ClosedLoop::new(cfg)?;
     let mut tr = Trajectory::with_buffers(if record { n as usize } else { 0 }, &mut alloc);
     let mut last_valid = cl.state();
-    run_samples(crate::lanes::level(), &mut cl, n, |s| {
+    run_samples(crate::math::lanes::level(), &mut cl, n, |s| {
         last_valid = s.state;
         if record {
             tr.push(s);
@@ -1393,15 +1360,15 @@ pub fn simulate_into(
 /// Steps `cl` with zero residual up to sample `n` (or until it leaves the envelope, meets
 /// a non-finite input or an interrupt is requested), handing each completed sample to
 /// `each`: the loop of [`simulate`], compiled for `level`'s one-vehicle code
-/// ([`crate::lanes::Level::one_vehicle`]; the same bits).
+/// ([`crate::math::lanes::Level::one_vehicle`]; the same bits).
 #[inline]
 fn run_samples(
-    level: crate::lanes::Level,
+    level: crate::math::lanes::Level,
     cl: &mut ClosedLoop,
     n: u64,
     mut each: impl FnMut(&Sample),
 ) {
-    crate::lanes::compiled_for(
+    crate::math::lanes::compiled_for(
         level.one_vehicle(),
         #[inline(always)]
         || {
@@ -1423,7 +1390,7 @@ fn run_samples(
 /// for the vector unit of its lane width: `f64` (one loop, portable code), `Lanes<4>`
 /// (AVX2 when the CPU has it) and `Lanes<8>` (AVX-512F when the CPU has it); without the
 /// feature the same generic code runs portably, with the same bits. The batch's dispatch
-/// level picks the lane width (see [`crate::lanes::level`]).
+/// level picks the lane width (see [`crate::math::lanes::level`]).
 pub trait Pack<const L: usize>: Real {
     /// [`integrate_pack`] in these lanes.
     fn integrate(

@@ -2,12 +2,12 @@
 //! (Eqs. 17-20), and the input optimisation of Eqs. (21)-(24) (OPSMC), SPEC Section 6;
 //! optional actuator saturation.
 
+use crate::control::filter::References;
 use crate::error::{CoreError, Result};
-use crate::filter::References;
-use crate::lanes::Real;
-use crate::model::{ssa, Tau, Vehicle, PSI, R, U, V, W, Z};
-use crate::params::ControllerGains;
-use crate::reference::RefPoint;
+use crate::math::lanes::Real;
+use crate::mission::reference::RefPoint;
+use crate::physics::model::{ssa, Tau, Vehicle, PSI, R, U, V, W, Z};
+use crate::physics::params::ControllerGains;
 
 /// Which controller produces tau.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
