@@ -254,9 +254,18 @@ def test_tiny_experiment_end_to_end(tmp_path: Path, session: Any,
     from uuv_gym.commands.bench.running import policy_spec, run_suite
     from uuv_gym.policy import load_policy
 
+    import torch
+
     policy = load_policy(out / "best-models" / "sb3-ppo-residual.zip")
     suite = cfg.load_experiment("tiny").evaluate.suites[0]
-    res = run_suite(suite, [policy_spec(policy)], num_threads=1)[0][0]
+    # One torch thread, as in the run's Ray task (threads = 1): with more, torch may
+    # round the actions differently, and the episodes drift apart.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        res = run_suite(suite, [policy_spec(policy)], num_threads=1)[0][0]
+    finally:
+        torch.set_num_threads(threads)
     stored = chosen["evaluation"]["disturbance"]["disturbance"]
     for j, k in enumerate(METRIC_KEYS):
         assert res.metrics[:, j].tolist() == stored[k], k
