@@ -369,11 +369,14 @@ def test_tiny_suite_end_to_end(tiny: Path, tmp_path: Path,
 # -- trained policies --------------------------------------------------------------------
 
 
-def _train_tiny_ppo(env_kwargs: dict[str, Any]) -> tuple[Any, Any]:
-    """PPO for 128 steps on the native SB3 VecEnv (or gym.make as a fallback)."""
+def _train_tiny_ppo(env_kwargs: dict[str, Any], logdir: Path) -> tuple[Any, Any]:
+    """PPO for 128 steps on the native SB3 VecEnv (or gym.make as a fallback); SB3's
+    logger writes into ``logdir`` (by default it would create a folder in the system's
+    temporary directory)."""
     torch = pytest.importorskip("torch")
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     torch.set_num_threads(1)
@@ -393,6 +396,7 @@ def _train_tiny_ppo(env_kwargs: dict[str, Any]) -> tuple[Any, Any]:
     vn = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0)
     model = PPO("MlpPolicy", vn, n_steps=64, batch_size=64, n_epochs=1, seed=0,
                 device="cpu", policy_kwargs={"net_arch": [16, 16]}, verbose=0)
+    model.set_logger(configure(str(logdir), ["csv"]))
     model.learn(total_timesteps=128)
     return model, vn
 
@@ -401,7 +405,7 @@ def test_trained_model_loads_and_evaluates(tiny: Path, tmp_path: Path) -> None:
     from uuv_gym.policy import load_policy, save_policy
 
     env_kwargs = {"max_episode_steps": 20, "perturbation": 0.05, "residual_scale": 500.0}
-    model, vn = _train_tiny_ppo(env_kwargs)
+    model, vn = _train_tiny_ppo(env_kwargs, tmp_path / "sb3-log")
     path = save_policy(model, vn, tmp_path / "models" / "tiny_ppo.zip",
                        env_id="uuv_gym/TrackResidual-v0", env_kwargs=env_kwargs,
                        algo="ppo", timesteps=128, seed=0)

@@ -93,10 +93,16 @@ def ray_local() -> Iterator[Any]:
         yield session
 
 
-def test_rllib_one_iteration(ray_local: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_rllib_one_iteration(ray_local: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                             monkeypatch: pytest.MonkeyPatch) -> None:
     """baselines/train_rllib.py: one PPO iteration on a local Ray instance, sampled by a
     remote EnvRunner on the native vector env; the checkpoint's policy acts."""
     from ray import cloudpickle
+    from ray.tune.trainable import trainable
+
+    # The algorithm (a Tune Trainable built in this process) makes its log folder in
+    # ~/ray_results unless told otherwise: into tmp_path instead.
+    monkeypatch.setattr(trainable, "DEFAULT_STORAGE_PATH", str(tmp_path / "ray_results"))
 
     train_rllib = _load_script("train_rllib")
     # Ray ships the script's functions to the workers by value, as for a script run as
@@ -388,8 +394,10 @@ def test_zoo_train_enjoy_record_video(tmp_path: Path) -> None:
     pytest.importorskip("moviepy")
     iio = pytest.importorskip("imageio.v3")
     log = tmp_path / "zoo"
+    # SB3_LOGDIR: SB3's logger folder (by default SB3-<date> in the temporary directory).
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)}
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p),
+        "SB3_LOGDIR": str(tmp_path / "sb3-log")}
     outputs = []
     commands = _bash_commands("rl_zoo3.train") + _bash_commands("rl_zoo3.record_video")
     assert [c[2] if c[1] == "-m" else "record_video" for c in commands] == [
@@ -413,9 +421,11 @@ def test_zoo_train_enjoy_record_video(tmp_path: Path) -> None:
 
 
 @pytest.mark.heavy
-def test_sbx_snippet() -> None:
+def test_sbx_snippet(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The page's SBX snippet learns its 4096 steps; the policy acts on the batch."""
     pytest.importorskip("sbx")
+    # SB3's logger folder (by default SB3-<date> in the temporary directory).
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3-log"))
     ns: dict[str, Any] = {}
     exec(compile(_python_block("from sbx import PPO"), "integrations.md:SBX", "exec"), ns)
     model, venv = ns["model"], ns["venv"]

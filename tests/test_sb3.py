@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import functools
 import pickle
+from pathlib import Path
 from typing import Any, Optional, Union
 
 import numpy as np
@@ -284,8 +285,10 @@ def test_vec_monitor_vec_normalize_and_evaluate_policy() -> None:
     assert np.all(np.abs(infos[0]["terminal_observation"]) <= norm.clip_obs)
 
 
-def test_ppo_smoke() -> None:
+def test_ppo_smoke(tmp_path: Path) -> None:
     torch = pytest.importorskip("torch")
+    from stable_baselines3.common.logger import configure
+
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -299,7 +302,11 @@ def test_ppo_smoke() -> None:
             seed=0,
             device="cpu",
         )
+        # Into tmp_path: SB3's default logger creates a folder in the system's temporary
+        # directory.
+        model.set_logger(configure(str(tmp_path / "sb3-log"), ["csv"]))
         model.learn(total_timesteps=2048)
+        assert (tmp_path / "sb3-log" / "progress.csv").is_file()
         assert model.num_timesteps >= 2048
         action, _ = model.predict(env.reset(), deterministic=True)
         assert action.shape == (4, 3)

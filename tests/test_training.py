@@ -12,6 +12,7 @@ import math
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -286,9 +287,17 @@ def _params(path: Path) -> list[np.ndarray]:
 def test_training_is_reproducible_on_one_thread(
     trainer: str, trained: dict[str, training.TrainResult],
     tmp_path_factory: pytest.TempPathFactory, tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     first = _get(trained, trainer, tmp_path_factory)
+    # Training leaves nothing in the temporary directory (SB3's default logger would
+    # create a folder SB3-<date> there).
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
     again = _train(trainer, tmp_path / "again")
+    assert not list(tmp.glob("SB3-*"))
     a, b = _params(first.model_path), _params(again.model_path)
     assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
     assert first.curve == again.curve

@@ -731,6 +731,12 @@ def train_one(
         cls = model_class(backend, algo)
         extra: dict[str, Any] = {"device": "cpu"} if backend == "sb3" else {}
         model = cls("MlpPolicy", venv, seed=seed, verbose=0, **extra, **kw)
+        # A logger without outputs: learn() would otherwise configure SB3's default
+        # one, which creates an (empty) folder SB3-<date> in the temporary directory
+        # at every run. The curve comes from the callback, not from the logger.
+        from stable_baselines3.common.logger import Logger
+
+        model.set_logger(Logger(folder=None, output_formats=[]))
         rec = CurveRecorder()
         t0 = time.perf_counter()
         model.learn(total_timesteps=timesteps, callback=rec.callback,
