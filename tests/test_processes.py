@@ -1,9 +1,21 @@
 """The envs across processes: Gymnasium's AsyncVectorEnv, SB3's SubprocVecEnv, and a
-vector env whose thread pool was built before ``fork``."""
+vector env whose thread pool was built before ``fork``.
+
+The cases that fork on purpose run in a fresh interpreter (:func:`_in_fresh_interpreter`):
+forking the pytest process is unsafe once an earlier test has imported JAX (the SBX
+trainers), whose runtime threads may hold locks the child would then wait for forever.
+The fresh interpreter imports uuv-gym, Gymnasium and NumPy only, and checks that JAX is
+not loaded before it forks. SB3's SubprocVecEnv uses its default start method on Linux,
+``forkserver``, whose server is a new process too.
+"""
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -15,6 +27,28 @@ from uuv_gym.envs import TrackResidualEnv
 from uuv_gym.vector import TrackResidualVectorEnv
 
 ID = "uuv_gym/TrackResidual-v0"
+HERE = Path(__file__).resolve().parent
+
+
+def _in_fresh_interpreter(case: str, *args: str) -> None:
+    """Runs ``case(*args)`` of this module in a new Python process and fails with its
+    stderr unless it exits with status 0."""
+    code = (
+        "import sys\n"
+        f"sys.path.insert(0, {str(HERE)!r})\n"
+        "import test_processes\n"
+        f"test_processes.{case}(*{args!r})\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONSTARTUP"}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, env=env, check=False)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
+
+
+def _fork_context() -> Any:
+    """The ``fork`` context, after checking that no JAX runtime can be inherited."""
+    assert "jax" not in sys.modules, "JAX is loaded: forking could deadlock the child"
+    return mp.get_context("fork")
 
 
 def _make() -> gym.Env[Any, Any]:
@@ -27,6 +61,15 @@ def _actions(n: int, k: int) -> np.ndarray:
 
 @pytest.mark.parametrize("context", ["fork", "spawn"])
 def test_async_vector_env_matches_sync(context: str) -> None:
+    if context == "fork":
+        _in_fresh_interpreter("_async_matches_sync", context)
+    else:
+        _async_matches_sync(context)
+
+
+def _async_matches_sync(context: str) -> None:
+    if context == "fork":
+        _fork_context()
     sync = gym.vector.SyncVectorEnv([_make, _make])
     asyn = gym.vector.AsyncVectorEnv([_make, _make], context=context)
     try:
@@ -48,7 +91,7 @@ def test_sb3_subproc_vec_env_matches_dummy() -> None:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     dummy = DummyVecEnv([_make, _make])
-    sub = SubprocVecEnv([_make, _make], start_method="fork")
+    sub = SubprocVecEnv([_make, _make], start_method="forkserver")
     try:
         dummy.seed(11)
         sub.seed(11)
@@ -73,10 +116,14 @@ def _child_steps(env: TrackResidualVectorEnv, queue: Any) -> None:
 def test_thread_pool_survives_fork() -> None:
     """The core's rayon pool does not exist in a forked child; the child builds its own
     (it must not hang or differ)."""
+    _in_fresh_interpreter("_thread_pool_survives_fork")
+
+
+def _thread_pool_survives_fork() -> None:
     env = TrackResidualVectorEnv(8, num_threads=2)
     env.reset(seed=0)
     env.step(np.zeros((8, 3), np.float32))  # the pool now exists in the parent
-    ctx = mp.get_context("fork")
+    ctx = _fork_context()
     queue = ctx.Queue()
     p = ctx.Process(target=_child_steps, args=(env, queue))
     p.start()
