@@ -169,6 +169,17 @@ def check_paper_equivalence(
 # -- env checkers ------------------------------------------------------------------------------
 
 
+def _without_headless_notice(msgs: list[str]) -> list[str]:
+    """The messages but the notice of a render_mode="human" env that cannot open its
+    window (Gymnasium's checker makes one for every render mode), which comes exactly
+    when matplotlib draws off-screen."""
+    notice = 'render_mode="human" cannot show a window'
+    if uuv_gym.envs._human_window_problem() is None:
+        return msgs
+    assert any(notice in m for m in msgs), msgs
+    return [m for m in msgs if notice not in m]
+
+
 @pytest.mark.parametrize("render_mode", [None, "rgb_array"])
 @pytest.mark.parametrize("env_id", IDS)
 def test_env_checkers_pass_without_warnings(env_id: str, render_mode: str | None) -> None:
@@ -182,7 +193,7 @@ def test_env_checkers_pass_without_warnings(env_id: str, render_mode: str | None
         sb3_check_env(gym.make(env_id, render_mode=render_mode).unwrapped, warn=True)
         sb3_check_env(CLASSES[env_id](render_mode=render_mode), warn=True)
         env.close()
-    assert [str(w.message) for w in caught] == []
+    assert _without_headless_notice([str(w.message) for w in caught]) == []
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -193,7 +204,7 @@ def test_env_checker_via_make(env_id: str) -> None:
         warnings.simplefilter("always")
         env: Any = gym.make(env_id, render_mode="rgb_array")
         gym_check_env(env)
-    msgs = [str(w.message) for w in caught]
+    msgs = _without_headless_notice([str(w.message) for w in caught])
     assert all("different from the unwrapped version" in m for m in msgs), msgs
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -808,7 +819,11 @@ def test_render_human_with_agg_backend() -> None:
     import matplotlib.pyplot as plt
 
     n_before = len(plt.get_fignums())
-    env = TrackResidualEnv(render_mode="human", scenario="paper-line")
+    # Without a window the env says so at construction, and what to do instead.
+    with pytest.warns(UserWarning, match=r'render_mode="human" cannot show a window: '
+                      r"matplotlib's backend is '(?i:agg)', which draws off-screen.*"
+                      r'render_mode="rgb_array".*DISPLAY'):
+        env = TrackResidualEnv(render_mode="human", scenario="paper-line")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # Agg cannot show windows
         env.reset(seed=0)
@@ -818,6 +833,19 @@ def test_render_human_with_agg_backend() -> None:
     env.close()
     env.close()
     assert len(plt.get_fignums()) == n_before
+
+
+def test_render_human_with_a_window_does_not_warn(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With an interactive backend (as matplotlib reports it) nothing is said; the
+    headless machine cannot open the window, so the env is only constructed."""
+    import matplotlib
+
+    monkeypatch.setattr(matplotlib, "get_backend", lambda: "TkAgg")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = TrackResidualEnv(render_mode="human")
+        TrackResidualEnv(render_mode="rgb_array")
+    env.close()
 
 
 # -- pickling, deepcopy, close -----------------------------------------------------------------

@@ -92,6 +92,33 @@ def check_action(action: Any, shape: tuple[int, ...]) -> NDArray[np.float32]:
     return np.ascontiguousarray(a64, dtype=np.float32)
 
 
+def _human_window_problem() -> Optional[str]:
+    """Why ``render_mode="human"`` cannot show its matplotlib window here, or None.
+
+    The window needs an interactive matplotlib backend; without a display (no
+    ``DISPLAY`` or ``WAYLAND_DISPLAY``) matplotlib falls back to Agg, which draws the
+    frames off-screen and shows nothing. Without matplotlib, None: rendering then
+    raises ``ImportError`` naming it.
+    """
+    try:
+        import matplotlib
+        import matplotlib.pyplot  # noqa: F401  (resolves matplotlib's automatic backend)
+    except ImportError:
+        return None
+    backend = str(matplotlib.get_backend())
+    try:
+        from matplotlib.backends import BackendFilter, backend_registry
+
+        off_screen = backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE)
+    except ImportError:  # matplotlib < 3.9
+        from matplotlib import rcsetup
+
+        off_screen = list(getattr(rcsetup, "non_interactive_bk", []))
+    if backend.lower() in (b.lower() for b in off_screen):
+        return f"matplotlib's backend is {backend!r}, which draws off-screen"
+    return None
+
+
 class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
     """Trajectory tracking of the NPS AUV II with the paper's guidance and control.
 
@@ -242,6 +269,17 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         self._canvas: Optional[TrackCanvas] = None
         self._human: Any = None
         self._closed = False
+        if render_mode == "human":
+            problem = _human_window_problem()
+            if problem is not None:
+                gym.logger.warn(
+                    f'render_mode="human" cannot show a window: {problem}, so the '
+                    "frames are drawn and never seen. Use render_mode=\"rgb_array\" to "
+                    "get them as arrays (to save or display yourself, e.g. with "
+                    "gymnasium.wrappers.RecordVideo), or run with a display (DISPLAY set) "
+                    "and an interactive backend (e.g. MPLBACKEND=TkAgg or QtAgg).",
+                    stacklevel=2,
+                )
 
     # -- Gymnasium API ---------------------------------------------------------------
 
@@ -328,7 +366,9 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         -------
         ndarray of uint8, shape (H, W, 3), or None
             The frame for ``render_mode="rgb_array"``; ``"human"`` shows it in a
-            matplotlib window and returns None.
+            matplotlib window and returns None (which needs a display and an
+            interactive backend: with an off-screen one such as Agg the env warns at
+            construction).
         """
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; returning None")
