@@ -240,11 +240,14 @@ def test_spaces_match_documentation(env_id: str) -> None:
     np.testing.assert_array_equal(os_.high, hi)
     assert env.unwrapped.mode == uuv_gym.envs.MODES[env_id]
     assert type(env.unwrapped) is CLASSES[env_id]
-    # The env truncates itself (600 decisions by default); no TimeLimit is added.
-    assert env.spec is not None and env.spec.max_episode_steps is None
+    # The env truncates itself (600 decisions by default) and its spec says so; no
+    # TimeLimit is added.
+    default = _core.defaults()["env"]["max_episode_steps"]
+    assert env.spec is not None and env.spec.max_episode_steps == default == 600
     env.reset(seed=0)
     assert env.unwrapped.core_state()["limit"] == 600
     env = gym.make(env_id, scenario="paper-curve")
+    assert env.spec is not None and env.spec.max_episode_steps == PAPER_DECISIONS
     env.reset(seed=0)
     assert env.unwrapped.core_state()["limit"] == PAPER_DECISIONS
 
@@ -775,6 +778,81 @@ def test_truncation_of_random_episodes() -> None:
     env.reset(seed=0)
     flags = [env.step(zeros(env))[3] for _ in range(5)]
     assert flags == [False] * 4 + [True]
+
+
+def _wrappers(env: Any) -> list[str]:
+    names = []
+    while isinstance(env, gym.Wrapper):
+        names.append(type(env).__name__)
+        env = env.env
+    return names
+
+
+def _episode_length(env: Any, limit: int) -> int:
+    """Decisions of zero actions until the first truncation (at most ``limit + 1``)."""
+    env.reset(seed=0)
+    for j in range(limit + 1):
+        _, _, terminated, truncated, _ = env.step(zeros(env))
+        assert not terminated
+        if truncated:
+            return j + 1
+    return limit + 1
+
+
+def test_spec_max_episode_steps_is_the_envs_own_limit() -> None:
+    """``spec.max_episode_steps`` is where episodes are truncated: the core's default
+    (the registry adds no TimeLimit, so a paper scenario still runs its 3000 s), the
+    env's own argument in the vector env, and Gymnasium's TimeLimit when
+    ``gym.make(..., max_episode_steps=N)`` adds one (once)."""
+    quiet = {"disturbance": "none", "perturbation": 0.0, "max_cross_offset": 0.0}
+    assert gym.spec(IDS[0]).max_episode_steps is None
+    assert "max_episode_steps" not in gym.spec(IDS[0]).kwargs  # the core's default
+    env: Any = gym.make(IDS[0], **quiet)
+    assert "TimeLimit" not in _wrappers(env)
+    assert env.spec.max_episode_steps == _core.defaults()["env"]["max_episode_steps"]
+    assert _episode_length(env, 600) == env.spec.max_episode_steps
+    # The paper scenario is not cut at 600 decisions.
+    env = gym.make(IDS[0], scenario="paper-line")
+    assert env.spec.max_episode_steps == PAPER_DECISIONS
+    env.reset(seed=0)
+    flags = [env.step(zeros(env))[3] for _ in range(601)]
+    assert not any(flags)
+    # Gymnasium's max_episode_steps: one TimeLimit, which the spec reports.
+    env = gym.make(IDS[0], max_episode_steps=5, **quiet)
+    assert _wrappers(env).count("TimeLimit") == 1 and env.spec.max_episode_steps == 5
+    assert _episode_length(env, 5) == 5
+    # The spec survives pickling, and make(spec) gives the same truncation.
+    clone = pickle.loads(pickle.dumps(gym.make(IDS[0], scenario="paper-curve").unwrapped))
+    assert clone.spec.max_episode_steps == PAPER_DECISIONS
+    remade: Any = gym.make(gym.make(IDS[0], **quiet).spec)
+    assert _episode_length(remade, 600) == 600 == remade.spec.max_episode_steps
+    # Gymnasium wrappers that need the limit find it.
+    tao = gym.wrappers.TimeAwareObservation(gym.make(IDS[0]))
+    assert tao.max_timesteps == 600
+    # Constructed directly: no spec.
+    assert TrackResidualEnv().spec is None
+
+
+def test_vector_spec_max_episode_steps() -> None:
+    """Through the vector entry point max_episode_steps is the env's argument, and the
+    spec reports the envs' limit (also of the SB3 VecEnv)."""
+    from uuv_gym.vector import TrackResidualVectorEnv
+
+    venv: Any = gym.make_vec(IDS[0], num_envs=2)
+    assert isinstance(venv, TrackResidualVectorEnv)
+    assert venv.spec.max_episode_steps == _core.defaults()["env"]["max_episode_steps"]
+    venv = gym.make_vec(IDS[0], num_envs=2, max_episode_steps=7)
+    assert venv.spec.max_episode_steps == 7
+    venv.reset(seed=0)
+    trunc = [venv.step(np.zeros((2, 3), np.float32))[3] for _ in range(7)]
+    assert [t.tolist() for t in trunc] == [[False, False]] * 6 + [[True, True]]
+    venv = gym.make_vec(IDS[0], num_envs=2, scenario="paper-line")
+    assert venv.spec.max_episode_steps == PAPER_DECISIONS
+    pytest.importorskip("stable_baselines3")
+    from uuv_gym.sb3 import make_vec_env
+
+    assert make_vec_env(IDS[0], 2).spec.max_episode_steps == 600
+    assert make_vec_env(IDS[0], 2, max_episode_steps=9).spec.max_episode_steps == 9
 
 
 # -- rendering ---------------------------------------------------------------------------------

@@ -56,9 +56,11 @@ def _register() -> None:
             id=env_id,
             entry_point=f"uuv_gym.envs:{name}Env",
             vector_entry_point=f"uuv_gym.vector:{name}VectorEnv",
-            # The env truncates itself (600 decisions, or the paper's 3000 s).
+            # No TimeLimit: the env truncates itself (the core's max_episode_steps for
+            # random scenarios, the paper's full duration for the paper ones, which a
+            # TimeLimit at the random scenarios' limit would cut short); the made env's
+            # spec reports its limit (uuv_gym.envs.spec_with_limit).
             max_episode_steps=None,
-            kwargs={"max_episode_steps": 600},
         )
 
 

@@ -8,12 +8,14 @@ run), builds the spaces from the core's declared bounds, turns the core's output
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from typing import Any, ClassVar, Optional, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 from numpy.typing import NDArray
 
 from uuv_gym import _core
@@ -30,6 +32,7 @@ __all__ = [
     "TrackGainsEnv",
     "TrackResidualEnv",
     "fresh_seed",
+    "spec_with_limit",
 ]
 
 #: Registered ids and their action modes.
@@ -90,6 +93,33 @@ def check_action(action: Any, shape: tuple[int, ...]) -> NDArray[np.float32]:
     with np.errstate(invalid="ignore"):
         a64 = np.where(np.isfinite(a64), np.clip(a64, -1.0, 1.0), a64)
     return np.ascontiguousarray(a64, dtype=np.float32)
+
+
+def spec_with_limit(spec: Optional[EnvSpec], limit: int) -> Optional[EnvSpec]:
+    """``spec`` with ``max_episode_steps`` set to ``limit``, the decisions after which the
+    env truncates its episodes itself.
+
+    The ids are registered without ``max_episode_steps``, so that ``gymnasium.make``
+    adds no ``TimeLimit`` (one at the random scenarios' 600 decisions would cut the
+    paper scenarios' full runs short); the made env's spec reports its own limit
+    instead, as a ``TimeLimit`` would.
+
+    Parameters
+    ----------
+    spec : EnvSpec or None
+        The spec ``gymnasium.make`` or ``gymnasium.make_vec`` set (None for an env
+        constructed directly).
+    limit : int
+        The core's episode limit for the env's configured scenario.
+
+    Returns
+    -------
+    EnvSpec or None
+        A copy with the limit (``spec`` itself when it already says so).
+    """
+    if spec is None or spec.max_episode_steps == limit:
+        return spec
+    return dataclasses.replace(spec, max_episode_steps=limit)
 
 
 def _human_window_problem() -> Optional[str]:
@@ -212,9 +242,12 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
       |z_e| > ``max_depth_error`` (@max_depth_error@ m), at the first control sample where it happens
       (also inside a decision).
     - Truncation: ``max_episode_steps`` decisions (@max_episode_steps@) for random
-      scenarios; the paper scenarios run their full @PAPER_DURATION@ s. (The env truncates itself; ``gym.make(...,
-      max_episode_steps=N)`` adds Gymnasium's TimeLimit on top, which can only shorten
-      episodes.)
+      scenarios; the paper scenarios run their full @PAPER_DURATION@ s. The env
+      truncates itself, and the made env's ``spec.max_episode_steps`` is that limit
+      (no TimeLimit is added). ``gym.make(..., max_episode_steps=N)`` is Gymnasium's
+      own argument: it adds a TimeLimit of N decisions on top (the spec then says N),
+      which can only shorten episodes; to lengthen them, pass ``max_episode_steps``
+      to the env class or to ``gym.make_vec``, where it is the env's argument.
 
     ``info["metrics"]`` holds the episode's IAE and ISV so far (the keys of
     ``simulate``) at every step, so it is there at every episode end, also when an outer
@@ -266,6 +299,11 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
             low=-1.0, high=1.0, shape=(self._core.act_dim,), dtype=np.float32
         )
         self._act_shape: tuple[int, ...] = (self._core.act_dim,)
+        # Decisions per episode of the configured scenario (the core has drawn the first
+        # episode): max_episode_steps for random scenarios, the paper's duration for the
+        # paper ones; reported by `spec`.
+        self._episode_limit = int(self._core.env_state(0)["limit"])
+        self._spec: Optional[EnvSpec] = None
         self._canvas: Optional[TrackCanvas] = None
         self._human: Any = None
         self._closed = False
@@ -395,6 +433,18 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
                 pass
             self._human = None
         self._closed = True
+
+    @property  # type: ignore[override]
+    def spec(self) -> Optional[EnvSpec]:
+        """The spec ``gymnasium.make`` set, with ``max_episode_steps`` the decisions
+        after which this env truncates (the core's limit for its configured scenario:
+        ``max_episode_steps`` for random ones, the paper's duration in decisions for the
+        paper ones); None when constructed directly."""
+        return spec_with_limit(self._spec, self._episode_limit)
+
+    @spec.setter
+    def spec(self, value: Optional[EnvSpec]) -> None:
+        self._spec = value
 
     # -- state of the core -----------------------------------------------------
 

@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from uuv_gym import _core
 from uuv_gym._pickle import CorePickle
-from uuv_gym.envs import MODES, TrackEnv, fresh_seed
+from uuv_gym.envs import MODES, TrackEnv, fresh_seed, spec_with_limit
 from uuv_gym.vector import (
     METRIC_KEYS,
     STEP_INFO_KEYS,
@@ -108,8 +108,10 @@ def make_vec_env(
     kwargs.update(env_kwargs)
     env = TrackVecEnv(MODES[key], n_envs, seed=seed, num_threads=num_threads, **kwargs)
     if spec is not None:
-        env.spec = copy.deepcopy(spec)
-        env.spec.kwargs = dict(kwargs)
+        made = copy.deepcopy(spec)
+        made.kwargs = dict(kwargs)
+        # max_episode_steps: the envs' own limit, as a made single env's spec says it.
+        env.spec = spec_with_limit(made, env._episode_limit)
     return env
 
 
@@ -181,6 +183,8 @@ class TrackVecEnv(CorePickle, VecEnv):
             low=-1.0, high=1.0, shape=(core.act_dim,), dtype=np.float32
         )
         self._act_shape: tuple[int, int] = (n, core.act_dim)
+        # Decisions per episode of the configured scenario (the core's limit).
+        self._episode_limit = int(core.env_state(0)["limit"])
         self._actions: Optional[NDArray[Any]] = None
         self.closed = False
         super().__init__(n, obs_space, act_space)

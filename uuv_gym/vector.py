@@ -42,13 +42,14 @@ from typing import Any, ClassVar, Optional, Sequence, Union
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
 from uuv_gym import _core
 from uuv_gym._pickle import CorePickle
-from uuv_gym.envs import TrackEnv, check_action, fresh_seed
+from uuv_gym.envs import TrackEnv, check_action, fresh_seed, spec_with_limit
 
 __all__ = [
     "STEP_INFO_KEYS",
@@ -323,7 +324,20 @@ class TrackVectorEnv(CorePickle, VectorEnv[ObsArray, ActArray, NDArray[Any]]):
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         self._act_shape: tuple[int, int] = (n, core.act_dim)
+        # Decisions per episode of the configured scenario, as the single env's.
+        self._episode_limit = int(core.env_state(0)["limit"])
+        self._spec: Optional[EnvSpec] = None
         self.closed = False
+
+    @property  # type: ignore[override]
+    def spec(self) -> Optional[EnvSpec]:
+        """The spec ``gymnasium.make_vec`` set, with ``max_episode_steps`` the decisions
+        after which every env truncates its episodes (as the single env's ``spec``)."""
+        return spec_with_limit(self._spec, self._episode_limit)
+
+    @spec.setter
+    def spec(self, value: Optional[EnvSpec]) -> None:
+        self._spec = value
 
     # -- Gymnasium API ----------------------------------------------------------------
 
