@@ -165,6 +165,16 @@ def test_sweep_numbers_are_consistent(sweep_dir: Path) -> None:
     assert isinstance(summary["claim_reproduced"], bool)
 
 
+def test_sweep_splits_the_cores_metrics() -> None:
+    """The sweep's IAE and ISV keys are the core's metric names, each once, in order."""
+    from uuv_gym import _core
+    from uuv_gym.commands import sweep
+
+    names = _core.keys()["metrics"]
+    assert list(sweep._IAE_KEYS + sweep._ISV_KEYS) == names
+    assert len(sweep._IAE_KEYS) == len(sweep._ISV_KEYS) == 3
+
+
 def test_sweep_default_grid_contains_default_weights() -> None:
     assert 0.2 in sweep.DEFAULT_W2 and 0.002 in sweep.DEFAULT_W3
     assert all(0.0 < w < 1.0 for w in sweep.DEFAULT_W2 + sweep.DEFAULT_W3)

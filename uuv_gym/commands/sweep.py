@@ -62,8 +62,11 @@ CLAIM_MAX_REDUCTION = 69.0
 #: Largest grid (``--w2`` values x ``--w3`` values).
 MAX_GRID_POINTS = 10_000
 
-_IAE_KEYS: tuple[str, ...] = ("iae_xe", "iae_ye", "iae_ze")
-_ISV_KEYS: tuple[str, ...] = ("isv_tau_u", "isv_tau_r", "isv_tau_w")
+# The core's metric names, in its order: the tracking errors' IAE (the paper's claims)
+# and the inputs' ISV.
+_METRICS: list[str] = _core.keys()["metrics"]
+_IAE_KEYS: tuple[str, ...] = tuple(k for k in _METRICS if k.startswith("iae_"))
+_ISV_KEYS: tuple[str, ...] = tuple(k for k in _METRICS if k.startswith("isv_"))
 
 
 def parse_list(text: str) -> list[float]:
