@@ -1,7 +1,7 @@
-"""The command line's robustness (issue 7, section 4 "CLI"): every user error is one line
-on stderr with exit status 2 and no traceback, outputs appear all or none, Ctrl-C exits
-with 130 and leaves nothing behind, and the bench rejects oversized runs before
-allocating them. Plus the shared report toolkit."""
+"""The command line's robustness: every user error is one line on stderr with exit
+status 2 and no traceback, outputs appear all or none, Ctrl-C exits with 130 and leaves
+nothing behind, and the bench rejects oversized runs before allocating them. Plus the
+shared report toolkit."""
 
 from __future__ import annotations
 

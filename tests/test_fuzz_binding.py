@@ -1,4 +1,4 @@
-"""Regression tests of the binding's findings in issue 7: crashes, wrong exception types,
+"""Regression tests of the binding's failure modes: crashes, wrong exception types,
 uninterruptible calls and front-end gaps. Crash cases run in a subprocess, so a segfault
 or an abort fails the test instead of killing pytest."""
 
@@ -341,7 +341,7 @@ def test_single_env_step_releases_the_gil() -> None:
     stop.set()
     t.join()
     # The step must last several of the counter's 1-ms ticks for the count to say
-    # anything (it took 17 ms with n_sub = 15 on an AMD Zen 5, where 20 ms was asked).
+    # anything; the first assert checks that this step did.
     assert took > 0.008, took
     assert after - before >= 3, (after - before, took)
 

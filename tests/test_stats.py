@@ -1,6 +1,5 @@
-"""The experiment's statistics against hand computations on fixed numbers (issue 8,
-"IQM and intervals match a hand computation"), the selection rule and the leaderboard's
-determinism."""
+"""The experiment's statistics against hand computations on fixed numbers (IQM and
+intervals), the selection rule and the leaderboard's determinism."""
 
 from __future__ import annotations
 

@@ -39,7 +39,8 @@ asserted. Sections:
     resident set (``VmRSS`` of /proc/self/status) at the start and the end. Ctrl-C stops
     it (exit 130). Not part of CI (a tiny smoke run is).
 
-Nothing here is asserted by tests; the numbers go into the README and the issue notes.
+Nothing here is asserted by tests; the numbers are for the README and the performance
+notes (``baselines/results/``).
 """
 
 from __future__ import annotations

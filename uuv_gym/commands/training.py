@@ -91,32 +91,17 @@ from +152 % to +86 %; the best setting, not the default, is the override
 
 Speed
 -----
-Marginal training steps/s in residual mode at one thread (``N2 - N1`` steps over the
-difference of the ``learn`` times of an N1- and an N2-step run in one process, so
-start-up and JIT compiles drop out), default hyperparameters; measured on the shared
-2-core machine at a load average of 2-4, so indicative only:
-
-=========  ======  ===================  =============  ============================
-trainer    n_envs  gradient_steps       steps/s        JIT compile per new model
-=========  ======  ===================  =============  ============================
-sb3:ppo    16      --                   9.0 k          --
-sbx:ppo    16      --                   7.6 k          about 4.5 s
-sb3:sac    4       8 (2)                320 (1.19 k)   --
-sbx:sac    4       8 (2)                830 (1.53 k)   about 3.5 s
-sb3:td3    4       2                    1.8 k          --
-=========  ======  ===================  =============  ============================
-
-SBX SAC is not slowed by re-compiles during training (three XLA compilations at the
-start, none later) nor by float64 (observations and actions are float32; JAX casts the
-float64 normalised rewards of ``VecNormalize`` to float32 with x64 off). Its costs are a
-compile per new model (not shared between models: a ``TrainState`` holds the fresh
-module's ``apply_fn`` as static data, so the jit cache misses), about 1 ms of JAX
-dispatch per action selection (``jax.random.split`` and the jitted sample, independent
-of ``n_envs``, so more envs amortise it) and about 5 ms per ``train`` call at
-``gradient_steps=2`` (sampling SB3's replay buffer, conversion, dispatch); these two
-under cProfile, which inflates them. Each extra gradient step adds about 1.5 ms (from
-the table). Short runs therefore look slow (the compile dominates),
-and SBX gains on SB3 as ``gradient_steps`` grows (2.6x at 8).
+Every run records its training speed (``steps_per_second`` in ``<name>.train.json``).
+SBX SAC is not slowed by re-compiles during training (XLA compiles at the start only)
+nor by float64 (observations and actions are float32; JAX casts the float64 normalised
+rewards of ``VecNormalize`` to float32 with x64 off). Its fixed costs are a compile per
+new model (not shared between models: a ``TrainState`` holds the fresh module's
+``apply_fn`` as static data, so the jit cache misses), JAX's dispatch at every action
+selection (``jax.random.split`` and the jitted sample, independent of ``n_envs``, so
+more envs amortise it) and at every ``train`` call (sampling SB3's replay buffer,
+conversion, dispatch), which more ``gradient_steps`` per call amortise. Short runs
+therefore look slow (the compile dominates), and SBX gains on SB3 as ``gradient_steps``
+grows.
 
 Threads
 -------

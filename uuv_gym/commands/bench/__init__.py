@@ -50,12 +50,10 @@ uniform in [-p, p].
 The two ``perturbation`` groups share their seed on purpose: they draw the same paths,
 disturbances and initial states, and the same perturbation pattern at twice the size.
 The ``disturbance`` suite keeps the plant nominal, so it measures disturbance rejection
-alone. In the ``stress`` suite the actuator limits bind: with smc_do and opsmc_do the
-input is at a limit at about 3 % of all control samples (2.8 % surge, 0.4 % yaw, 0.03 %
-heave), in three quarters of the episodes; every result with limits reports that
-fraction, counted by the core at every control sample, as ``saturation_rate`` (3.2 %
-and 3.1 % for these two). The paper groups switch the termination bounds off (1e6 m) so that every
-controller runs the paper's full 3000 s as in ``uuv-gym reproduce`` (SMC without the
+alone. In the ``stress`` suite the actuator limits bind, also for smc_do and opsmc_do;
+every result with limits reports the fraction of control samples at which the input is
+at a limit, counted by the core at every control sample, as ``saturation_rate``. The
+paper groups switch the termination bounds off (1e6 m) so that every controller runs the paper's full 3000 s as in ``uuv-gym reproduce`` (SMC without the
 observer overshoots to |y_e| = 772 m at t = 63 s in Case 1 and leaves the validity
 envelope at t = 190 s, as in the paper reproduction).
 
@@ -191,14 +189,13 @@ own ``bench: Ray:`` lines on stderr, apart from the stepping time.
 ``scripts/bench_ray_overhead.py`` measures the Ray bench's stepping against the plain
 bench's in one process.
 
-Performance: each batch is stepped across all cores
-(``--threads``, default ``os.cpu_count()``); the default ``disturbance`` suite
-(100 episodes x 3000 s x 3 controllers, 9e6 control periods in 900 core calls) steps in
-2.6-2.8 s on an idle two-core machine (about 4.5 CPU-seconds, 500 ns per env and control
-period, nearly all of it inside the core); start-up adds about 0.2 s and matplotlib with
-the box plots about 0.8 s (``--no-plots`` skips them). Envs whose episode ended early
-keep being stepped (the core autoresets them and offers no way to park them), so a
-controller whose episodes end early (``smc``) costs as much as one whose do not.
+Performance: each batch is stepped across all cores (``--threads``, default
+``os.cpu_count()``), and nearly all of the time is spent inside the core (the
+``disturbance`` suite's 100 episodes x 3000 s x 3 controllers are 900 core calls); the
+stepping time of every (group, controller) goes to stderr. ``--no-plots`` skips
+matplotlib and the box plots. The batches run in the core's ``park`` autoreset mode:
+an env whose episode ended is not stepped again, so a controller whose episodes end
+early (``smc``) costs less than one whose episodes run their full duration.
 """
 
 from __future__ import annotations

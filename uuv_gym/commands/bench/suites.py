@@ -113,7 +113,8 @@ _DEFAULT_OFFSETS: dict[str, Any] = {
 
 #: Termination bounds of the paper groups: effectively none, so that every controller
 #: runs the paper's full 3000 s as in the paper and ``uuv-gym reproduce`` (SMC without
-#: observer overshoots to |y_e| = 772 m at t = 63 s in Case 1 and recovers).
+#: observer overshoots to |y_e| = 772 m at t = 63 s in Case 1, beyond the env's default
+#: bound, and leaves the validity envelope at t = 190 s).
 _NO_BOUNDS: dict[str, Any] = {"max_cross_track": 1e6, "max_depth_error": 1e6}
 
 
