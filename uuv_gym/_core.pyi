@@ -215,6 +215,9 @@ class BatchCore:
         """Env 0's track since the last call, (k, 7): t, x, y, z, x_d, y_d, z_d."""
     def env_state(self, i: int) -> dict[str, Any]:
         """State, time and the current sample's quantities of env ``i``."""
+    def reset_info(self, rows: NDArray[np.int64]) -> dict[str, NDArray[Any]]:
+        """The reset infos (``keys()["reset_info"]``) of the envs ``rows``, one array
+        per key over the rows."""
     def to_bytes(self) -> bytes:
         """The whole batch serialised."""
     @staticmethod

@@ -210,12 +210,8 @@ def reset_info_rows(
     or, after :meth:`reset`, from the core's state of each env."""
     if step_info is not None:
         return {k: step_info[f"reset_{k}"][list(rows)].tolist() for k in RESET_INFO_KEYS}
-    out: dict[str, list[Any]] = {k: [] for k in RESET_INFO_KEYS}
-    for i in rows:
-        st = core.env_state(int(i))
-        for k in RESET_INFO_KEYS:
-            out[k].append(st[k])
-    return out
+    got = core.reset_info(np.asarray(rows, dtype=np.int64))
+    return {k: got[k].tolist() for k in RESET_INFO_KEYS}
 
 
 def _parse_autoreset(mode: Union[str, AutoresetMode]) -> AutoresetMode:

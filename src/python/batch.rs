@@ -449,6 +449,50 @@ impl BatchCore {
         Ok(d)
     }
 
+    /// The reset infos (`keys()["reset_info"]`: t, xe, ye, ze, diverged) of the envs
+    /// `rows`, one array per key over the rows, as [`BatchCore::env_state`] reports them
+    /// for each env.
+    fn reset_info<'py>(
+        &self,
+        py: Python<'py>,
+        rows: PyReadonlyArray1<'py, i64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let rows = rows.as_slice()?;
+        let n = self.inner.len();
+        if let Some(&bad) = rows.iter().find(|&&i| i < 0 || i as u64 >= n as u64) {
+            return Err(to_pyerr(CoreError::invalid(
+                "rows",
+                bad,
+                format!("env indices from 0 to {}", n - 1),
+            )));
+        }
+        let (mut t, mut xe, mut ye, mut ze, mut diverged) = (
+            Vec::with_capacity(rows.len()),
+            Vec::with_capacity(rows.len()),
+            Vec::with_capacity(rows.len()),
+            Vec::with_capacity(rows.len()),
+            Vec::with_capacity(rows.len()),
+        );
+        for &i in rows {
+            let e = self.inner.env(i as usize);
+            let cl = e.closed_loop();
+            let g = &e.evaluation().sample.guidance;
+            t.push(cl.t());
+            xe.push(g.xe);
+            ye.push(g.ye);
+            ze.push(g.ze);
+            diverged.push(cl.diverged() || !cl.state_valid());
+        }
+        let [kt, kx, ky, kz, kd] = config::RESET_INFO;
+        let d = PyDict::new(py);
+        d.set_item(kt, PyArray1::from_vec(py, t))?;
+        d.set_item(kx, PyArray1::from_vec(py, xe))?;
+        d.set_item(ky, PyArray1::from_vec(py, ye))?;
+        d.set_item(kz, PyArray1::from_vec(py, ze))?;
+        d.set_item(kd, PyArray1::from_vec(py, diverged))?;
+        Ok(d)
+    }
+
     /// Whether a step was interrupted (Ctrl-C) half-way: stepping raises until a reset of
     /// every env.
     #[getter]
