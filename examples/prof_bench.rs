@@ -15,7 +15,7 @@
 //! the run's, which ends every episode).
 use std::time::Instant;
 use uuv_gym::batch::{Batch, EnvOut};
-use uuv_gym::config::{from_str_name, EnvArgs};
+use uuv_gym::config::{from_str_name, EnvArgs, METRIC_NAMES};
 use uuv_gym::env::ActionMode;
 
 fn var<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -68,14 +68,7 @@ fn main() {
         b.step(&act, &mut obs, &mut fo, &mut out).expect("a step");
     }
     let elapsed = t0.elapsed().as_secs_f64();
-    let names = [
-        "iae_xe",
-        "iae_ye",
-        "iae_ze",
-        "isv_tau_u",
-        "isv_tau_r",
-        "isv_tau_w",
-    ];
+    let names = METRIC_NAMES;
     let same = out.iter().enumerate().all(|(i, o)| {
         let m = o.info.metrics;
         names

@@ -3,7 +3,9 @@
 
 mod common;
 
-use uuv_gym::closed_loop::{n_samples, parse_derivative, parse_guidance};
+use serde_json::json;
+use uuv_gym::closed_loop::n_samples;
+use uuv_gym::config::{from_deserializer, SimulateArgs};
 use uuv_gym::control::observer::ObserverGainMode;
 use uuv_gym::control::smc::{smc, ControllerKind};
 use uuv_gym::physics::disturbance::Disturbance;
@@ -11,6 +13,12 @@ use uuv_gym::physics::model::Vehicle;
 use uuv_gym::physics::params::{Coefficients, Gains, Perturbation, GAIN_NAMES};
 use uuv_gym::Tau;
 use uuv_gym::{simulate, ClosedLoop, CoreError, Input, LoopConfig, Scenario};
+
+/// `simulate`'s arguments `v` as the front ends read them: the validated loop, t_final
+/// and whether to record.
+fn simulate_args(v: serde_json::Value) -> Result<(LoopConfig, f64, bool), CoreError> {
+    from_deserializer::<SimulateArgs, _>("simulate", v)?.loop_config()
+}
 
 /// Asserts that `r` is an `InvalidParameter` error named `name`, whose message names it.
 #[track_caller]
@@ -177,24 +185,35 @@ fn config_with_a_bad_perturbation_delta_is_rejected() {
 
 #[test]
 fn option_names_are_validated() {
-    assert_invalid(ControllerKind::parse("pid"), "controller");
-    assert_invalid(Scenario::parse("paper"), "scenario");
-    assert_invalid(parse_guidance("los"), "guidance");
-    assert_invalid(parse_derivative("exact"), "derivative");
-    assert_invalid(ObserverGainMode::parse("literal"), "observer_gains");
-    assert_invalid(Disturbance::parse("wind"), "disturbance");
-    assert_eq!(ControllerKind::parse("smc").unwrap(), ControllerKind::Smc);
+    // Every name is parsed by the configuration layer, whose messages name the field
+    // and list the allowed names.
+    for (field, bad) in [
+        ("controller", "pid"),
+        ("scenario", "paper"),
+        ("guidance", "los"),
+        ("derivative", "exact"),
+        ("observer_gains", "literal"),
+        ("disturbance", "wind"),
+    ] {
+        let e = simulate_args(json!({ field: bad })).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains(field) && msg.contains("allowed"), "{msg}");
+    }
+    let name = |field: &str, v: &str| simulate_args(json!({ field: v })).unwrap();
+    for (v, kind) in [
+        ("smc", ControllerKind::Smc),
+        ("smc_do", ControllerKind::SmcDo),
+        ("opsmc_do", ControllerKind::OpsmcDo),
+    ] {
+        assert_eq!(name("controller", v).0.controller, kind);
+    }
     assert_eq!(
-        ControllerKind::parse("smc_do").unwrap(),
-        ControllerKind::SmcDo
+        name("scenario", "paper-curve").0.path,
+        Scenario::PaperCurve.path()
     );
     assert_eq!(
-        ControllerKind::parse("opsmc_do").unwrap(),
-        ControllerKind::OpsmcDo
-    );
-    assert_eq!(
-        Scenario::parse("paper-curve").unwrap(),
-        Scenario::PaperCurve
+        name("observer_gains", "literal-gains").0.observer_gains,
+        ObserverGainMode::LiteralGains
     );
 }
 

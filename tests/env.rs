@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde_json::{json, Value};
 use uuv_gym::batch::{Autoreset, Batch, EnvOut};
-use uuv_gym::config::{from_deserializer, EnvArgs, ResetOptions};
+use uuv_gym::config::{from_deserializer, from_str_name, EnvArgs, ResetOptions};
 use uuv_gym::control::smc::ControllerKind;
 use uuv_gym::env::observation::layout;
 use uuv_gym::env::{
@@ -252,7 +252,7 @@ fn defaults_and_arguments_reach_the_runtime_parameters() {
 /// 3000 s (or termination at the decision where `simulate` left the validity envelope),
 /// and the final metrics.
 fn check_zero_action(mode: ActionMode, sc: &str, controller: ControllerKind, dp: f64) {
-    let scenario = Scenario::parse(sc).unwrap();
+    let scenario = from_str_name::<Scenario>("scenario", sc).unwrap();
     let mut args = json!({"scenario": sc, "baseline": controller.name(), "decision_period": dp});
     if controller == ControllerKind::Smc {
         // Plain SMC drifts beyond the default 500 m cross-track bound before it leaves

@@ -6,6 +6,7 @@
 mod common;
 
 use common::{SpecCoeffs, CONTROLLERS};
+use uuv_gym::config::from_str_name;
 use uuv_gym::control::observer::{ObserverGainMode, ScaledGains};
 use uuv_gym::control::smc::ControllerKind;
 use uuv_gym::physics::disturbance::Disturbance;
@@ -47,14 +48,13 @@ fn observer_gains_fold_kappa() {
         assert!((d.lk[i] - 1.8 * m).abs() < 1e-9 * m);
     }
     assert_eq!(l.lk, [1.8; 4]);
-    assert_eq!(
-        ObserverGainMode::parse("literal-gains").unwrap(),
-        ObserverGainMode::LiteralGains
-    );
-    assert_eq!(
-        ObserverGainMode::parse("default").unwrap(),
-        ObserverGainMode::Default
-    );
+    for (name, mode) in [
+        ("literal-gains", ObserverGainMode::LiteralGains),
+        ("default", ObserverGainMode::Default),
+    ] {
+        let g = from_str_name::<ObserverGainMode>("observer_gains", name).unwrap();
+        assert_eq!(g, mode);
+    }
 }
 
 #[test]

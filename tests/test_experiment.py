@@ -112,6 +112,8 @@ def test_run_hash_covers_the_configuration(tmp_path: Path) -> None:
 BAD = [
     # (replace this, by that, the message contains all of these)
     ('name = "small"', 'name = "small"\ncolour = 1', ["unknown key 'colour'", "allowed:"]),
+    # The core's name rule: a leading "-" would read as an option in a folder name.
+    ('name = "small"', 'name = "-small"', ["name", "-small", "starting with a letter"]),
     ("timesteps = 256", "timesteps = 256\nthreds = 1",
      ["unknown key 'train.threds'", "threads"]),
     ("timesteps = 256", 'timesteps = "many"',

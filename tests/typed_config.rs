@@ -9,8 +9,8 @@ use proptest::prelude::*;
 use serde_json::{json, Value};
 use uuv_gym::batch::limits::{limits, MAX_ENVS};
 use uuv_gym::config::{
-    defaults, field_names, from_deserializer, from_str_name, keys, observation_layout, parse_suite,
-    ranges, EnvArgs, ResetOptions, SimulateArgs, SuiteSpec, RANGES,
+    arg_docs, defaults, field_names, from_deserializer, from_str_name, keys, observation_layout,
+    parse_suite, ranges, EnvArgs, ResetOptions, SimulateArgs, SuiteSpec,
 };
 use uuv_gym::env::{ActionMode, Env, EnvParams, StepInfo};
 use uuv_gym::mission::paper::PAPER_DURATION;
@@ -592,7 +592,7 @@ fn exports_are_declared_once() {
             "{r:?}"
         );
     }
-    assert_eq!(ranges().len(), RANGES.len());
+    assert!(!ranges().is_empty());
     for mode in ["residual", "gains", "direct"] {
         let l = observation_layout(mode).unwrap();
         let m = from_str_name::<ActionMode>("mode", mode).unwrap();
@@ -604,11 +604,43 @@ fn exports_are_declared_once() {
     assert_eq!(named(&observation_layout("fast").unwrap_err()), "mode");
 }
 
+/// Each env argument is declared once: its doc and its range row come from the same
+/// declaration as the field, in the field order serde derives.
+#[test]
+fn env_arguments_document_and_bound_themselves() {
+    let names: Vec<&str> = EnvArgs::DOCS.iter().map(|d| d.name).collect();
+    assert_eq!(names, field_names::<EnvArgs>());
+    assert!(EnvArgs::DOCS
+        .iter()
+        .all(|d| !d.kind.is_empty() && !d.doc.is_empty()));
+    assert_eq!(arg_docs(), EnvArgs::DOCS);
+    for r in EnvArgs::RANGES {
+        assert!(names.contains(&r.field), "{r:?}");
+        assert_eq!(ranges().iter().filter(|x| x.field == r.field).count(), 1);
+    }
+    let mut fields: Vec<&str> = ranges().iter().map(|r| r.field).collect();
+    fields.sort_unstable();
+    fields.dedup();
+    assert_eq!(fields.len(), ranges().len(), "a field with two rows");
+    // Every exported choice name parses as that choice.
+    let k = serde_json::to_value(keys()).unwrap();
+    assert_eq!(k["controllers"], json!(["smc", "smc_do", "opsmc_do"]));
+    assert_eq!(k["scenarios"], json!(["paper-line", "paper-curve"]));
+    for name in k["env_scenarios"].as_array().unwrap() {
+        let args = json!({ "scenario": name });
+        assert!(serde_json::from_value::<EnvArgs>(args).is_ok(), "{name}");
+    }
+    for name in k["autoreset_modes"].as_array().unwrap() {
+        let args = json!({ "autoreset_mode": name });
+        assert!(serde_json::from_value::<EnvArgs>(args).is_ok(), "{name}");
+    }
+}
+
 // -- property tests ----------------------------------------------------------------------------
 
 /// A value for a field of the range table: mostly inside, sometimes an extreme.
 fn value_for(key: &'static str) -> impl Strategy<Value = (f64, bool)> {
-    let r = RANGES.iter().find(|r| r.field == key).copied().unwrap();
+    let r = ranges().iter().find(|r| r.field == key).copied().unwrap();
     prop_oneof![
         12 => (r.min..=r.max).prop_map(|x| (x, true)),
         1 => Just((r.min, true)),

@@ -25,6 +25,8 @@ __all__ = [
     "StepResult",
     "PAPER_DURATION",
     "__version__",
+    "arg_docs",
+    "check_name",
     "defaults",
     "keys",
     "limits",
@@ -84,7 +86,18 @@ def observation_layout(mode: str) -> list[dict[str, Any]]:
 def keys() -> dict[str, list[str]]:
     """Key names: ``metrics``, ``reward_terms``, ``step_info``, ``reset_info``,
     ``env_args``, ``reset_options``, ``simulate_args``, ``path_families``,
-    ``disturbance_families``."""
+    ``disturbance_families``, and the accepted names of every choice: ``scenarios``,
+    ``env_scenarios``, ``controllers``, ``guidance``, ``derivative``,
+    ``observer_gains``, ``simulate_disturbances``, ``render_modes``,
+    ``autoreset_modes``."""
+
+def check_name(field: str, value: str) -> None:
+    """Raises ``ValueError`` naming ``field`` unless ``value`` is 1 to 64 letters, digits,
+    ``_``, ``.`` or ``-`` starting with a letter or digit (suite, group and experiment
+    names)."""
+
+def arg_docs() -> list[dict[str, str]]:
+    """Every env constructor argument's ``{name, kind, doc}``, in declaration order."""
 
 def limits() -> dict[str, Any]:
     """The documented resource caps (``max_envs``, ``max_recorded_samples``, ...)."""

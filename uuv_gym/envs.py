@@ -489,44 +489,10 @@ class TrackEnv(CorePickle, gym.Env[ObsType, ActType]):
         plt.pause(1.0 / self.metadata["render_fps"])
 
 
-#: Type and description of every constructor argument (defaults come from the core).
+#: Type and description of every constructor argument, from the core's declaration
+#: (defaults come from ``_core.defaults()``).
 ARG_DOCS: dict[str, tuple[str, str]] = {
-    "scenario": ("str", '"random", "paper-line", "paper-curve"'),
-    "baseline": ("str", 'baseline controller: "opsmc_do", "smc_do", "smc"'),
-    "decision_period": ("float", "seconds per decision, a whole multiple of dt"),
-    "max_episode_steps": ("int", "decisions per random episode"),
-    "dt": ("float", "control period [s] (as in ``simulate``)"),
-    "n_sub": ("int", "RK4 steps per control period"),
-    "guidance": ("str", '"ppg" or "ppg-atan2"'),
-    "derivative": ("str", '"filter" or "difference"'),
-    "observer_gains": ("str", '"default" or "literal-gains"'),
-    "gains": ("dict or None", "gain overrides by name (as in ``simulate``)"),
-    "opsmc_weights": ("3 floats", "OPSMC weights (w1, w2, w3)"),
-    "tau_limits": ("3 floats or None", "actuator limits [N, N m, N]"),
-    "residual_scale": ("float or 3 floats", "residual per unit action [N, N m, N]"),
-    "gain_range": ("float", "gain factor range [1/gain_range, gain_range]"),
-    "tau_max": ("float or 3 floats", "direct-mode input per unit action"),
-    "path": ("str or list", "path families of random scenarios"),
-    "disturbance": ("str or list", "disturbance families of random scenarios"),
-    "disturbance_scale": ("2 floats", "amplitude scale range"),
-    "perturbation": ("float", "maximum relative plant perturbation"),
-    "max_along_offset": ("float", "initial along-track offset [m]"),
-    "max_cross_offset": ("float", "initial cross-track offset [m]"),
-    "max_depth_offset": ("float", "initial depth offset [m]"),
-    "max_heading_error": ("float", "initial heading error [rad]"),
-    "speed_range": ("2 floats", "initial surge speed [m/s]"),
-    "w_xe": ("float", "reward weight of abs(x_e) [1/m]"),
-    "w_ye": ("float", "reward weight of abs(y_e) [1/m]"),
-    "w_ze": ("float", "reward weight of abs(z_e) [1/m]"),
-    "w_effort": ("float", "reward weight of the effort"),
-    "w_action": ("float", "reward weight of the action"),
-    "w_termination": ("float", "termination penalty"),
-    "max_cross_track": ("float", "termination bound on abs(y_e) [m]"),
-    "max_depth_error": ("float", "termination bound on abs(z_e) [m]"),
-    "render_mode": ("str or None", '"rgb_array" or "human"'),
-    "num_envs": ("int", "1 (vector envs: the batch size)"),
-    "num_threads": ("int", "vector envs: threads of the batch"),
-    "autoreset_mode": ("str", 'vector envs: "next-step" or "same-step"'),
+    d["name"]: (d["kind"], d["doc"]) for d in _core.arg_docs()
 }
 
 

@@ -27,10 +27,10 @@ __all__ = [
     "simulate",
 ]
 
-#: Named paper scenarios (SPEC Section 3).
-SCENARIOS: tuple[str, ...] = ("paper-line", "paper-curve")
-#: Controllers (SPEC Section 6).
-CONTROLLERS: tuple[str, ...] = ("smc", "smc_do", "opsmc_do")
+#: Named paper scenarios (SPEC Section 3), from the core.
+SCENARIOS: tuple[str, ...] = tuple(_core.keys()["scenarios"])
+#: Controllers (SPEC Section 6), from the core.
+CONTROLLERS: tuple[str, ...] = tuple(_core.keys()["controllers"])
 #: Keys of :attr:`SimResult.metrics` (Eq. 28, SPEC Section 10), from the core.
 METRIC_KEYS: tuple[str, ...] = tuple(_core.keys()["metrics"])
 #: The defaults of :func:`simulate`'s arguments, from the core.

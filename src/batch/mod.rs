@@ -21,8 +21,9 @@ use serde::{Deserialize, Serialize};
 use crate::env::{Env, EnvParams, ResetPlan, StepInfo};
 use crate::error::{CoreError, Result};
 
-/// When a finished episode is reset.
+/// When a finished episode is reset: "next-step" | "same-step" | "park".
 #[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
 pub enum Autoreset {
     /// The step after the one that ended the episode resets it (its action is ignored).
     NextStep,

@@ -28,32 +28,6 @@ pub const FIL: usize = 16;
 /// fhat_r) from [`OBS`], command filters (psi_f, psi_f', u_f, u_f') from [`FIL`].
 pub type AugmentedState = SVector<f64, N_AUG>;
 
-/// Parses the `guidance` option: "ppg" | "ppg-atan2".
-pub fn parse_guidance(name: &str) -> Result<GuidanceLaw> {
-    match name {
-        "ppg" => Ok(GuidanceLaw::Ppg),
-        "ppg-atan2" => Ok(GuidanceLaw::PpgAtan2),
-        _ => Err(CoreError::invalid(
-            "guidance",
-            format!("{name:?}"),
-            "\"ppg\", \"ppg-atan2\"",
-        )),
-    }
-}
-
-/// Parses the `derivative` option: "filter" | "difference".
-pub fn parse_derivative(name: &str) -> Result<DerivativeMode> {
-    match name {
-        "filter" => Ok(DerivativeMode::Filter),
-        "difference" => Ok(DerivativeMode::Difference),
-        _ => Err(CoreError::invalid(
-            "derivative",
-            format!("{name:?}"),
-            "\"filter\", \"difference\"",
-        )),
-    }
-}
-
 /// Everything that defines a closed-loop run. `Default` is the paper's Case 1 with
 /// OPSMC+DO and every SPEC default.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]

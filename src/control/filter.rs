@@ -13,8 +13,9 @@ pub const W_F: f64 = 2.0;
 /// Damping ratio of the command filter zeta_f.
 pub const ZETA_F: f64 = 1.0;
 
-/// How the reference derivatives are obtained.
+/// How the reference derivatives are obtained: "filter" | "difference".
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
 pub enum DerivativeMode {
     /// Second-order command filter integrated with the plant (SPEC default).
     #[default]

@@ -15,8 +15,9 @@ pub const C_MIN: f64 = 0.1;
 /// Upper bound of the virtual speed u_d [m/s].
 pub const U_D_MAX: f64 = 10.0;
 
-/// Which virtual-control law (Eq. 7) to use.
+/// Which virtual-control law (Eq. 7) to use: "ppg" | "ppg-atan2".
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
 pub enum GuidanceLaw {
     /// The paper's form with guards (SPEC default).
     #[default]

@@ -6,34 +6,19 @@
 //! inertia by default (SPEC choice), 1 in the literal reading ("literal-gains"); the
 //! observer gain group [`ObserverGains`] is folded with kappa into [`ScaledGains`].
 
-use crate::error::{CoreError, Result};
 use crate::math::lanes::Real;
 use crate::physics::model::Vehicle;
 use crate::physics::params::ObserverGains;
 
-/// How the observer's disturbance gains are scaled.
+/// How the observer's disturbance gains are scaled: "default" | "literal-gains".
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
 pub enum ObserverGainMode {
     /// kappa_i = nominal m11, m22, m33, I11 (SPEC default).
     #[default]
     Default,
     /// kappa_i = 1 (the paper's literal Eq. 25).
     LiteralGains,
-}
-
-impl ObserverGainMode {
-    /// Parses "default" | "literal-gains".
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "default" => Ok(ObserverGainMode::Default),
-            "literal-gains" => Ok(ObserverGainMode::LiteralGains),
-            _ => Err(CoreError::invalid(
-                "observer_gains",
-                format!("{name:?}"),
-                "\"default\", \"literal-gains\"",
-            )),
-        }
-    }
 }
 
 /// Observer gains with kappa folded in: `l` (velocity) and `lk = l_f kappa` (disturbance).

@@ -3,14 +3,14 @@
 //! optional actuator saturation.
 
 use crate::control::filter::References;
-use crate::error::{CoreError, Result};
 use crate::math::lanes::Real;
 use crate::mission::reference::RefPoint;
 use crate::physics::model::{ssa, Tau, Vehicle, PSI, R, U, V, W, Z};
 use crate::physics::params::ControllerGains;
 
-/// Which controller produces tau.
+/// Which controller produces tau: "smc" | "smc_do" | "opsmc_do".
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
 pub enum ControllerKind {
     /// SMC without disturbance compensation (fhat = 0 in the laws).
     Smc,
@@ -22,23 +22,6 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
-    /// All names, for messages.
-    pub const NAMES: &'static str = "\"smc\", \"smc_do\", \"opsmc_do\"";
-
-    /// Parses a controller name.
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "smc" => Ok(ControllerKind::Smc),
-            "smc_do" => Ok(ControllerKind::SmcDo),
-            "opsmc_do" => Ok(ControllerKind::OpsmcDo),
-            _ => Err(CoreError::invalid(
-                "controller",
-                format!("{name:?}"),
-                Self::NAMES,
-            )),
-        }
-    }
-
     /// The name of this controller.
     pub fn name(&self) -> &'static str {
         match self {

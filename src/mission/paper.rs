@@ -2,7 +2,6 @@
 //! paths, their common initial state and duration.
 
 use super::reference::Path;
-use crate::error::{CoreError, Result};
 
 /// The paper's initial plant state for both cases (SPEC Section 3), in the order
 /// x, y, z, psi, u, v, w, r.
@@ -11,8 +10,9 @@ pub const PAPER_INITIAL_STATE: [f64; 8] = [50.0, 200.0, 0.0, 0.0, 7.0, 0.0, 0.0,
 /// Duration of the paper scenarios [s] (SPEC Section 3).
 pub const PAPER_DURATION: f64 = 3000.0;
 
-/// A named paper scenario (SPEC Section 3).
+/// A named paper scenario (SPEC Section 3): "paper-line" | "paper-curve".
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
 pub enum Scenario {
     /// Case 1.
     PaperLine,
@@ -21,19 +21,6 @@ pub enum Scenario {
 }
 
 impl Scenario {
-    /// Parses "paper-line" | "paper-curve".
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "paper-line" => Ok(Scenario::PaperLine),
-            "paper-curve" => Ok(Scenario::PaperCurve),
-            _ => Err(CoreError::invalid(
-                "scenario",
-                format!("{name:?}"),
-                "\"paper-line\", \"paper-curve\"",
-            )),
-        }
-    }
-
     /// The scenario's reference path.
     pub fn path(&self) -> Path {
         match self {

@@ -30,6 +30,19 @@ pub(super) fn observation_layout<'py>(
 }
 
 /// Key names: metrics, reward terms, step and reset info, argument and family names.
+/// `_core.check_name(field, value)`: the rule for the names of suites, groups and
+/// experiments; `ValueError` naming `field` when `value` breaks it.
+#[pyfunction]
+pub(super) fn check_name(field: &str, value: &str) -> PyResult<()> {
+    config::check_name(field, value).map_err(to_pyerr)
+}
+
+/// `_core.arg_docs()`: name, type and description of every env constructor argument.
+#[pyfunction]
+pub(super) fn arg_docs(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_py(py, &config::arg_docs())
+}
+
 #[pyfunction]
 pub(super) fn keys(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
     to_py(py, &config::keys())

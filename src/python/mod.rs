@@ -60,6 +60,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(exports::defaults, m)?)?;
     m.add_function(wrap_pyfunction!(exports::observation_layout, m)?)?;
     m.add_function(wrap_pyfunction!(exports::keys, m)?)?;
+    m.add_function(wrap_pyfunction!(exports::arg_docs, m)?)?;
+    m.add_function(wrap_pyfunction!(exports::check_name, m)?)?;
     m.add_function(wrap_pyfunction!(exports::limits, m)?)?;
     m.add_function(wrap_pyfunction!(exports::ranges, m)?)?;
     m.add_function(wrap_pyfunction!(exports::parse_suite, m)?)?;

@@ -300,7 +300,7 @@ def core_config(group: Group, controller_config: Mapping[str, Any]) -> dict[str,
     the controller's decisions."""
     cfg = dict(controller_config)
     cfg.update(group.env)
-    dp = float(cfg.get("decision_period", 1.0))
+    dp = float(cfg.get("decision_period", _core.defaults()["env"]["decision_period"]))
     cfg["max_episode_steps"] = decisions_per_episode(group.duration, dp)
     return cfg
 

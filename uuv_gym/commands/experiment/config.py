@@ -14,13 +14,13 @@ The built-in experiments (``tiny``, ``paper-rl``) are TOML files inside this pac
 
 from __future__ import annotations
 
-import re
 import sys
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
+from uuv_gym import _core
 from uuv_gym.commands.bench.suites import BUILTIN_SUITES, Suite, load_suite
 from uuv_gym.commands.report import UserError, one_line
 
@@ -59,7 +59,6 @@ MAX_THREADS = 256
 #: Largest ``n_envs``.
 MAX_N_ENVS = 4096
 
-_NAME_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
 @dataclass(frozen=True)
@@ -284,8 +283,10 @@ def experiment_from_dict(d: Any, source: str = "built-in",
     top = _check_keys(d, "", ("name", "description", "train", "trainer", "evaluate",
                               "select"), ("name", "train", "trainer", "evaluate"))
     name = _str(top["name"], "name")
-    if not _NAME_RE.match(name):
-        raise _fail("name", name, "1 to 64 letters, digits or _.-")
+    try:
+        _core.check_name("name", name)
+    except ValueError as e:
+        raise UserError(str(e)) from None
     description = _str(top.get("description", ""), "description")
 
     train = _check_keys(top["train"], "train", ("timesteps", "n_envs", "threads"),
@@ -385,8 +386,6 @@ def _check_trainer(training: Any, tid: str, mode: str, hp: Mapping[str, Any],
     algorithm (and its policy), as :func:`~uuv_gym.commands.training.train_one` will
     check them (the backend is imported for that only when ``model`` is overridden)."""
     import importlib.util
-
-    from uuv_gym import _core
 
     backend = tid.split(":")[0]
     module, extra = _BACKEND_PACKAGES.get(backend, (backend, "experiment"))
