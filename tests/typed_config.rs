@@ -10,7 +10,7 @@ use serde_json::{json, Value};
 use uuv_gym::batch::limits::{limits, MAX_ENVS};
 use uuv_gym::config::{
     arg_docs, defaults, field_names, from_deserializer, from_str_name, keys, observation_layout,
-    parse_suite, ranges, EnvArgs, ResetOptions, SimulateArgs, SuiteSpec,
+    parse_suite, ranges, EnvArgs, ResetOptions, SimulateArgs, SuiteSpec, BOOL_FIELDS,
 };
 use uuv_gym::env::{ActionMode, Env, EnvParams, StepInfo};
 use uuv_gym::mission::paper::PAPER_DURATION;
@@ -617,6 +617,11 @@ fn env_arguments_document_and_bound_themselves() {
     for r in EnvArgs::RANGES {
         assert!(names.contains(&r.field), "{r:?}");
         assert_eq!(ranges().iter().filter(|x| x.field == r.field).count(), 1);
+    }
+    // The bool fields are fields of the argument sets.
+    let sets = [field_names::<SimulateArgs>(), field_names::<ResetOptions>()];
+    for f in BOOL_FIELDS {
+        assert!(sets.iter().any(|s| s.contains(&f)), "{f}");
     }
     let mut fields: Vec<&str> = ranges().iter().map(|r| r.field).collect();
     fields.sort_unstable();

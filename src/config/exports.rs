@@ -73,6 +73,9 @@ pub const REWARD_TERMS: [&str; 4] = [
     "reward_action",
     "reward_termination",
 ];
+/// The argument fields whose values are bools: `simulate`'s `record` and the reset
+/// options' `reset_mask` (everywhere else a front end rejects a bool: not a number).
+pub const BOOL_FIELDS: [&str; 2] = ["record", "reset_mask"];
 /// Per-step info names (besides the reward terms and `metrics`).
 pub const STEP_INFO: [&str; 7] = ["t", "xe", "ye", "ze", "diverged", "saturated", "metrics"];
 /// Per-reset info names.

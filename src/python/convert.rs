@@ -58,9 +58,6 @@ pub(super) fn is_plain_bool(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
     Ok(false)
 }
 
-/// Fields whose values are bools (everywhere else a bool is rejected: not a number).
-pub(super) const BOOL_FIELDS: [&str; 2] = ["record", "reset_mask"];
-
 /// The pre-check of every argument before `pythonize` sees it: nesting at most
 /// [`MAX_DEPTH`] levels, no self-reference, at most [`MAX_ITEMS`] entries, str keys, no
 /// sets where sequences are expected and no bools where numbers are expected (pythonize
@@ -182,7 +179,7 @@ impl Walk {
                 } else {
                     format!("{path}.{key_s}")
                 };
-                let b = bools || BOOL_FIELDS.contains(&key_s.as_str());
+                let b = bools || config::BOOL_FIELDS.contains(&key_s.as_str());
                 if key_s == "record" && !is_plain_bool(&v)? {
                     // pythonize reads any object as a bool by its truthiness.
                     return Err(self.bad(&v, &sub, "a bool (True or False)"));
