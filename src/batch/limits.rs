@@ -62,8 +62,7 @@ pub struct Limits {
 /// parts at their largest ([`crate::env::Env::MAX_HEAP_BYTES`]: a polyline of the most
 /// segments, a disturbance of the most frequencies and terms, with the allocator's
 /// overhead), its reset flag, the step buffers (actions, observations, final
-/// observations) and outcome. A default batch holds less (about 1.9 kB per env measured
-/// as resident memory, without the step buffers).
+/// observations) and outcome. A default batch holds less (smaller heap parts).
 pub fn bytes_per_env() -> u64 {
     (std::mem::size_of::<crate::env::Env>()
         + crate::env::Env::MAX_HEAP_BYTES

@@ -267,8 +267,8 @@ impl Batch {
         let autoreset = self.autoreset;
         let params = self.params;
         let level = crate::math::lanes::level();
-        // One thread, or too little work to repay waking another (an env step costs about
-        // 5 us, a wake-up tens of us): the calling thread steps every env. Otherwise the
+        // One thread, or too little work to repay waking another (a few envs' steps cost
+        // less than a thread's wake-up): the calling thread steps every env. Otherwise the
         // calling thread and the pool's `num_threads - 1` workers claim blocks of envs as
         // they go ([`Claims`]): no hand-off of the whole call to the pool and back (each
         // costs a thread wake-up), and a worker that wakes late, or a thread that runs

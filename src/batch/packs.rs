@@ -121,8 +121,8 @@ fn step_lanes<'r, R: Pack<L>, const L: usize>(
 ) -> Result<()> {
     let defaults = ResetPlan::default();
     let mut pending: [Pending<'r, L>; PACK_GROUPS] = std::array::from_fn(|_| Pending::new());
-    // The packs' fixed coefficients, one buffer for the whole step (built once: a
-    // kilobytes-large value built per pack cost about 1 % of the batch).
+    // The packs' fixed coefficients, one buffer for the whole step (built once, not per
+    // pack: it is kilobytes large).
     let mut fixed = PackFixed::<R>::default();
     for (env, nr, act, ob, fo, res) in rows {
         if autoreset == Autoreset::NextStep && *nr {

@@ -60,7 +60,7 @@ pub fn evaluate_pack<R: Real, const L: usize>(
         used = used.max(u);
     }
     // Written out, not a loop over the angles: each sin_cos is then compiled for the
-    // vector unit (a loop of them was split into lanes).
+    // vector unit (a loop of them is split into lanes).
     let mut sc = [(R::splat(0.0), R::splat(1.0)); PATH_ANGLES];
     if used > 0 {
         sc[0] = kernels::sin_cos(R::from_fn(|i| angles_at[0][i]));
@@ -81,7 +81,7 @@ pub fn evaluate_pack<R: Real, const L: usize>(
     for (i, r) in rps.iter_mut().enumerate() {
         *r = lanes[i].path.eval_sc(ts[i], &path_sc[i]);
     }
-    // A loop for the reason of OPSMC's below (at 8 lanes, `from_fn` over a closure was
+    // A loop for the reason of OPSMC's below (at 8 lanes, `from_fn` over a closure is
     // left out of line).
     let (mut p, mut dp, mut ddp) = ([R::splat(0.0); 3], [R::splat(0.0); 3], [R::splat(0.0); 3]);
     for c in 0..3 {
@@ -152,7 +152,7 @@ pub fn evaluate_pack<R: Real, const L: usize>(
             let w2 = R::from_fn(|i| parts[i].1);
             let sum = R::from_fn(|i| parts[i].2);
             let has = R::mask_from_fn(|i| parts[i].3.is_some());
-            // A loop, not `from_fn(|c| ..)`: the compiler left that closure out of line,
+            // A loop, not `from_fn(|c| ..)`: the compiler leaves that closure out of line,
             // compiled for the portable level rather than this function's vector unit.
             let mut opt = [R::splat(0.0); 3];
             for (c, o) in opt.iter_mut().enumerate() {
@@ -203,8 +203,8 @@ pub fn evaluate_pack<R: Real, const L: usize>(
         if only_finite && !finite[i] {
             continue;
         }
-        // Field by field into the env's evaluation (a whole `Evaluation` value was built
-        // on the stack and then copied: twice the stores). The pattern names every field
+        // Field by field into the env's evaluation (a whole `Evaluation` value built on
+        // the stack and then copied takes twice the stores). The pattern names every field
         // (no `..`): a field added to either struct fails to compile here until it is
         // assigned too.
         let Evaluation {

@@ -240,9 +240,8 @@ impl<R: Real> PackFixed<R> {
         }
         let neg_zero = DistTables::<R>::neg_zero_of(|i| &cl[i].dist);
         // The first L entries only (from L on both keys are 0): the whole array, loaded
-        // as vectors just after `key`'s entries were stored one by one, waited on the
-        // stores (for one loop, this check took 3.1-3.5 % of the 3000-s run's time in
-        // perf record, for 0.5 % of its instructions).
+        // as vectors just after `key`'s entries are stored one by one, waits on the
+        // stores, which makes this check a noticeable part of a one-loop run.
         if key[..L] == self.key[..L] && self.dist.matches(neg_zero) {
             return true;
         }

@@ -4,11 +4,10 @@
 //! instead of to the allocator.
 //!
 //! The point is the memory's first touch, not the allocation: a recorded 3000-s run
-//! writes 8.5 MB, and glibc returns freed blocks of that size to the kernel, so every
-//! run took about 2 100 fresh pages, each a minor page fault (about 3 us apiece on the
-//! VM this was measured on: 7 of the 8 ms that recording added to a 28-ms run, from
-//! Python). Reused buffers are resident already. The pool is bounded in bytes and in
-//! buffers ([`BufferPool::new`]); what does not fit is freed as before.
+//! writes 8.5 MB, and glibc returns freed blocks of that size to the kernel, so without
+//! the pool every run takes some 2 100 fresh pages, each a minor page fault, most of
+//! what recording adds to a run. Reused buffers are resident already. The pool is
+//! bounded in bytes and in buffers ([`BufferPool::new`]); what does not fit is freed.
 
 use std::sync::Mutex;
 

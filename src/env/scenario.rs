@@ -1,6 +1,7 @@
 //! Scenario sampling: the path and disturbance families (enums) of randomised episodes,
 //! what a reset fixes ([`ResetPlan`]) and the draws. Family sets keep the families in
-//! declaration order, so a draw picks the j-th member exactly as before the enums.
+//! declaration order, so a draw picks the j-th member of that order (the draws, and so
+//! the episodes of a seed, depend on it).
 
 // Channel loops index several per-channel arrays at once.
 #![allow(clippy::needless_range_loop)]

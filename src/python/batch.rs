@@ -526,8 +526,8 @@ impl BatchCore {
     }
 }
 
-/// Cost of saving or loading one env, in the RK4-step units of [`LONG_CALL`] (measured:
-/// about 14 us per env, some 30 RK4 steps).
+/// Cost of saving or loading one env, in the RK4-step units of [`LONG_CALL`] (about as
+/// long as 30 RK4 steps).
 pub(super) const STATE_COST_PER_ENV: f64 = 30.0;
 
 impl BatchCore {

@@ -15,8 +15,9 @@ use crate::error::CoreError;
 
 use super::errors::{panic_err, to_pyerr, InternalError};
 
-/// Estimated work, in RK4 steps of the augmented ODE (about 130 ns each), from which a
-/// call runs on a worker thread while the calling thread watches for signals.
+/// Estimated work, in RK4 steps of the augmented ODE, from which a call runs on a worker
+/// thread while the calling thread watches for signals (a shorter call ends soon enough
+/// for Ctrl-C to wait for it).
 pub(super) const LONG_CALL: f64 = 2e5;
 /// How often a long call's caller re-attaches to check for signals.
 pub(super) const SIGNAL_POLL: Duration = Duration::from_millis(20);

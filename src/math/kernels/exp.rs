@@ -142,11 +142,10 @@ const TH_Q: [f64; 3] = [
 /// Domain: every `f64`; `tanh(±0) = ±0` (and `tanh(x) = x` for |x| < 2^-28), ±1 from
 /// |x| = 19.1 on and for ±inf, NaN -> NaN. Below |x| = 0.625 the rational form
 /// x + x^3 p(x^2)/q(x^2) ([`TH_P`], [`TH_Q`]), above 1 - 2/(e^{2|x|} + 1) with the
-/// [`exp`] kernel: one division and no double-double correction. The earlier kernel
-/// (expm1, with its quotients corrected in double-double) took three divisions in a row:
-/// 54 ns of latency per call against 13 ns now on an AMD Zen 5, the longest dependency
-/// chain of a control period. Error ≤ 3 ulp against `f64::tanh`, which is itself up to 2
-/// ulp off; odd bit for bit.
+/// [`exp`] kernel: one division and no double-double correction, because `tanh` sits on
+/// the longest dependency chain of a control period (guidance, Eq. 7) and a form built on
+/// `expm1` with double-double corrected quotients needs three divisions in a row. Error
+/// ≤ 3 ulp against `f64::tanh`, which is itself up to 2 ulp off; odd bit for bit.
 #[inline(always)]
 pub fn tanh<R: Real>(x: R) -> R {
     let one = s::<R>(1.0);

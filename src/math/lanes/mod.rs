@@ -19,9 +19,9 @@
 //!
 //! The same holds for the one-vehicle code: at the avx2 and avx512 levels, [`simulate`],
 //! the single env's step and the batch's per-env bookkeeping run compiled for AVX2 too
-//! ([`Level::one_vehicle`], [`compiled_for`]). Their scalar operations stay the same IEEE operations in the
-//! same order; the VEX encoding only needs fewer instructions (three-operand forms, no
-//! register copies, `roundsd` for `floor`): about 18 % fewer in a 3000-s run.
+//! ([`Level::one_vehicle`], [`compiled_for`]). Their scalar operations stay the same IEEE
+//! operations in the same order; the VEX encoding only needs fewer instructions
+//! (three-operand forms, no register copies, `roundsd` for `floor`).
 //!
 //! [`simulate`]: crate::simulate
 

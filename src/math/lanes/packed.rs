@@ -257,12 +257,10 @@ impl<const N: usize> Real for Lanes<N> {
 /// keeps the compiler from vectorizing that loop across its iterations, so that each
 /// iteration's lane operations are vectorized over the lanes instead: an empty `asm!`
 /// statement (no instruction; a loop holding one is not loop-vectorized). With AVX-512
-/// enabled, LLVM takes gathers for cheap and vectorized such loops (`x[j] + k[j] a` for
-/// j in 0..20) along j, with gathers of stride 8: 359 `vgatherqpd` in
-/// `integrate_avx512`, which ran the batch 1.5x slower than the avx2 level on an AMD
-/// Zen 5 (baselines/results/perf-issue9/avx512-2026-12-24.txt). Nothing at fewer lanes:
-/// there the loops were not vectorized along j, and the statement cost 3 % (it keeps
-/// the compiler from merging the iterations).
+/// enabled, LLVM takes gathers for cheap and vectorizes such loops (`x[j] + k[j] a` for
+/// j in 0..20) along j, with gathers of stride 8, which makes the avx512 level slower
+/// than the avx2 one. Nothing at fewer lanes: there the loops are not vectorized along j,
+/// and the statement would only keep the compiler from merging the iterations.
 #[inline(always)]
 pub fn pack_loop_fence<R: Real>() {
     #[cfg(any(target_arch = "x86_64", target_arch = "x86"))]

@@ -224,8 +224,8 @@ impl Default for PreparedDisturbance {
 /// for k (its first period, or a new disturbance); at every other sample it is the value
 /// the previous period's last RK stage rotated to (t_{k-1} + n_sub h = t_k), carried in
 /// the loop's [`PreparedDisturbance`]. Between two exact evaluations at most
-/// `2 n_sub ANCHOR_PERIODS` rotations accumulate their rounding (measured: see
-/// `carried_sinusoids_stay_within_their_bound` in this module's tests).
+/// `2 n_sub ANCHOR_PERIODS` rotations accumulate their rounding (bounded by the test
+/// `carried_sinusoids_stay_within_their_bound`).
 pub const ANCHOR_PERIODS: u64 = 100;
 
 /// Most terms of a [`PreparedDisturbance`] (every channel of every frequency).

@@ -271,10 +271,9 @@ impl<'t, R: Real> LaneCursor<'t, R> {
         // Channel ch's slots, from `s` on, added to `fc` (`s` moves past them): slot s
         // adds its term in the lanes that have it (no slot is kept that no lane sums); the
         // channels' slots follow each other, channel 0's first. A macro, not a closure:
-        // the compiler left the closure out of line, compiled for the portable level
-        // rather than the caller's vector unit (12 % of the avx512 batch's time); a
-        // method ran the same instructions at avx2 and measured 6 % slower at avx512
-        // (baselines/results/perf-issue9/avx512-2026-12-24.txt, section 10).
+        // the compiler leaves such a closure out of line, compiled for the portable level
+        // rather than the caller's vector unit; a method runs the same instructions at
+        // avx2 but is slower at avx512.
         macro_rules! channel_sum {
             ($s:ident, $ch:expr, $fc:expr) => {{
                 let mut fc = $fc;
@@ -287,8 +286,8 @@ impl<'t, R: Real> LaneCursor<'t, R> {
                 fc
             }};
         }
-        // Four accumulators, not an array indexed in a loop: they stay in registers (the
-        // array was copied to the stack lane by lane at every call).
+        // Four accumulators, not an array indexed in a loop: they stay in registers (an
+        // array is copied to the stack lane by lane at every call).
         let mut s = 0;
         let f0 = channel_sum!(s, 0, f[0]);
         let f1 = channel_sum!(s, 1, f[1]);
