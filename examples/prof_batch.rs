@@ -3,11 +3,13 @@
 use uuv_gym::batch::{Autoreset, Batch, EnvOut};
 use uuv_gym::config::EnvArgs;
 use uuv_gym::env::ActionMode;
+use uuv_gym::Cancel;
 
 fn main() {
+    let never = Cancel::never();
     let p = EnvArgs::default().params(ActionMode::Residual).unwrap();
     let n = 256;
-    let mut b = Batch::new(p, n, 0, Autoreset::NextStep, 1).unwrap();
+    let mut b = Batch::new(p, n, 0, Autoreset::NextStep, 1, &never).unwrap();
     let d = b.obs_dim();
     let act = vec![0.0f32; n * 3];
     let mut obs = vec![0.0f32; n * d];
@@ -18,7 +20,7 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
     for _ in 0..steps {
-        b.step(&act, &mut obs, &mut fo, &mut out).unwrap();
+        b.step(&act, &mut obs, &mut fo, &mut out, &never).unwrap();
     }
     println!("{}", out[0].info.reward);
 }

@@ -17,6 +17,7 @@ use std::time::Instant;
 use uuv_gym::batch::{Batch, EnvOut};
 use uuv_gym::config::{from_str_name, EnvArgs, METRIC_NAMES};
 use uuv_gym::env::ActionMode;
+use uuv_gym::Cancel;
 
 fn var<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name)
@@ -26,6 +27,7 @@ fn var<T: std::str::FromStr>(name: &str, default: T) -> T {
 }
 
 fn main() {
+    let never = Cancel::never();
     let path = std::env::var("RESULTS").expect("RESULTS: the path of a bench's results.json");
     let text = std::fs::read_to_string(&path).expect("a readable results.json");
     // Numbers parsed correctly rounded (serde_json's float_roundtrip, a dev feature), so
@@ -55,7 +57,7 @@ fn main() {
         .expect("a mode");
     let p = args.params(mode).expect("valid arguments");
     let (n, threads, autoreset) = args.batch().expect("valid batch arguments");
-    let mut b = Batch::new(p, n, seeds[0], autoreset, threads).expect("a batch");
+    let mut b = Batch::new(p, n, seeds[0], autoreset, threads, &never).expect("a batch");
     let (d, a) = (b.obs_dim(), b.act_dim());
     let act = vec![0.0f32; n * a];
     let mut obs = vec![0.0f32; n * d];
@@ -65,7 +67,8 @@ fn main() {
     let steps = var("STEPS", decisions);
     let t0 = Instant::now();
     for _ in 0..steps {
-        b.step(&act, &mut obs, &mut fo, &mut out).expect("a step");
+        b.step(&act, &mut obs, &mut fo, &mut out, &never)
+            .expect("a step");
     }
     let elapsed = t0.elapsed().as_secs_f64();
     let names = METRIC_NAMES;

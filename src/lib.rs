@@ -44,7 +44,7 @@ pub mod config;
 mod python;
 
 pub use closed_loop::{
-    simulate, simulate_into, ClosedLoop, Input, LoopConfig, Metrics, Sample, Trajectory,
+    simulate, simulate_into, Cancel, ClosedLoop, Input, LoopConfig, Metrics, Sample, Trajectory,
 };
 pub use error::{CoreError, Result};
 pub use mission::paper::Scenario;

@@ -21,7 +21,10 @@ use uuv_gym::mission::paper::PAPER_INITIAL_STATE;
 use uuv_gym::mission::reference::Path;
 use uuv_gym::physics::model::Tau;
 use uuv_gym::physics::params::{Gains, COEFFICIENT_NAMES};
-use uuv_gym::{simulate, CoreError, Input, LoopConfig, Scenario, Trajectory};
+use uuv_gym::{simulate, Cancel, CoreError, Input, LoopConfig, Scenario, Trajectory};
+
+/// The token of the batch calls these tests never cancel.
+const NEVER: Cancel = Cancel::never();
 
 const MODES: [ActionMode; 3] = [ActionMode::Residual, ActionMode::Gains, ActionMode::Direct];
 const PATHS: [&str; 5] = ["paper-line", "paper-curve", "polyline", "sinusoid", "helix"];
@@ -427,17 +430,17 @@ fn batch_run(
     threads: usize,
     steps: usize,
 ) -> Vec<StepRecord> {
-    let mut b = Batch::new(p, n, 500, autoreset, threads).unwrap();
+    let mut b = Batch::new(p, n, 500, autoreset, threads, &NEVER).unwrap();
     let (a, d) = (b.act_dim(), b.obs_dim());
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(77);
     let (mut obs, mut fo) = (vec![0.0f32; n * d], vec![0.0f32; n * d]);
     let mut out = vec![EnvOut::default(); n];
-    b.reset(None, None, &none(), &mut obs).unwrap();
+    b.reset(None, None, &none(), &mut obs, &NEVER).unwrap();
     let mut rec = vec![(bits32(&obs), vec![], vec![])];
     for _ in 0..steps {
         let act = random_actions(&mut rng, n * a, 1.2);
         fo.fill(0.0);
-        b.step(&act, &mut obs, &mut fo, &mut out).unwrap();
+        b.step(&act, &mut obs, &mut fo, &mut out, &NEVER).unwrap();
         rec.push((bits32(&obs), bits32(&fo), outs(&out)));
     }
     rec
@@ -484,7 +487,7 @@ fn batch_rows_equal_single_envs() {
         for autoreset in [Autoreset::NextStep, Autoreset::SameStep] {
             let p = short_random(mode);
             let (a, d) = (mode.act_dim(), mode.obs_dim());
-            let mut b = Batch::new(p, n, seed, autoreset, 2).unwrap();
+            let mut b = Batch::new(p, n, seed, autoreset, 2, &NEVER).unwrap();
             let mut envs: Vec<Env> = (0..n)
                 .map(|i| Env::new(&p, seed + i as u64).unwrap())
                 .collect();
@@ -495,7 +498,7 @@ fn batch_rows_equal_single_envs() {
             let mut o = vec![0.0f32; d];
             for step in 0..steps {
                 let act = random_actions(&mut rng, n * a, 1.5);
-                b.step(&act, &mut obs, &mut fo, &mut out).unwrap();
+                b.step(&act, &mut obs, &mut fo, &mut out, &NEVER).unwrap();
                 for i in 0..n {
                     let what = format!("{mode:?} {autoreset:?} env {i} step {step}");
                     let e = &mut envs[i];
@@ -859,12 +862,12 @@ fn reset_options_fix_disturbances_perturbation_initial_state() {
 fn batch_errors_change_nothing() {
     let p = params(ActionMode::Residual, json!({"max_episode_steps": 30}));
     let n = 4;
-    let mut b = Batch::new(p, n, 11, Autoreset::NextStep, 2).unwrap();
+    let mut b = Batch::new(p, n, 11, Autoreset::NextStep, 2, &NEVER).unwrap();
     let (mut obs, mut fo) = (vec![0.0f32; n * 28], vec![0.0f32; n * 28]);
     let mut out = vec![EnvOut::default(); n];
     let act = vec![0.2f32; n * 3];
     for _ in 0..5 {
-        b.step(&act, &mut obs, &mut fo, &mut out).unwrap();
+        b.step(&act, &mut obs, &mut fo, &mut out, &NEVER).unwrap();
     }
     let before = b.to_bytes();
     let obs_before = obs.clone();
@@ -879,35 +882,51 @@ fn batch_errors_change_nothing() {
             None,
             &bad,
             &mut obs,
+            &NEVER,
         ),
         "initial_state",
     );
     assert_invalid(
-        b.reset(Some(&[Some(1), Some(2), Some(3)]), None, &none(), &mut obs),
+        b.reset(
+            Some(&[Some(1), Some(2), Some(3)]),
+            None,
+            &none(),
+            &mut obs,
+            &NEVER,
+        ),
         "seed",
     );
-    assert!(b.reset(None, Some(&[true; 5]), &none(), &mut obs).is_err());
-    assert!(b.reset(None, None, &none(), &mut obs[..27]).is_err());
+    assert!(b
+        .reset(None, Some(&[true; 5]), &none(), &mut obs, &NEVER)
+        .is_err());
+    assert!(b
+        .reset(None, None, &none(), &mut obs[..27], &NEVER)
+        .is_err());
     // Non-finite actions and wrong buffer lengths.
     for x in [f32::NAN, f32::INFINITY] {
         let mut bad = act.clone();
         bad[n * 3 - 1] = x;
-        let msg = assert_invalid(b.step(&bad, &mut obs, &mut fo, &mut out), "actions");
+        let msg = assert_invalid(b.step(&bad, &mut obs, &mut fo, &mut out, &NEVER), "actions");
         assert!(msg.contains(&format!("env {}", n - 1)), "{msg}");
     }
-    assert!(b.step(&act[..5], &mut obs, &mut fo, &mut out).is_err());
-    assert!(b.step(&act, &mut obs, &mut fo, &mut out[..2]).is_err());
+    assert!(b
+        .step(&act[..5], &mut obs, &mut fo, &mut out, &NEVER)
+        .is_err());
+    assert!(b
+        .step(&act, &mut obs, &mut fo, &mut out[..2], &NEVER)
+        .is_err());
     assert_eq!(b.to_bytes(), before, "a failed call changed the batch");
     assert_eq!(bits32(&obs), bits32(&obs_before));
     // Out-of-range actions are clipped, not rejected.
-    let mut c = Batch::from_bytes(&before).unwrap();
+    let mut c = Batch::from_bytes(&before, &NEVER).unwrap();
     let big: Vec<f32> = (0..n * 3)
         .map(|i| if i % 2 == 0 { 5.0 } else { -1e30 })
         .collect();
     let clipped: Vec<f32> = big.iter().map(|x| x.clamp(-1.0, 1.0)).collect();
     let (mut o2, mut f2, mut out2) = (obs.clone(), fo.clone(), out.clone());
-    b.step(&big, &mut obs, &mut fo, &mut out).unwrap();
-    c.step(&clipped, &mut o2, &mut f2, &mut out2).unwrap();
+    b.step(&big, &mut obs, &mut fo, &mut out, &NEVER).unwrap();
+    c.step(&clipped, &mut o2, &mut f2, &mut out2, &NEVER)
+        .unwrap();
     assert_eq!((bits32(&obs), outs(&out)), (bits32(&o2), outs(&out2)));
     // A masked reset resets only the selected envs and reports every env's observation.
     let states: Vec<_> = (0..n).map(|i| b.env(i).closed_loop().state()).collect();
@@ -917,6 +936,7 @@ fn batch_errors_change_nothing() {
         Some(&mask),
         &none(),
         &mut obs,
+        &NEVER,
     )
     .unwrap();
     for i in 0..n {
@@ -936,18 +956,24 @@ fn batch_errors_change_nothing() {
     }
     // Constructor errors, before anything is allocated.
     let msg = assert_invalid(
-        Batch::new(p, 10_000_000, 0, Autoreset::NextStep, 1),
+        Batch::new(p, 10_000_000, 0, Autoreset::NextStep, 1, &NEVER),
         "num_envs",
     );
     assert!(msg.contains("GiB"), "{msg}");
-    assert_invalid(Batch::new(p, 0, 0, Autoreset::NextStep, 1), "num_envs");
     assert_invalid(
-        Batch::new(p, usize::MAX, 0, Autoreset::NextStep, 1),
+        Batch::new(p, 0, 0, Autoreset::NextStep, 1, &NEVER),
         "num_envs",
     );
-    assert_invalid(Batch::new(p, 2, 0, Autoreset::NextStep, 0), "num_threads");
     assert_invalid(
-        Batch::new(p, 2, 0, Autoreset::NextStep, 1025),
+        Batch::new(p, usize::MAX, 0, Autoreset::NextStep, 1, &NEVER),
+        "num_envs",
+    );
+    assert_invalid(
+        Batch::new(p, 2, 0, Autoreset::NextStep, 0, &NEVER),
+        "num_threads",
+    );
+    assert_invalid(
+        Batch::new(p, 2, 0, Autoreset::NextStep, 1025, &NEVER),
         "num_threads",
     );
 }
@@ -963,13 +989,13 @@ fn saved_state_round_trips_and_rejects_corruption() {
                 json!({"max_episode_steps": 9, "disturbance": "mixture"}),
             );
             let (n, a, d) = (5, mode.act_dim(), mode.obs_dim());
-            let mut b = Batch::new(p, n, 99, autoreset, 2).unwrap();
+            let mut b = Batch::new(p, n, 99, autoreset, 2, &NEVER).unwrap();
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
             let (mut obs, mut fo) = (vec![0.0f32; n * d], vec![0.0f32; n * d]);
             let mut out = vec![EnvOut::default(); n];
             for _ in 0..13 {
                 let act = random_actions(&mut rng, n * a, 1.0);
-                b.step(&act, &mut obs, &mut fo, &mut out).unwrap();
+                b.step(&act, &mut obs, &mut fo, &mut out, &NEVER).unwrap();
             }
             let bytes = b.to_bytes();
             // Written one env at a time, the payload is postcard's encoding of the batch.
@@ -977,8 +1003,8 @@ fn saved_state_round_trips_and_rejects_corruption() {
                 &bytes[8..bytes.len() - 8],
                 &postcard::to_stdvec(&b).unwrap()[..]
             );
-            assert_eq!(b.to_bytes_interruptible().unwrap(), bytes);
-            let mut c = Batch::from_bytes(&bytes).unwrap();
+            assert_eq!(b.to_bytes_interruptible(&NEVER).unwrap(), bytes);
+            let mut c = Batch::from_bytes(&bytes, &NEVER).unwrap();
             assert_eq!(
                 (c.to_bytes(), c.params(), c.autoreset()),
                 (bytes, b.params(), autoreset)
@@ -986,8 +1012,8 @@ fn saved_state_round_trips_and_rejects_corruption() {
             let (mut o2, mut f2, mut out2) = (obs.clone(), fo.clone(), out.clone());
             for step in 0..30 {
                 let act = random_actions(&mut rng, n * a, 1.0);
-                b.step(&act, &mut obs, &mut fo, &mut out).unwrap();
-                c.step(&act, &mut o2, &mut f2, &mut out2).unwrap();
+                b.step(&act, &mut obs, &mut fo, &mut out, &NEVER).unwrap();
+                c.step(&act, &mut o2, &mut f2, &mut out2, &NEVER).unwrap();
                 assert_eq!(
                     (bits32(&obs), bits32(&fo)),
                     (bits32(&o2), bits32(&f2)),
@@ -1004,25 +1030,26 @@ fn saved_state_round_trips_and_rejects_corruption() {
         0,
         Autoreset::NextStep,
         1,
+        &NEVER,
     )
     .unwrap();
     let bytes = b.to_bytes();
     for len in (0..bytes.len()).step_by(7) {
-        assert_invalid(Batch::from_bytes(&bytes[..len]), "state");
+        assert_invalid(Batch::from_bytes(&bytes[..len], &NEVER), "state");
     }
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
     for _ in 0..300 {
         let mut bad = bytes.clone();
         let i = rng.random_range(0..bad.len());
         bad[i] ^= 1 << rng.random_range(0..8);
-        let msg = assert_invalid(Batch::from_bytes(&bad), "state");
+        let msg = assert_invalid(Batch::from_bytes(&bad, &NEVER), "state");
         assert!(msg.len() < 300, "{msg}");
     }
-    assert_invalid(Batch::from_bytes(&[0xff; 64]), "state");
+    assert_invalid(Batch::from_bytes(&[0xff; 64], &NEVER), "state");
     // A wrong format version is named as such.
     let mut v = bytes.clone();
     v[4] = 99;
-    assert!(assert_invalid(Batch::from_bytes(&v), "state").contains("version"));
+    assert!(assert_invalid(Batch::from_bytes(&v, &NEVER), "state").contains("version"));
 }
 
 // -- episode end ---------------------------------------------------------------------------------
@@ -1115,7 +1142,7 @@ fn divergence_terminates_without_non_finite_values() {
     assert_diverged(&p, &info, &env, "u < 0 start");
     // In a batch the diverged env autoresets and keeps going.
     let p = params(ActionMode::Direct, json!({"max_episode_steps": 100}));
-    let mut b = Batch::new(p, 2, 0, Autoreset::NextStep, 1).unwrap();
+    let mut b = Batch::new(p, 2, 0, Autoreset::NextStep, 1, &NEVER).unwrap();
     let (mut obs, mut fo) = (vec![0.0f32; 50], vec![0.0f32; 50]);
     let mut out = vec![EnvOut::default(); 2];
     let mut ended = [false; 2];
@@ -1125,6 +1152,7 @@ fn divergence_terminates_without_non_finite_values() {
             &mut obs,
             &mut fo,
             &mut out,
+            &NEVER,
         )
         .unwrap();
         assert!(obs.iter().all(|x| x.is_finite()));
@@ -1335,21 +1363,22 @@ fn reset_takes_a_seed_or_none_per_env() {
     // Seeded envs restart their generator; `None` draws the env's next episode.
     let p = short_random(ActionMode::Residual);
     let (mut a, mut b) = (
-        Batch::new(p, 2, 7, Autoreset::NextStep, 1).unwrap(),
-        Batch::new(p, 2, 7, Autoreset::NextStep, 1).unwrap(),
+        Batch::new(p, 2, 7, Autoreset::NextStep, 1, &NEVER).unwrap(),
+        Batch::new(p, 2, 7, Autoreset::NextStep, 1, &NEVER).unwrap(),
     );
     let d = a.obs_dim();
     let (mut oa, mut ob) = (vec![0.0f32; 2 * d], vec![0.0f32; 2 * d]);
-    a.reset(Some(&[Some(3), None]), None, &none(), &mut oa)
+    a.reset(Some(&[Some(3), None]), None, &none(), &mut oa, &NEVER)
         .unwrap();
     b.reset(
         Some(&[Some(3), Some(3)]),
         Some(&[true, false]),
         &none(),
         &mut ob,
+        &NEVER,
     )
     .unwrap();
-    b.reset(None, Some(&[false, true]), &none(), &mut ob)
+    b.reset(None, Some(&[false, true]), &none(), &mut ob, &NEVER)
         .unwrap();
     assert_eq!(bits32(&oa), bits32(&ob));
 }
@@ -1368,7 +1397,7 @@ fn scheduled_gains_are_the_first_nine_gain_names() {
 #[test]
 fn heap_parts_stay_within_the_estimate() {
     let p = params(ActionMode::Residual, json!({}));
-    let b = Batch::new(p, 600, 3, Autoreset::NextStep, 1).unwrap();
+    let b = Batch::new(p, 600, 3, Autoreset::NextStep, 1, &NEVER).unwrap();
     let heap: Vec<usize> = (0..b.len()).map(|i| b.env(i).heap_bytes()).collect();
     assert!(heap.iter().all(|h| *h <= Env::MAX_HEAP_BYTES));
     // Some envs hold a polyline or sinusoids, some nothing on the heap.
@@ -1399,7 +1428,7 @@ fn corrupted_payloads_with_valid_checksums_never_panic() {
             ActionMode::Residual,
             json!({"path": path, "disturbance": dist, "max_episode_steps": 3}),
         );
-        let b = Batch::new(p, 1, 5, Autoreset::SameStep, 1).unwrap();
+        let b = Batch::new(p, 1, 5, Autoreset::SameStep, 1, &NEVER).unwrap();
         let bytes = b.to_bytes();
         let body = bytes.len() - 8;
         let (mut loaded, mut obs) = (0, vec![0.0f32; p.mode.obs_dim()]);
@@ -1409,11 +1438,11 @@ fn corrupted_payloads_with_valid_checksums_never_panic() {
                 bad[i] ^= 1 << bit;
                 let sum = fnv(&bad[..body]);
                 bad[body..].copy_from_slice(&sum.to_le_bytes());
-                if let Ok(mut c) = Batch::from_bytes(&bad) {
+                if let Ok(mut c) = Batch::from_bytes(&bad, &NEVER) {
                     loaded += 1;
                     let (mut fo, mut out) = (obs.clone(), [EnvOut::default()]);
                     for _ in 0..4 {
-                        let _ = c.step(&[0.5; 3], &mut obs, &mut fo, &mut out);
+                        let _ = c.step(&[0.5; 3], &mut obs, &mut fo, &mut out, &NEVER);
                     }
                 }
             }

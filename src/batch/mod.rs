@@ -18,6 +18,7 @@ use packs::step_rows;
 
 use serde::{Deserialize, Serialize};
 
+use crate::closed_loop::Cancel;
 use crate::env::{Env, EnvParams, ResetPlan, StepInfo};
 use crate::error::{CoreError, Result};
 
@@ -75,13 +76,15 @@ pub struct Batch {
 }
 
 impl Batch {
-    /// `n` environments; env i is seeded `seed + i` (wrapping).
+    /// `n` environments; env i is seeded `seed + i` (wrapping). `cancel` is polled before
+    /// each env is built: once it is cancelled the call ends with an error.
     pub fn new(
         params: EnvParams,
         n: usize,
         seed: u64,
         autoreset: Autoreset,
         num_threads: usize,
+        cancel: &Cancel,
     ) -> Result<Self> {
         // Rejected before anything is allocated, with the estimated memory.
         limits::check_num_envs("num_envs", u64::try_from(n).unwrap_or(u64::MAX))?;
@@ -96,7 +99,7 @@ impl Batch {
         // grow the vector by doubling, and the copies it leaves behind can stay resident.
         let mut envs = Vec::with_capacity(n);
         for i in 0..n {
-            if crate::closed_loop::interrupt_requested() {
+            if cancel.is_cancelled() {
                 return Err(CoreError::invalid("num_envs", n, "(interrupted)"));
             }
             envs.push(Env::new(&params, seed.wrapping_add(i as u64))?);
@@ -173,13 +176,15 @@ impl Batch {
     /// Resets the envs selected by `mask` (all when `None`) with `options`; `seeds`, when
     /// given, holds one seed per env of the batch (only the selected ones are used).
     /// Writes every env's current observation into `obs` (N x obs_dim). On error nothing
-    /// changes.
+    /// changes. `cancel` is polled before each selected env is reset: once it is
+    /// cancelled the call ends with an error, the batch unchanged.
     pub fn reset(
         &mut self,
         seeds: Option<&[Option<u64>]>,
         mask: Option<&[bool]>,
         options: &ResetPlan,
         obs: &mut [f32],
+        cancel: &Cancel,
     ) -> Result<()> {
         let n = self.envs.len();
         let d = self.obs_dim();
@@ -213,7 +218,7 @@ impl Batch {
         // Draw into copies first so that an error leaves the batch unchanged.
         let mut fresh: Vec<(usize, Env)> = Vec::new();
         for i in (0..n).filter(|i| selected(*i)) {
-            if crate::closed_loop::interrupt_requested() {
+            if cancel.is_cancelled() {
                 return Err(CoreError::invalid("reset", i, "(interrupted)"));
             }
             let mut e = self.envs[i].clone();
@@ -233,13 +238,17 @@ impl Batch {
     /// Steps every env with its row of `actions` (N x act_dim). Non-finite actions are
     /// rejected before anything changes. Writes observations into `obs` (N x obs_dim),
     /// final observations of episodes that ended into `final_obs` (same-step mode; other
-    /// rows are left alone) and per-env outcomes into `out`.
+    /// rows are left alone) and per-env outcomes into `out`. `cancel` is polled at every
+    /// control period of every env: once it is cancelled the envs' decisions end where
+    /// they are, half-way, so the caller that cancelled must reset every env before the
+    /// next step.
     pub fn step(
         &mut self,
         actions: &[f32],
         obs: &mut [f32],
         final_obs: &mut [f32],
         out: &mut [EnvOut],
+        cancel: &Cancel,
     ) -> Result<()> {
         let n = self.envs.len();
         let (a, d) = (self.act_dim(), self.obs_dim());
@@ -294,6 +303,7 @@ impl Batch {
                 &params,
                 autoreset,
                 std::iter::from_fn(|| claims.claim()).flatten(),
+                cancel,
             )
         };
         let Some(pool) = pool else {

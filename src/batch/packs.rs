@@ -3,7 +3,7 @@
 //! count and stepped together through the closed loop (SPEC Section 8), each with the
 //! bits it would get alone.
 
-use crate::closed_loop::{Pack, PackFixed};
+use crate::closed_loop::{Cancel, Pack, PackFixed};
 use crate::env::episode::step_pack;
 use crate::env::{Env, EnvParams, ResetPlan, StepInfo};
 use crate::error::Result;
@@ -16,24 +16,26 @@ use super::{Autoreset, EnvOut};
 /// for a next-step autoreset, steps the others in packs of the level's lane count
 /// ([`step_pack`]) and resets, in same-step mode, those whose episode ended. At avx2 and
 /// avx512 the whole loop is compiled for the level's feature, the per-env bookkeeping
-/// around the packs included ([`compiled_for`]; the same bits).
+/// around the packs included ([`compiled_for`]; the same bits). `cancel` is polled at
+/// every control period ([`step_pack`]).
 pub(super) fn step_rows<'r>(
     level: Level,
     params: &EnvParams,
     autoreset: Autoreset,
     rows: impl Iterator<Item = ClaimedRow<'r>>,
+    cancel: &Cancel,
 ) -> Result<()> {
     match level {
-        Level::Scalar => step_lanes::<f64, 1>(params, autoreset, rows),
+        Level::Scalar => step_lanes::<f64, 1>(params, autoreset, rows, cancel),
         Level::Avx2 => compiled_for(
             level,
             #[inline(always)]
-            || step_lanes::<Lanes<4>, 4>(params, autoreset, rows),
+            || step_lanes::<Lanes<4>, 4>(params, autoreset, rows, cancel),
         ),
         Level::Avx512 => compiled_for(
             level,
             #[inline(always)]
-            || step_lanes::<Lanes<8>, 8>(params, autoreset, rows),
+            || step_lanes::<Lanes<8>, 8>(params, autoreset, rows, cancel),
         ),
     }
 }
@@ -93,6 +95,7 @@ impl<'r, const L: usize> Pending<'r, L> {
         params: &EnvParams,
         autoreset: Autoreset,
         fixed: &mut PackFixed<R>,
+        cancel: &Cancel,
     ) -> Result<()> {
         let m = std::mem::take(&mut self.m);
         if m == 0 {
@@ -106,6 +109,7 @@ impl<'r, const L: usize> Pending<'r, L> {
             &mut self.rows,
             m,
             fixed,
+            cancel,
         )
     }
 }
@@ -118,6 +122,7 @@ fn step_lanes<'r, R: Pack<L>, const L: usize>(
     params: &EnvParams,
     autoreset: Autoreset,
     rows: impl Iterator<Item = ClaimedRow<'r>>,
+    cancel: &Cancel,
 ) -> Result<()> {
     let defaults = ResetPlan::default();
     let mut pending: [Pending<'r, L>; PACK_GROUPS] = std::array::from_fn(|_| Pending::new());
@@ -166,7 +171,7 @@ fn step_lanes<'r, R: Pack<L>, const L: usize>(
         let g = if L > 1 { pack_group(env) } else { 0 };
         let p = &mut pending[g % PACK_GROUPS];
         if p.push(env, act, (nr, ob, fo, res)) {
-            p.flush::<R>(params, autoreset, &mut fixed)?;
+            p.flush::<R>(params, autoreset, &mut fixed, cancel)?;
         }
     }
     let mut merged = Pending::<'r, L>::new();
@@ -176,11 +181,11 @@ fn step_lanes<'r, R: Pack<L>, const L: usize>(
                 continue;
             };
             if merged.push(env, p.acts[k], row) {
-                merged.flush::<R>(params, autoreset, &mut fixed)?;
+                merged.flush::<R>(params, autoreset, &mut fixed, cancel)?;
             }
         }
     }
-    merged.flush::<R>(params, autoreset, &mut fixed)
+    merged.flush::<R>(params, autoreset, &mut fixed, cancel)
 }
 
 /// One env's rows in a step: its reset flag, observation, final observation, outcome.
@@ -188,6 +193,7 @@ type Row<'r> = (&'r mut bool, &'r mut [f32], &'r mut [f32], &'r mut EnvOut);
 
 /// Steps a pack of `m` envs ([`step_pack`]) and hands each env's outcome on (same-step
 /// autoreset included); empties the pack.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn flush<R: Pack<L>, const L: usize>(
     params: &EnvParams,
@@ -197,6 +203,7 @@ fn flush<R: Pack<L>, const L: usize>(
     rows: &mut [Option<Row<'_>>; L],
     m: usize,
     fixed: &mut PackFixed<R>,
+    cancel: &Cancel,
 ) -> Result<()> {
     let defaults = ResetPlan::default();
     let mut infos = [StepInfo::default(); L];
@@ -214,7 +221,7 @@ fn flush<R: Pack<L>, const L: usize>(
             for k in 0..m {
                 let mut one = [pack[k].as_deref_mut()];
                 let (ok, ik) = (&mut o[k..=k], &mut infos[k..=k]);
-                step_pack::<f64, 1>(&mut one, params, &acts[k..=k], ok, ik, one_fixed);
+                step_pack::<f64, 1>(&mut one, params, &acts[k..=k], ok, ik, one_fixed, cancel);
             }
         } else {
             step_pack::<R, L>(
@@ -224,6 +231,7 @@ fn flush<R: Pack<L>, const L: usize>(
                 &mut o[..m],
                 &mut infos[..m],
                 fixed,
+                cancel,
             );
         }
     }
@@ -277,7 +285,7 @@ mod tests {
         for autoreset in [Autoreset::NextStep, Autoreset::SameStep, Autoreset::Park] {
             let mut runs = Vec::new();
             for level in Level::available() {
-                let mut b = Batch::new(params, n, 11, autoreset, 1).unwrap();
+                let mut b = Batch::new(params, n, 11, autoreset, 1, &Cancel::never()).unwrap();
                 let groups: std::collections::BTreeSet<usize> =
                     b.envs.iter().map(pack_group).collect();
                 assert!(groups.len() >= 3, "groups {groups:?}");
@@ -300,7 +308,7 @@ mod tests {
                         &mut out,
                         dims,
                     );
-                    step_rows(level, &params, autoreset, rows).unwrap();
+                    step_rows(level, &params, autoreset, rows, &Cancel::never()).unwrap();
                     trace.push(format!(
                         "{:?} {:?} {:?}",
                         obs.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
@@ -330,7 +338,8 @@ mod tests {
         let params = EnvArgs::default().params(ActionMode::Residual).unwrap();
         let (a, d) = (params.mode.act_dim(), params.mode.obs_dim());
         for n in [1, CLAIM - 1, CLAIM, 3 * CLAIM + 5] {
-            let mut b = Batch::new(params, n, 0, Autoreset::NextStep, 1).unwrap();
+            let never = Cancel::never();
+            let mut b = Batch::new(params, n, 0, Autoreset::NextStep, 1, &never).unwrap();
             let act: Vec<f32> = (0..n * a).map(|j| (j / a) as f32).collect();
             let (mut obs, mut fo) = (vec![0.0f32; n * d], vec![0.0f32; n * d]);
             let mut out = vec![EnvOut::default(); n];

@@ -2,6 +2,7 @@
 //! the postcard payload of parameters, envs and generators, and the FNV-1a checksum that
 //! loading checks, with the invariants, before anything touches the state.
 
+use crate::closed_loop::Cancel;
 use crate::env::{Env, EnvParams};
 use crate::error::{CoreError, Result};
 
@@ -12,20 +13,20 @@ pub const STATE_MAGIC: [u8; 4] = *b"UUVG";
 /// Format version of a saved batch (bumped whenever the layout changes).
 pub const STATE_VERSION: u32 = 4;
 
-/// Envs (and checksum bytes, times 4096) between two interrupt checks of the saved-state
-/// code.
+/// Envs (and checksum bytes, times 4096) between two cancellation checks of the
+/// saved-state code.
 pub const STATE_CHUNK: usize = 1024;
 
-/// The error of a saved-state call stopped by an interrupt request.
+/// The error of a saved-state call stopped by its cancelled token.
 fn interrupted() -> CoreError {
     CoreError::invalid("state", "an interrupt (Ctrl-C)", "an uninterrupted call")
 }
 
-/// FNV-1a 64 of `bytes`; with `stoppable`, an interrupt request stops it with an error.
-fn fnv1a(bytes: &[u8], stoppable: bool) -> Result<u64> {
+/// FNV-1a 64 of `bytes`; a cancelled `cancel` stops it with an error.
+fn fnv1a(bytes: &[u8], cancel: &Cancel) -> Result<u64> {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for chunk in bytes.chunks(STATE_CHUNK * 4096) {
-        if stoppable && crate::closed_loop::interrupt_requested() {
+        if cancel.is_cancelled() {
             return Err(interrupted());
         }
         for b in chunk {
@@ -42,28 +43,28 @@ impl Batch {
     /// postcard payload, and an FNV-1a 64 checksum of everything before it (u64, little
     /// endian).
     pub fn to_bytes(&self) -> Vec<u8> {
-        // Without a stop check the writer cannot fail.
-        self.write_bytes(false).unwrap_or_default()
+        // Never cancelled, the writer cannot fail.
+        self.write_bytes(&Cancel::never()).unwrap_or_default()
     }
 
-    /// [`Batch::to_bytes`] that stops with an error when an interrupt is requested
-    /// ([`crate::closed_loop::set_interrupt`]), checked every [`STATE_CHUNK`] envs, so that saving a
-    /// large batch can be stopped with Ctrl-C.
-    pub fn to_bytes_interruptible(&self) -> Result<Vec<u8>> {
-        self.write_bytes(true)
+    /// [`Batch::to_bytes`] that stops with an error once `cancel` is cancelled, checked
+    /// every [`STATE_CHUNK`] envs, so that saving a large batch can be stopped (Ctrl-C in
+    /// Python).
+    pub fn to_bytes_interruptible(&self, cancel: &Cancel) -> Result<Vec<u8>> {
+        self.write_bytes(cancel)
     }
 
     /// The payload is written field by field exactly as postcard encodes the struct
     /// (fields in declaration order, a sequence as its varint length and its elements), one
     /// env at a time.
-    fn write_bytes(&self, stoppable: bool) -> Result<Vec<u8>> {
+    fn write_bytes(&self, cancel: &Cancel) -> Result<Vec<u8>> {
         let enc = |e: postcard::Error| CoreError::invalid("state", e, "serialisable state");
         let mut out = STATE_MAGIC.to_vec();
         out.extend_from_slice(&STATE_VERSION.to_le_bytes());
         out.extend(postcard::to_stdvec(&self.params).map_err(enc)?);
         out.extend(postcard::to_stdvec(&self.envs.len()).map_err(enc)?);
         for (i, env) in self.envs.iter().enumerate() {
-            if stoppable && i % STATE_CHUNK == 0 && crate::closed_loop::interrupt_requested() {
+            if i % STATE_CHUNK == 0 && cancel.is_cancelled() {
                 return Err(interrupted());
             }
             out.extend(postcard::to_stdvec(env).map_err(enc)?);
@@ -71,7 +72,7 @@ impl Batch {
         out.extend(postcard::to_stdvec(&self.needs_reset).map_err(enc)?);
         out.extend(postcard::to_stdvec(&self.autoreset).map_err(enc)?);
         out.extend(postcard::to_stdvec(&self.num_threads).map_err(enc)?);
-        let sum = fnv1a(&out, stoppable)?;
+        let sum = fnv1a(&out, cancel)?;
         out.extend_from_slice(&sum.to_le_bytes());
         Ok(out)
     }
@@ -79,8 +80,9 @@ impl Batch {
     /// Restores a batch from [`Batch::to_bytes`]: checks the header, the version and the
     /// checksum, decodes, then checks the invariants (lengths, env count, finite states,
     /// parameters) before the batch can be used. Corrupted input is an error, never a
-    /// panic. An interrupt request stops it with an error.
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+    /// panic. `cancel` is polled every [`STATE_CHUNK`] envs (and checksum chunks): once it
+    /// is cancelled the call ends with an error.
+    pub fn from_bytes(bytes: &[u8], cancel: &Cancel) -> Result<Self> {
         let bad = |why: &str| {
             CoreError::invalid(
                 "state",
@@ -103,7 +105,7 @@ impl Batch {
         let (body, tail) = bytes.split_at(bytes.len() - 8);
         let mut c = [0u8; 8];
         c.copy_from_slice(tail);
-        if u64::from_le_bytes(c) != fnv1a(body, true)? {
+        if u64::from_le_bytes(c) != fnv1a(body, cancel)? {
             return Err(bad("checksum mismatch: corrupted or truncated"));
         }
         let undecodable = |e: postcard::Error| bad(&format!("undecodable: {e}"));
@@ -116,7 +118,7 @@ impl Batch {
         // Every env takes well over 64 bytes: no allocation beyond what the input holds.
         let mut envs = Vec::with_capacity(n.min(rest.len() / 64 + 1));
         for i in 0..n {
-            if i % STATE_CHUNK == 0 && crate::closed_loop::interrupt_requested() {
+            if i % STATE_CHUNK == 0 && cancel.is_cancelled() {
                 return Err(interrupted());
             }
             let (env, r) = postcard::take_from_bytes::<Env>(rest).map_err(undecodable)?;

@@ -1,19 +1,56 @@
-//! Cooperative interruption of long calls (no paper equation): the flag that `simulate`,
-//! the env's decision loop and the batch's per-env loops poll at each control sample.
+//! Cooperative cancellation of long calls (no paper equation): the [`Cancel`] token that
+//! a caller hands to [`simulate_into`](super::simulate_into), the env's decision loop and
+//! the batch's calls, which poll it at each control sample (or every few envs) and stop
+//! early once it is cancelled.
 
-/// Cooperative interruption of long calls (Ctrl-C in Python): the binding raises this
-/// flag when a signal arrives while a long call runs on a worker thread; [`simulate`],
-/// the env's decision loop and the batch's per-env loops stop at their next control
-/// sample (or env). The interrupted call's result is discarded by the binding.
-static INTERRUPT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
-/// Whether an interruption of the running calls was requested (see [`set_interrupt`]).
-#[inline]
-pub fn interrupt_requested() -> bool {
-    INTERRUPT.load(std::sync::atomic::Ordering::Relaxed)
+/// A cancellation token for the long calls it is handed to: [`Cancel::cancel`] asks them
+/// to stop at their next polling point (a control sample, an env, a chunk of a saved
+/// state). Clones share one flag, so the caller keeps a clone (or the token, handing out
+/// a reference) and cancels from another thread; calls holding other tokens are not
+/// affected. What a stopped call returns is said by each call.
+///
+/// The Python binding makes one token per long call and cancels it when Ctrl-C arrives
+/// while that call runs. [`Cancel::never`] is the token of calls nobody cancels: it holds
+/// no flag, so it costs no allocation and its polls no memory access.
+#[derive(Debug, Clone)]
+pub struct Cancel(Option<Arc<AtomicBool>>);
+
+impl Cancel {
+    /// A new token, not cancelled.
+    pub fn new() -> Self {
+        Cancel(Some(Arc::new(AtomicBool::new(false))))
+    }
+
+    /// A token that is never cancelled ([`Cancel::cancel`] does nothing on it).
+    #[inline]
+    pub const fn never() -> Self {
+        Cancel(None)
+    }
+
+    /// Asks the calls holding this token (or a clone of it) to stop.
+    pub fn cancel(&self) {
+        if let Some(flag) = &self.0 {
+            flag.store(true, Ordering::Relaxed);
+        }
+    }
+
+    /// Whether [`Cancel::cancel`] was called on this token or a clone: one relaxed atomic
+    /// load, the cost of a polling point.
+    #[inline]
+    pub fn is_cancelled(&self) -> bool {
+        match &self.0 {
+            Some(flag) => flag.load(Ordering::Relaxed),
+            None => false,
+        }
+    }
 }
 
-/// Requests (`true`) or clears (`false`) the interruption of every running long call.
-pub fn set_interrupt(on: bool) {
-    INTERRUPT.store(on, std::sync::atomic::Ordering::Relaxed);
+impl Default for Cancel {
+    /// A new token, not cancelled (as [`Cancel::new`]).
+    fn default() -> Self {
+        Cancel::new()
+    }
 }

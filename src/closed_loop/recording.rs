@@ -6,7 +6,7 @@ use crate::error::{check_positive, CoreError, Result};
 
 use crate::physics::model::Tau;
 
-use super::cancel::interrupt_requested;
+use super::cancel::Cancel;
 use super::integrate::PackFixed;
 use super::loop_config::LoopConfig;
 use super::vehicle::{ClosedLoop, Input, Metrics, Sample};
@@ -136,24 +136,29 @@ pub fn n_samples(t_final: f64, dt: f64) -> Result<u64> {
     Ok(k as u64)
 }
 
-/// Runs a closed loop for K = round(t_final / dt) samples and records it.
+/// Runs a closed loop for K = round(t_final / dt) samples and records it (not
+/// cancellable: [`simulate_into`] with [`Cancel::never`]).
 pub fn simulate(cfg: &LoopConfig, t_final: f64, record: bool) -> Result<Trajectory> {
-    simulate_into(cfg, t_final, record, Vec::with_capacity)
+    simulate_into(cfg, t_final, record, Vec::with_capacity, &Cancel::never())
 }
 
 /// [`simulate`] recording into buffers from `alloc(len)` (each empty, with room for at
-/// least `len` values), e.g. [`crate::closed_loop::pool::BufferPool::take`]; the same results.
+/// least `len` values), e.g. [`crate::closed_loop::pool::BufferPool::take`]; the same
+/// results. `cancel` is polled at every control sample: once it is cancelled the run
+/// stops there and returns what it has (`t_end` < K dt, not flagged diverged unless the
+/// state there is outside the envelope), which the caller that cancelled it discards.
 pub fn simulate_into(
     cfg: &LoopConfig,
     t_final: f64,
     record: bool,
     mut alloc: impl FnMut(usize) -> Vec<f64>,
+    cancel: &Cancel,
 ) -> Result<Trajectory> {
     let n = n_samples(t_final, cfg.dt)?;
     let mut cl = ClosedLoop::new(cfg)?;
     let mut tr = Trajectory::with_buffers(if record { n as usize } else { 0 }, &mut alloc);
     let mut last_valid = cl.state();
-    run_samples(crate::math::lanes::level(), &mut cl, n, |s| {
+    run_samples(crate::math::lanes::level(), &mut cl, n, cancel, |s| {
         last_valid = s.state;
         if record {
             tr.push(s);
@@ -173,7 +178,7 @@ pub fn simulate_into(
 }
 
 /// Steps `cl` with zero residual up to sample `n` (or until it leaves the envelope, meets
-/// a non-finite input or an interrupt is requested), handing each completed sample to
+/// a non-finite input or `cancel` is cancelled), handing each completed sample to
 /// `each`: the loop of [`simulate`], compiled for `level`'s one-vehicle code
 /// ([`crate::math::lanes::Level::one_vehicle`]; the same bits).
 #[inline]
@@ -181,6 +186,7 @@ pub(super) fn run_samples(
     level: crate::math::lanes::Level,
     cl: &mut ClosedLoop,
     n: u64,
+    cancel: &Cancel,
     mut each: impl FnMut(&Sample),
 ) {
     crate::math::lanes::compiled_for(
@@ -189,7 +195,7 @@ pub(super) fn run_samples(
         || {
             let mut fixed = PackFixed::default();
             while cl.k() < n {
-                if interrupt_requested() {
+                if cancel.is_cancelled() {
                     break;
                 }
                 match cl.step_with(Input::Residual(Tau::ZERO), &mut fixed) {

@@ -174,8 +174,8 @@ impl BatchCore {
         let params = args.params(mode).map_err(to_pyerr)?;
         let (num_envs, num_threads, autoreset) = args.batch().map_err(to_pyerr)?;
         let cost = num_envs as f64 * RESET_COST;
-        let inner = detached(py, cost, move || {
-            Batch::new(params, num_envs, seed, autoreset, num_threads)
+        let inner = detached(py, cost, move |cancel| {
+            Batch::new(params, num_envs, seed, autoreset, num_threads, cancel)
         })?;
         Ok(BatchCore {
             inner,
@@ -298,10 +298,10 @@ impl BatchCore {
             .as_ref()
             .map_or(n, |m| m.iter().filter(|x| **x).count());
         let inner = &mut self.inner;
-        let obs = detached(py, selected as f64 * RESET_COST, move || {
+        let obs = detached(py, selected as f64 * RESET_COST, move |cancel| {
             // Seeded envs restart their generator, the others draw their next episode.
             let mut obs = vec![0.0f32; n * d];
-            inner.reset(seeds.as_deref(), mask.as_deref(), &plan, &mut obs)?;
+            inner.reset(seeds.as_deref(), mask.as_deref(), &plan, &mut obs, cancel)?;
             Ok(obs)
         })?;
         self.interrupted = false;
@@ -338,11 +338,11 @@ impl BatchCore {
         let same_step = self.inner.autoreset() == Autoreset::SameStep;
         let cost = n as f64 * self.step_cost();
         let inner = &mut self.inner;
-        let r = detached(py, cost, move || {
+        let r = detached(py, cost, move |cancel| {
             let mut obs = vec![0.0f32; n * d];
             let mut fo = vec![0.0f32; n * d];
             let mut out = vec![EnvOut::default(); n];
-            inner.step(&act, &mut obs, &mut fo, &mut out)?;
+            inner.step(&act, &mut obs, &mut fo, &mut out, cancel)?;
             Ok((obs, fo, out))
         });
         let (obs, fo, out) = self.note_interrupt(py, r)?;
@@ -379,12 +379,12 @@ impl BatchCore {
         let act: Vec<f32> = action.as_array().iter().copied().collect();
         let cost = self.step_cost();
         let inner = &mut self.inner;
-        let r = detached(py, cost, move || {
+        let r = detached(py, cost, move |cancel| {
             let mut obs = vec![0.0f32; d];
             // Final observations are a batch concern: a stack buffer, not returned.
             let mut fo = [0.0f32; crate::env::observation::MAX_OBS_DIM];
             let mut out = [EnvOut::default()];
-            inner.step(&act, &mut obs, &mut fo[..d], &mut out)?;
+            inner.step(&act, &mut obs, &mut fo[..d], &mut out, cancel)?;
             let e = inner.env(0);
             let x = e.state();
             let p = e.evaluation().sample.reference.p;
@@ -508,7 +508,7 @@ impl BatchCore {
         }
         let cost = self.state_cost();
         let inner = &self.inner;
-        let bytes = detached(py, cost, || inner.to_bytes_interruptible())?;
+        let bytes = detached(py, cost, |cancel| inner.to_bytes_interruptible(cancel))?;
         Ok(PyBytes::new(py, &bytes))
     }
 
@@ -517,7 +517,7 @@ impl BatchCore {
     fn from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<Self> {
         // About 1.7 kB per env: long loads run where Ctrl-C can stop them.
         let cost = data.len() as f64 / 1700.0 * STATE_COST_PER_ENV;
-        let inner = detached(py, cost, || Batch::from_bytes(data))?;
+        let inner = detached(py, cost, |cancel| Batch::from_bytes(data, cancel))?;
         Ok(BatchCore {
             inner,
             interrupted: false,

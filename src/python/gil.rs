@@ -3,14 +3,12 @@
 //! panic is caught before it could cross into Python.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::Duration;
 
-use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 
-use crate::closed_loop::{self};
+use crate::closed_loop::Cancel;
 use crate::error::CoreError;
 
 use super::errors::{panic_err, to_pyerr, InternalError};
@@ -21,32 +19,24 @@ use super::errors::{panic_err, to_pyerr, InternalError};
 pub(super) const LONG_CALL: f64 = 2e5;
 /// How often a long call's caller re-attaches to check for signals.
 pub(super) const SIGNAL_POLL: Duration = Duration::from_millis(20);
-/// Incremented at every interruption: a call that overlapped one discards its result.
-pub(super) static INTERRUPTS: AtomicU64 = AtomicU64::new(0);
 
 /// The one way into the core: runs `f` with the GIL released and turns its error into a
-/// `ValueError` and a panic into an [`InternalError`]. A call whose estimated `cost`
-/// (RK4 steps, see [`LONG_CALL`]) is large runs on a scoped worker thread while the
-/// calling thread re-attaches every [`SIGNAL_POLL`] to run `check_signals`: on Ctrl-C it
-/// asks the core to stop ([`closed_loop::set_interrupt`]), waits for the worker (at most one
-/// control sample) and raises `KeyboardInterrupt`. Calls in other threads that overlap
-/// an interruption raise `KeyboardInterrupt` too (the core stopped them early).
+/// `ValueError` and a panic into an [`InternalError`]. `f` gets the call's own
+/// cancellation token. A call whose estimated `cost` (RK4 steps, see [`LONG_CALL`]) is
+/// large runs on a scoped worker thread while the calling thread re-attaches every
+/// [`SIGNAL_POLL`] to run `check_signals`: on Ctrl-C it cancels that call's token, waits
+/// for the worker (at most one control sample) and raises `KeyboardInterrupt`. Calls in
+/// other threads hold other tokens and run on. A short call gets [`Cancel::never`].
 pub(super) fn detached<T, F>(py: Python<'_>, cost: f64, f: F) -> PyResult<T>
 where
     T: Send,
-    F: FnOnce() -> Result<T, CoreError> + Send,
+    F: FnOnce(&Cancel) -> Result<T, CoreError> + Send,
 {
-    let epoch = INTERRUPTS.load(Ordering::SeqCst);
     let r = if cost < LONG_CALL {
-        py.detach(|| catch_unwind(AssertUnwindSafe(f)))
+        py.detach(|| catch_unwind(AssertUnwindSafe(|| f(&Cancel::never()))))
     } else {
         interruptible(py, f)?
     };
-    if INTERRUPTS.load(Ordering::SeqCst) != epoch {
-        return Err(PyKeyboardInterrupt::new_err(
-            "a long uuv_gym call was interrupted (Ctrl-C) while this one ran",
-        ));
-    }
     match r {
         Ok(r) => r.map_err(to_pyerr),
         Err(p) => Err(panic_err(p)),
@@ -55,17 +45,20 @@ where
 
 pub(super) type Caught<T> = std::thread::Result<Result<T, CoreError>>;
 
+/// Runs `f` on a worker thread with a new token, which Ctrl-C cancels (see [`detached`]).
 pub(super) fn interruptible<T, F>(py: Python<'_>, f: F) -> PyResult<Caught<T>>
 where
     T: Send,
-    F: FnOnce() -> Result<T, CoreError> + Send,
+    F: FnOnce(&Cancel) -> Result<T, CoreError> + Send,
 {
+    let cancel = Cancel::new();
+    let token = &cancel;
     std::thread::scope(|s| {
         let (tx, rx) = mpsc::sync_channel::<Caught<T>>(1);
         std::thread::Builder::new()
             .name("uuv-gym-call".into())
             .spawn_scoped(s, move || {
-                let _ = tx.send(catch_unwind(AssertUnwindSafe(f)));
+                let _ = tx.send(catch_unwind(AssertUnwindSafe(|| f(token))));
             })
             .map_err(|e| InternalError::new_err(format!("cannot start a worker thread: {e}")))?;
         let mut rx = rx;
@@ -79,10 +72,8 @@ where
                 Ok(r) => return Ok(r),
                 Err(RecvTimeoutError::Timeout) => {
                     if let Err(e) = py.check_signals() {
-                        INTERRUPTS.fetch_add(1, Ordering::SeqCst);
-                        closed_loop::set_interrupt(true);
+                        cancel.cancel();
                         let _ = py.detach(move || rx.recv());
-                        closed_loop::set_interrupt(false);
                         return Err(e);
                     }
                 }

@@ -118,8 +118,9 @@ pub(super) fn simulate<'py>(
     let args: config::SimulateArgs = from_py(d.as_any(), "simulate")?;
     let (cfg, t_final, record) = args.loop_config().map_err(to_pyerr)?;
     let cost = (t_final / cfg.dt) * cfg.n_sub as f64;
-    let tr = detached(py, cost, move || {
-        closed_loop::simulate_into(&cfg, t_final, record, |n| pool::RECORDING.take(n))
+    let tr = detached(py, cost, move |cancel| {
+        let alloc = |n| pool::RECORDING.take(n);
+        closed_loop::simulate_into(&cfg, t_final, record, alloc, cancel)
     })?;
     trajectory_dict(py, tr)
 }

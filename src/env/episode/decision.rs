@@ -1,11 +1,11 @@
 //! One decision of an episode (`hold` control periods, SPEC Section 8): the clipped
 //! action and the input it sets (residual, direct, or scheduled gains), then per control
-//! period the interrupt, envelope (SPEC Section 2) and error-bound checks, the
+//! period the cancellation, envelope (SPEC Section 2) and error-bound checks, the
 //! controller's evaluation, the zero-order-hold integration and the reward terms, and at
 //! the end termination, truncation and the observation. [`step_pack`] takes the decisions
 //! of up to L envs side by side in SIMD lanes; [`Env::step`] is it for one env.
 
-use crate::closed_loop::{ClosedLoop, Evaluation, Hold, Input, Pack, PackFixed};
+use crate::closed_loop::{Cancel, ClosedLoop, Evaluation, Hold, Input, Pack, PackFixed};
 use crate::control::guidance::AngleCache;
 use crate::env::args::{ActionMode, EnvParams, SCHEDULED_GAINS};
 use crate::env::observation::{quantities_pack, OBS_BASE};
@@ -20,6 +20,8 @@ impl Env {
     /// Takes one decision with `action` (clipped to [-1, 1]; the caller checks it is
     /// finite and of length `act_dim`) and writes the next observation. Compiled for the
     /// level's one-vehicle code ([`crate::math::lanes::Level::one_vehicle`]; the same bits).
+    /// Not cancellable ([`step_pack`] with [`Cancel::never`]); a
+    /// [`Batch`](crate::batch::Batch) of one steps with a token.
     pub fn step(&mut self, p: &EnvParams, action: &[f32], obs: &mut [f32]) -> StepInfo {
         crate::math::lanes::compiled_for(
             crate::math::lanes::level().one_vehicle(),
@@ -27,7 +29,16 @@ impl Env {
             || {
                 let mut out = [StepInfo::default()];
                 let fixed = &mut PackFixed::default();
-                step_pack::<f64, 1>(&mut [Some(self)], p, &[action], &mut [obs], &mut out, fixed);
+                let never = &Cancel::never();
+                step_pack::<f64, 1>(
+                    &mut [Some(self)],
+                    p,
+                    &[action],
+                    &mut [obs],
+                    &mut out,
+                    fixed,
+                    never,
+                );
                 out[0]
             },
         )
@@ -75,18 +86,18 @@ impl Env {
         }
     }
 
-    /// Control period `j` of a decision, first part: the interrupt and envelope checks.
+    /// Control period `j` of a decision, first part: the cancellation and envelope checks.
     /// Returns `None` (and stops the decision) when the decision ends before period `j`,
     /// else whether the sample needs a new evaluation (every period but a decision's
     /// first, and the first too after gain scheduling).
     #[inline(always)]
-    fn pre_period(&mut self, d: &mut Decision, j: u32) -> Option<bool> {
+    fn pre_period(&mut self, d: &mut Decision, j: u32, cancel: &Cancel) -> Option<bool> {
         if !d.running {
             return None;
         }
         d.running = false;
-        // Ctrl-C in Python (see crate::closed_loop::set_interrupt): stop at this sample.
-        if crate::closed_loop::interrupt_requested() {
+        // The caller cancelled the call (Ctrl-C in Python): stop at this sample.
+        if cancel.is_cancelled() {
             return None;
         }
         if self.diverged || !self.cl.state_valid() {
@@ -217,7 +228,9 @@ struct Decision {
 /// error bounds) leaves the pack; the others go on. The same function is [`Env::step`]
 /// with `R = f64`, so every dispatch level gives the same bits. `fixed` is a buffer for
 /// the pack's fixed coefficients: any [`PackFixed`], one reused from pack to pack included
-/// (its layout is forgotten first, so the results do not depend on it).
+/// (its layout is forgotten first, so the results do not depend on it). `cancel` is polled
+/// at every control period: once it is cancelled the decisions end there, with the
+/// outcome of the periods taken (the caller that cancelled discards the episodes).
 #[inline(always)]
 pub fn step_pack<R: Pack<L>, const L: usize>(
     envs: &mut [Option<&mut Env>; L],
@@ -226,6 +239,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
     obs: &mut [&mut [f32]],
     out: &mut [StepInfo],
     fixed: &mut PackFixed<R>,
+    cancel: &Cancel,
 ) {
     let n = envs.iter().take_while(|e| e.is_some()).count();
     let mut dec: [Option<Decision>; L] = std::array::from_fn(|_| None);
@@ -244,7 +258,7 @@ pub fn step_pack<R: Pack<L>, const L: usize>(
         let mut want = [false; L];
         for (k, (e, d)) in envs.iter_mut().flatten().zip(dec.iter_mut()).enumerate() {
             if let Some(d) = d {
-                if let Some(w) = e.pre_period(d, j) {
+                if let Some(w) = e.pre_period(d, j, cancel) {
                     go[k] = true;
                     want[k] = w;
                 }
