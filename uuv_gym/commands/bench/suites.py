@@ -84,9 +84,8 @@ _DEFAULT_SEED: int = int(_RESOLVED_GROUP["seed"])
 PAPER_KEYS: tuple[str, ...] = ("scenario", "tau_limits", "max_cross_track", "max_depth_error")
 #: The env defaults of :data:`SCENARIO_KEYS` (``_core.defaults()["env"]``), used to
 #: record a group's resolved distribution.
-SCENARIO_DEFAULTS: dict[str, Any] = {
-    k: plain(_core.defaults()["env"][k]) for k in SCENARIO_KEYS
-}
+_ENV_DEFAULTS: dict[str, Any] = _core.defaults()["env"]
+SCENARIO_DEFAULTS: dict[str, Any] = {k: plain(_ENV_DEFAULTS[k]) for k in SCENARIO_KEYS}
 
 
 def scenario_defaults() -> dict[str, Any]:
@@ -300,7 +299,7 @@ def core_config(group: Group, controller_config: Mapping[str, Any]) -> dict[str,
     the controller's decisions."""
     cfg = dict(controller_config)
     cfg.update(group.env)
-    dp = float(cfg.get("decision_period", _core.defaults()["env"]["decision_period"]))
+    dp = float(cfg.get("decision_period", _ENV_DEFAULTS["decision_period"]))
     cfg["max_episode_steps"] = decisions_per_episode(group.duration, dp)
     return cfg
 
